@@ -1,0 +1,55 @@
+cmake_minimum_required(VERSION 3.16)
+# C is enabled because PCL's CMake config (through VTK) needs it (docs: platform notes).
+project(superodom VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+include(GNUInstallDirs)
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+
+# Layout of the build tree mirrors the install tree, so the CLI finds in-tree plugins at
+# <prefix>/lib/superodom/plugins relative to its own location (bin/../lib/superodom/plugins).
+set(SUPERODOM_PLUGIN_SUBDIR ${CMAKE_INSTALL_LIBDIR}/superodom/plugins)
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+set(SUPERODOM_PLUGIN_OUTPUT_DIR ${CMAKE_BINARY_DIR}/${SUPERODOM_PLUGIN_SUBDIR})
+
+option(SUPERODOM_BUILD_TESTS "Build the test suite" ON)
+option(SUPERODOM_BUILD_BENCHMARKS "Build superodom_bench" ON)
+
+add_compile_options(-Wall -Wextra)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Ceres 2.0 REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(Boost 1.71 REQUIRED COMPONENTS filesystem)
+find_package(Threads REQUIRED)
+find_package(RosbagStorage REQUIRED)
+
+include(SuperodomHelpers)
+
+add_subdirectory(sdk)
+add_subdirectory(core)
+add_subdirectory(plugins)
+
+if(SUPERODOM_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(SUPERODOM_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()
+
+install(DIRECTORY configs/ DESTINATION ${CMAKE_INSTALL_DATADIR}/superodom/configs)

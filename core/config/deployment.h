@@ -1,0 +1,129 @@
+// The deployment file (JSON) as typed, validated C++ structs. See docs/deployment.md for the
+// reference of every key. loadDeployment() validates before anything runs: every error names
+// the JSON path of the offending field and what was expected, and unknown keys are errors.
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <map>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace superodom {
+
+// Thrown for any invalid deployment; what() is one line: "<file>: <json path>: <problem>".
+class ConfigError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// A rigid transform T_A_B (maps B coordinates into A).
+struct Extrinsic {
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();        // t_A_B [m]
+  Eigen::Quaterniond rotation = Eigen::Quaterniond::Identity();  // q_A_B
+};
+
+// Continuous-time IMU noise (the Kalibr / EuRoC sensor.yaml convention).
+struct ImuNoise {
+  double gyro_noise_density = 1.7e-4;  // [rad/s/sqrt(Hz)]
+  double acc_noise_density = 2.0e-3;   // [m/s^2/sqrt(Hz)]
+  double gyro_random_walk = 1.9e-5;    // [rad/s^2/sqrt(Hz)]
+  double acc_random_walk = 3.0e-3;     // [m/s^3/sqrt(Hz)]
+};
+
+struct ImuConfig {
+  std::string sensor = "imu";  // the sensor name the source uses for the IMU stream
+  ImuNoise noise;
+  double gravity = 9.81;       // magnitude [m/s^2]; W has gravity (0, 0, -gravity)
+  double time_offset_s = 0.0;  // added to the IMU's stamps
+  // Optional: the IMU frame's rotation in B when the IMU is not the body frame origin is NOT
+  // supported: B is the IMU frame by definition. Other sensors give T_B_S.
+};
+
+struct SensorConfig {
+  std::string name;
+  Extrinsic T_B_S;
+  double time_offset_s = 0.0;  // added to this sensor's stamps: t_host = t_sensor + offset
+};
+
+enum class RobustLoss { kNone, kHuber, kCauchy };
+
+// Host-side weighting of one plugin's factors (the plugin owns honest covariances; the
+// deployment owns how much to trust them).
+struct Weighting {
+  double covariance_scale = 1.0;   // multiplies every submitted covariance
+  RobustLoss robust_loss = RobustLoss::kNone;
+  double robust_loss_param = 1.0;  // in whitened units (sigmas)
+  double gate_sigmas = 0.0;        // Mahalanobis gate (sqrt of chi^2); <= 0 disables gating
+  double covariance_floor_translation = 0.0;  // [m] minimum std dev per translation axis
+  double covariance_floor_rotation = 0.0;     // [rad] minimum std dev per rotation axis
+};
+
+struct PluginConfig {
+  std::string name;                 // instance name, unique in the deployment
+  std::string library;              // plugin id / file name / path (host resolves it)
+  std::vector<std::string> inputs;  // sensor names routed to this plugin
+  std::string params_json = "{}";   // the "params" object serialised, opaque to the core
+  Weighting weighting;
+  bool enabled = true;
+};
+
+struct SourceConfig {
+  std::string type;  // "rosbag" | "euroc"
+  std::string path;  // bag file or EuRoC folder (mav0 or its parent)
+  // rosbag: topic -> sensor name. euroc: folder name (imu0, cam0, cam1) -> sensor name.
+  std::map<std::string, std::string> topics;
+  // Stereo grouping for euroc (and bags): sensor name of the right camera merged into the left.
+  std::map<std::string, std::string> stereo_pairs;  // left sensor -> right sensor
+  double reorder_window_s = 0.05;  // out-of-order messages within this window are reordered
+  double start_offset_s = 0.0;     // skip this much input time at the start
+  double duration_s = 0.0;         // 0 = all
+  std::string ground_truth_topic;  // optional (rosbag): geometry_msgs/PoseStamped topic
+};
+
+struct EstimatorConfig {
+  std::string mode = "replay";  // "replay" (deterministic, single thread) | "realtime"
+  int window_size = 10;         // keyframes in the sliding window
+  double keyframe_interval_s = 0.1;  // minimum spacing of nodes [s]
+  double imu_only_warning_s = 1.0;   // warn when no factor arrived for this long
+  double static_init_duration_s = 1.0;
+  double static_init_max_gyro = 0.05;    // [rad/s] std-dev threshold for a static start
+  double static_init_max_acc_std = 0.2;  // [m/s^2]
+  double rebias_threshold_gyro = 0.01;   // [rad/s] re-integrate beyond this bias change
+  double rebias_threshold_acc = 0.1;     // [m/s^2]
+  int max_iterations = 10;
+  double max_solve_time_s = 0.05;
+  bool estimate_enu_alignment = true;  // W-to-ENU yaw + translation when ENU factors arrive
+  bool use_imu_for_bias_feedback = true;  // false: IMU only seeds the plugins (LOAM-like)
+};
+
+struct OutputConfig {
+  std::string directory = "out";  // --out overrides
+  bool imu_rate_trajectory = true;
+  bool write_map = false;
+};
+
+struct Deployment {
+  std::string file;  // where it was loaded from (for messages)
+  std::string name;
+  std::string description;
+  SourceConfig source;
+  ImuConfig imu;
+  std::map<std::string, SensorConfig> sensors;  // by name; the IMU is implicit (identity)
+  std::vector<PluginConfig> plugins;
+  std::vector<std::string> plugin_paths;  // extra directories searched for plugin libraries
+  EstimatorConfig estimator;
+  OutputConfig output;
+};
+
+// Parses and validates a deployment file. `${VAR}` and `${VAR:-default}` in string values are
+// substituted from the environment; relative paths in source.path and plugin_paths are
+// resolved against the file's directory. Throws ConfigError.
+Deployment loadDeployment(const std::string& path);
+// Same, from JSON text; `origin` names it in messages and `base_dir` resolves relative paths.
+Deployment parseDeployment(const std::string& json_text, const std::string& origin,
+                           const std::string& base_dir);
+
+}  // namespace superodom

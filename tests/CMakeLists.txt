@@ -1,0 +1,2 @@
+# tests/<module>/: one folder per module. Labels: unit (default), integration, long.
+superodom_add_subdirectories()
