@@ -1,0 +1,36 @@
+// Plugin conformance checker (`superodom plugin-check LIB`), also usable by third parties from
+// their own tests. It drives a plugin through its whole lifecycle on a synthetic, physically
+// consistent world (a box room, a smooth trajectory, every measurement kind the plugin
+// consumes) with a host that answers from the true motion, and checks the ABI's contract.
+#pragma once
+
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+namespace superodom {
+
+struct PluginCheckOptions {
+  std::string library;        // id, file name or path (resolved like a deployment's library)
+  std::string params = "{}";  // JSON text handed to create()
+  double duration_s = 4.0;    // synthetic input time
+  std::vector<std::string> plugin_paths;
+};
+
+struct PluginCheckLine {
+  enum class Verdict { kPass, kWarn, kFail } verdict;
+  std::string check;
+  std::string detail;
+};
+
+struct PluginCheckResult {
+  std::vector<PluginCheckLine> lines;
+  size_t factors = 0;
+  bool passed() const;
+};
+
+// Never throws: load and create failures are reported as FAIL lines.
+PluginCheckResult runPluginCheck(const PluginCheckOptions& options);
+void printPluginCheck(const PluginCheckResult& result, std::ostream& out);
+
+}  // namespace superodom

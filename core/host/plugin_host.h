@@ -1,0 +1,118 @@
+// The plugin host: finds plugin libraries, loads them with Boost.DLL, runs the ABI handshake
+// and wraps each plugin instance's C function table in a C++ object.
+//
+// Lifetime: a PluginInstance holds a shared_ptr to its PluginLibrary, so a library stays loaded
+// until every instance created from it has been destroyed.
+#pragma once
+
+#include <superodom/plugin_abi.h>
+
+#include <filesystem>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace superodom {
+
+// One-line error of the plugin host ("plugin 'x': ...").
+class PluginHostError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// The host services a plugin instance can call (implemented by the estimator, the conformance
+// checker and tests). Every method may be called from any thread.
+class HostServices {
+ public:
+  virtual ~HostServices() = default;
+  virtual void log(const std::string& plugin, sod_log_level level, const std::string& message);
+  virtual sod_status predictState(const std::string& plugin, sod_time_ns t, sod_imu_state* out);
+  virtual sod_status preintegrate(const std::string& plugin, sod_time_ns t0, sod_time_ns t1,
+                                  sod_imu_delta* out);
+  // The factor has already passed validateFactor(); the implementation copies it.
+  virtual sod_status submitFactor(const std::string& plugin, const sod_factor& factor) = 0;
+  // Called when a submitted factor fails validation (it is not passed to submitFactor).
+  virtual void factorRejected(const std::string& plugin, const sod_factor& factor,
+                              const std::string& reason);
+  virtual void reportHealth(const std::string& plugin, sod_health_state state, sod_time_ns t,
+                            const std::string& reason);
+  virtual sod_status getExtrinsic(const std::string& plugin, const std::string& sensor,
+                                  sod_pose* T_B_S);
+};
+
+// Checks a factor against the ABI's contract: known kind, finite values, unit quaternion,
+// symmetric positive-definite covariance of the kind's dimension, t0 < t1 for relative poses.
+// Returns false and the reason when it fails.
+bool validateFactor(const sod_factor& factor, std::string* reason);
+
+// A loaded plugin library whose descriptor passed the handshake.
+class PluginLibrary {
+ public:
+  // Loads `path` and runs the handshake. Throws PluginHostError: not loadable, not a superodom
+  // plugin (no entry symbol), ABI major mismatch (naming both versions), bad descriptor.
+  static std::shared_ptr<PluginLibrary> load(const std::filesystem::path& path);
+  ~PluginLibrary();
+
+  const sod_plugin_descriptor& descriptor() const { return descriptor_; }
+  const std::filesystem::path& path() const { return path_; }
+  std::string abiVersion() const;  // "major.minor" of the plugin
+
+ private:
+  PluginLibrary() = default;
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  sod_plugin_descriptor descriptor_{};
+  std::filesystem::path path_;
+};
+
+// Resolves a plugin reference (an id like "lidar", a file name, or a path) to a library file.
+// Search order for ids/file names: `extra_dirs` (the deployment's plugin_paths), the
+// directories in $SUPERODOM_PLUGIN_PATH (':'-separated), then the default directory next to
+// the running executable (<exe>/../lib/superodom/plugins, which is both the build tree and the
+// install layout). Throws PluginHostError listing every path searched.
+std::filesystem::path resolvePlugin(const std::string& reference,
+                                    const std::vector<std::string>& extra_dirs = {});
+
+// Every directory searched for plugins, in order.
+std::vector<std::filesystem::path> pluginSearchPath(const std::vector<std::string>& extra_dirs);
+
+// Every loadable superodom plugin file in the search path (first occurrence of each file name).
+std::vector<std::filesystem::path> discoverPlugins(const std::vector<std::string>& extra_dirs);
+
+// One created plugin instance. Not thread-safe by itself: the caller serialises calls (the
+// ABI's threading rule), except that host services may be called from the plugin's threads.
+class PluginInstance {
+ public:
+  // Calls the plugin's create(). Throws PluginHostError with the plugin's own message on failure.
+  PluginInstance(std::shared_ptr<PluginLibrary> library, std::string name,
+                 const std::string& params_json, HostServices* services);
+  ~PluginInstance();  // stop() if started, then destroy()
+  PluginInstance(const PluginInstance&) = delete;
+  PluginInstance& operator=(const PluginInstance&) = delete;
+
+  const std::string& name() const { return name_; }
+  const sod_plugin_descriptor& descriptor() const { return library_->descriptor(); }
+  bool consumes(sod_measurement_kind kind) const { return descriptor().consumes & kind; }
+
+  void start();  // throws PluginHostError
+  // Returns SOD_OK, or the plugin's status with `error` set. Never throws.
+  sod_status process(const sod_measurement& m, std::string* error);
+  void stop();  // throws PluginHostError; idempotent
+
+  struct Context;  // what sod_host_api::ctx points to (defined in plugin_host.cpp)
+
+ private:
+  std::shared_ptr<PluginLibrary> library_;
+  std::string name_;
+  std::unique_ptr<Context> context_;
+  sod_host_api api_{};
+  void* instance_ = nullptr;
+  bool started_ = false;
+};
+
+// Human-readable names of the bits in a consumes/emits mask ("imu,point_cloud").
+std::string measurementKindNames(uint32_t mask);
+std::string factorKindNames(uint32_t mask);
+
+}  // namespace superodom

@@ -1,0 +1,256 @@
+// The plugin host: handshake, search path, error messages, factor validation, lifetime, and
+// the conformance checker on good and bad plugins.
+#include "core/host/plugin_check.h"
+#include "core/host/plugin_host.h"
+#include "core/io/measurement.h"
+
+#include <gtest/gtest.h>
+#include <superodom/plugin.hpp>
+
+#include <cstdlib>
+#include <limits>
+#include <mutex>
+
+namespace superodom {
+namespace {
+
+const std::string kDir = SUPERODOM_TEST_PLUGIN_DIR;
+std::string lib(const std::string& id) { return kDir + "/libsuperodom_" + id + ".so"; }
+
+class RecordingHost : public HostServices {
+ public:
+  sod_status submitFactor(const std::string&, const sod_factor& f) override {
+    std::lock_guard<std::mutex> lk(mu);
+    accepted.push_back(f);
+    return SOD_OK;
+  }
+  void factorRejected(const std::string& plugin, const sod_factor&, const std::string& why) override {
+    std::lock_guard<std::mutex> lk(mu);
+    rejected.push_back(plugin + ": " + why);
+  }
+  std::mutex mu;
+  std::vector<sod_factor> accepted;
+  std::vector<std::string> rejected;
+};
+
+Measurement imuAt(sod_time_ns t) {
+  Measurement m;
+  m.kind = SOD_MEAS_IMU;
+  m.sensor = "imu";
+  m.t = t;
+  m.imu.acc[2] = 9.81;
+  return m;
+}
+
+TEST(PluginHost, RefusesWrongAbiMajorNamingBothVersions) {
+  try {
+    PluginLibrary::load(lib("wrong_abi"));
+    FAIL() << "wrong ABI accepted";
+  } catch (const PluginHostError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("ABI major mismatch"), std::string::npos) << msg;
+    EXPECT_NE(msg.find(std::to_string(SOD_ABI_VERSION_MAJOR + 98) + ".7"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("host implements ABI " + std::to_string(SOD_ABI_VERSION_MAJOR) + "."),
+              std::string::npos)
+        << msg;
+  }
+}
+
+TEST(PluginHost, RefusesLibraryWithoutEntrySymbol) {
+  try {
+    PluginLibrary::load(kDir + "/libsuperodom_not_a_plugin.so");
+    FAIL();
+  } catch (const PluginHostError& e) {
+    EXPECT_NE(std::string(e.what()).find("is not a superodom plugin"), std::string::npos) << e.what();
+  }
+}
+
+TEST(PluginHost, RefusesFileThatIsNotALibrary) {
+  const std::string path = ::testing::TempDir() + "/libsuperodom_garbage.so";
+  FILE* f = std::fopen(path.c_str(), "w");
+  ASSERT_TRUE(f);
+  std::fputs("this is not an ELF file", f);
+  std::fclose(f);
+  try {
+    PluginLibrary::load(path);
+    FAIL();
+  } catch (const PluginHostError& e) {
+    EXPECT_NE(std::string(e.what()).find("cannot be loaded"), std::string::npos) << e.what();
+  }
+}
+
+TEST(PluginHost, MissingPluginListsEverySearchedPath) {
+  try {
+    resolvePlugin("no_such_plugin", {"/tmp/superodom_extra_dir"});
+    FAIL();
+  } catch (const PluginHostError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("plugin 'no_such_plugin' not found; searched:"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("/tmp/superodom_extra_dir/libsuperodom_no_such_plugin.so"),
+              std::string::npos)
+        << msg;
+    EXPECT_NE(msg.find("lib/superodom/plugins/libsuperodom_no_such_plugin.so"), std::string::npos)
+        << msg;
+  }
+}
+
+TEST(PluginHost, FindsPluginsThroughEnvironmentPath) {
+  ::setenv("SUPERODOM_PLUGIN_PATH", ("/nonexistent:" + kDir).c_str(), 1);
+  EXPECT_EQ(resolvePlugin("zupt").string(), lib("zupt"));
+  bool listed = false;
+  for (const auto& p : discoverPlugins({}))
+    if (p.filename() == "libsuperodom_zupt.so") listed = true;
+  EXPECT_TRUE(listed);
+  ::unsetenv("SUPERODOM_PLUGIN_PATH");
+}
+
+TEST(PluginHost, CreateFailureCarriesThePluginsMessage) {
+  auto library = PluginLibrary::load(lib("throwing_create"));
+  RecordingHost host;
+  try {
+    PluginInstance inst(library, "thrower", "{\"x\": 1}", &host);
+    FAIL();
+  } catch (const PluginHostError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("create failed: refusing to start: params were {\"x\": 1}"),
+              std::string::npos)
+        << msg;
+  }
+}
+
+TEST(PluginHost, InvalidFactorsAreRejectedWithReasonAndTheRunGoesOn) {
+  auto library = PluginLibrary::load(lib("bad_factor"));
+  RecordingHost host;
+  PluginInstance inst(library, "bad", "{}", &host);
+  inst.start();
+  for (int i = 0; i < 10; ++i) {
+    Measurement m = imuAt(1'000'000'000 + i * 100'000'000LL);
+    MeasurementView v(m);
+    std::string err;
+    EXPECT_EQ(inst.process(*v.get(), &err), SOD_OK) << err;
+  }
+  inst.stop();
+  EXPECT_EQ(host.accepted.size(), 10u);
+  ASSERT_EQ(host.rejected.size(), 20u);
+  EXPECT_NE(host.rejected[0].find("non-finite"), std::string::npos) << host.rejected[0];
+  EXPECT_NE(host.rejected[1].find("not positive-definite"), std::string::npos) << host.rejected[1];
+}
+
+TEST(PluginHost, ExceptionInMeasurementHandlerBecomesAnErrorStatus) {
+  auto library = PluginLibrary::load(lib("bad_factor"));
+  RecordingHost host;
+  PluginInstance inst(library, "bad", "{\"throw\": true}", &host);
+  inst.start();
+  Measurement m = imuAt(1'000'000'000);
+  MeasurementView v(m);
+  std::string err;
+  EXPECT_EQ(inst.process(*v.get(), &err), SOD_ERROR);
+  EXPECT_EQ(err, "measurement handler failed on purpose");
+}
+
+TEST(PluginHost, LibraryStaysLoadedWhileAnInstanceLives) {
+  RecordingHost host;
+  std::unique_ptr<PluginInstance> inst;
+  {
+    auto library = PluginLibrary::load(lib("zupt"));
+    inst = std::make_unique<PluginInstance>(library, "zupt", "{}", &host);
+  }  // our reference is gone; the instance keeps the library mapped
+  inst->start();
+  for (int i = 0; i < 200; ++i) {
+    Measurement m = imuAt(1'000'000'000 + i * 5'000'000LL);
+    MeasurementView v(m);
+    ASSERT_EQ(inst->process(*v.get(), nullptr), SOD_OK);
+  }
+  inst->stop();
+  EXPECT_FALSE(host.accepted.empty()) << "a static IMU must give zero-velocity factors";
+  inst.reset();
+}
+
+TEST(FactorValidation, ChecksEveryContractRule) {
+  std::string why;
+  sod_factor f = makeFactor(SOD_FACTOR_RELATIVE_POSE);
+  f.t0 = 1;
+  f.t1 = 2;
+  for (int i = 0; i < 6; ++i) f.covariance[i * 6 + i] = 0.01;
+  EXPECT_TRUE(validateFactor(f, &why)) << why;
+
+  sod_factor g = f;
+  g.t1 = 1;
+  EXPECT_FALSE(validateFactor(g, &why));
+  EXPECT_NE(why.find("t0 < t1"), std::string::npos);
+
+  g = f;
+  g.rotation[3] = 0.9;
+  EXPECT_FALSE(validateFactor(g, &why));
+  EXPECT_NE(why.find("not unit"), std::string::npos);
+
+  g = f;
+  g.covariance[1] = 0.001;  // asymmetric
+  EXPECT_FALSE(validateFactor(g, &why));
+  EXPECT_NE(why.find("not symmetric"), std::string::npos);
+
+  g = f;
+  g.covariance[35] = 0.0;  // singular
+  EXPECT_FALSE(validateFactor(g, &why));
+
+  g = f;
+  g.kind = 64;
+  EXPECT_FALSE(validateFactor(g, &why));
+  EXPECT_NE(why.find("unknown factor kind"), std::string::npos);
+
+  // 3-dof kinds only look at the top-left 3x3 block.
+  sod_factor p = makeFactor(SOD_FACTOR_ABSOLUTE_POSITION);
+  for (int i = 0; i < 3; ++i) p.covariance[i * 6 + i] = 1.0;
+  p.frame = SOD_FRAME_ENU;
+  EXPECT_TRUE(validateFactor(p, &why)) << why;
+  p.point_B[1] = std::numeric_limits<double>::infinity();
+  EXPECT_FALSE(validateFactor(p, &why));
+}
+
+TEST(SdkHelper, ReadsOlderSmallerStructsZeroFilled) {
+  // A peer compiled against an older minor version sends a shorter struct.
+  sod_imu_sample s{};
+  s.struct_size = offsetof(sod_imu_sample, acc);  // "older": no acc field
+  s.t = 5;
+  s.gyro[0] = 1.0;
+  s.acc[2] = 123.0;  // beyond struct_size: must not be read
+  const auto read = detail::readVersioned<sod_imu_sample>(&s);
+  EXPECT_EQ(read.t, 5);
+  EXPECT_EQ(read.gyro[0], 1.0);
+  EXPECT_EQ(read.acc[2], 0.0);
+}
+
+TEST(PluginCheck, PassesOnTheExamplePlugin) {
+  PluginCheckOptions opt;
+  opt.library = lib("zupt");
+  // The synthetic motion never stops, so let the detector fire on it (loose threshold).
+  opt.params = "{\"threshold\": 1e9}";
+  const PluginCheckResult r = runPluginCheck(opt);
+  std::ostringstream os;
+  printPluginCheck(r, os);
+  EXPECT_TRUE(r.passed()) << os.str();
+  EXPECT_GT(r.factors, 10u) << os.str();
+}
+
+TEST(PluginCheck, FailsOnInvalidFactorsAndWrongAbi) {
+  PluginCheckOptions opt;
+  opt.library = lib("bad_factor");
+  PluginCheckResult r = runPluginCheck(opt);
+  std::ostringstream os;
+  printPluginCheck(r, os);
+  EXPECT_FALSE(r.passed());
+  EXPECT_NE(os.str().find("FAIL  factors valid"), std::string::npos) << os.str();
+
+  opt.library = lib("wrong_abi");
+  r = runPluginCheck(opt);
+  EXPECT_FALSE(r.passed());
+  ASSERT_FALSE(r.lines.empty());
+  EXPECT_NE(r.lines[0].detail.find("ABI major mismatch"), std::string::npos);
+
+  opt.library = lib("throwing_create");
+  r = runPluginCheck(opt);
+  EXPECT_FALSE(r.passed());
+}
+
+}  // namespace
+}  // namespace superodom
