@@ -1,0 +1,12 @@
+# plugins/lidar: LiDAR-inertial odometry (Super Odometry sec. IV-B).
+#   superodom_lidar_core   static library with the algorithms (no ABI): octree map, PCA features,
+#                          multi-metric ICP, degeneracy, scan preprocessing, the odometry pipeline
+#   superodom_plugin_lidar the run-time plugin module (sdk/ C ABI only)
+#   superodom-lidar-align  command-line registration of two PLY/PCD clouds
+find_package(PCL 1.10 REQUIRED COMPONENTS common io)
+
+add_library(superodom_lidar_core STATIC
+  dynamic_octree_map.cpp
+  pca_features.cpp)
+target_include_directories(superodom_lidar_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(superodom_lidar_core PUBLIC superodom::sdk Eigen3::Eigen)

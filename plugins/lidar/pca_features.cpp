@@ -1,0 +1,102 @@
+#include "pca_features.h"
+
+#include "dynamic_octree_map.h"
+
+#include <Eigen/Eigenvalues>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace superodom {
+namespace lidar {
+
+const char* featureTypeName(FeatureType t) {
+  switch (t) {
+    case FeatureType::kPoint:
+      return "point";
+    case FeatureType::kLine:
+      return "line";
+    case FeatureType::kPlane:
+      return "plane";
+    default:
+      return "invalid";
+  }
+}
+
+PcaResult computePca(const std::vector<Eigen::Vector3d>& points) {
+  PcaResult r;
+  r.count = static_cast<int>(points.size());
+  if (points.size() < 3) return r;
+  for (const auto& p : points) r.mean += p;
+  r.mean /= static_cast<double>(points.size());
+  Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+  for (const auto& p : points) {
+    const Eigen::Vector3d d = p - r.mean;
+    C += d * d.transpose();
+  }
+  C /= static_cast<double>(points.size());
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);  // ascending eigenvalues
+  const Eigen::Vector3d ev = es.eigenvalues().cwiseMax(0.0);
+  r.eigenvalues = Eigen::Vector3d(ev(2), ev(1), ev(0));
+  r.principal = es.eigenvectors().col(2);
+  r.normal = es.eigenvectors().col(0);
+  const double s1 = std::sqrt(r.eigenvalues(0)), s2 = std::sqrt(r.eigenvalues(1)),
+               s3 = std::sqrt(r.eigenvalues(2));
+  if (!(s1 > 1e-9)) return r;  // all points coincide: no shape
+  r.sigma_1d = (s1 - s2) / s1;
+  r.sigma_2d = (s2 - s3) / s1;
+  r.sigma_3d = s3 / s1;
+  r.valid = true;
+  return r;
+}
+
+std::vector<Feature> extractPcaFeatures(const std::vector<Eigen::Vector3d>& scan,
+                                        const DynamicOctreeMap& scan_index,
+                                        const PcaFeatureParams& params) {
+  if (params.k < 3 || !(params.radius > 0.0) || params.min_neighbors < 3 ||
+      params.min_neighbors > params.k)
+    throw std::invalid_argument(
+        "extractPcaFeatures: need k >= min_neighbors >= 3 and radius > 0 (got k=" +
+        std::to_string(params.k) + ", min_neighbors=" + std::to_string(params.min_neighbors) +
+        ")");
+  std::vector<Feature> out(scan.size());
+  std::vector<Eigen::Vector3d> nb;
+  for (size_t i = 0; i < scan.size(); ++i) {
+    Feature& f = out[i];
+    f.p = scan[i];
+    const auto found = scan_index.knn(scan[i], params.k, params.radius);
+    if (static_cast<int>(found.size()) < params.min_neighbors) continue;
+    nb.clear();
+    for (const auto& n : found) nb.push_back(n.point);
+    const PcaResult pca = computePca(nb);
+    if (!pca.valid) continue;
+    f.sigma_1d = pca.sigma_1d;
+    f.sigma_2d = pca.sigma_2d;
+    f.sigma_3d = pca.sigma_3d;
+    if (pca.sigma_1d >= pca.sigma_2d && pca.sigma_1d >= pca.sigma_3d) {
+      f.type = FeatureType::kLine;
+      f.direction = pca.principal;
+    } else if (pca.sigma_2d >= pca.sigma_3d) {
+      f.type = FeatureType::kPlane;
+      f.direction = pca.normal;
+    } else {
+      f.type = FeatureType::kPoint;
+    }
+  }
+  return out;
+}
+
+std::vector<Feature> extractPcaFeatures(const std::vector<Eigen::Vector3d>& scan,
+                                        const PcaFeatureParams& params) {
+  DynamicOctreeMapParams mp;
+  mp.min_point_spacing = 0.0;  // index every point of the scan
+  mp.voxel_size = std::max(1.0, 2.0 * params.radius);
+  mp.max_points_per_voxel = 1 << 30;
+  DynamicOctreeMap index(mp);
+  index.insert(scan);
+  return extractPcaFeatures(scan, index, params);
+}
+
+}  // namespace lidar
+}  // namespace superodom

@@ -1,0 +1,90 @@
+// PCA features: synthetic line, plane and blob neighbourhoods are classified as line, plane and
+// point features with the right direction, and the sigma_1D/2D/3D equations hold.
+#include "pca_features.h"
+
+#include <Eigen/Geometry>
+#include <gtest/gtest.h>
+
+#include <random>
+
+namespace superodom {
+namespace lidar {
+namespace {
+
+TEST(PcaFeatures, SigmaEquationsOnKnownEigenvalues) {
+  // Points at +-a, +-b, +-c along the axes: covariance diag(2a^2, 2b^2, 2c^2)/6.
+  const double a = 3.0, b = 2.0, c = 0.5;
+  std::vector<Eigen::Vector3d> pts = {{a, 0, 0}, {-a, 0, 0}, {0, b, 0},
+                                      {0, -b, 0}, {0, 0, c}, {0, 0, -c}};
+  const PcaResult r = computePca(pts);
+  ASSERT_TRUE(r.valid);
+  const double s1 = std::sqrt(2 * a * a / 6), s2 = std::sqrt(2 * b * b / 6),
+               s3 = std::sqrt(2 * c * c / 6);
+  EXPECT_NEAR(r.sigma_1d, (s1 - s2) / s1, 1e-12);
+  EXPECT_NEAR(r.sigma_2d, (s2 - s3) / s1, 1e-12);
+  EXPECT_NEAR(r.sigma_3d, s3 / s1, 1e-12);
+  EXPECT_NEAR(std::abs(r.principal.x()), 1.0, 1e-12);
+  EXPECT_NEAR(std::abs(r.normal.z()), 1.0, 1e-12);
+  EXPECT_FALSE(computePca({{1, 1, 1}, {1, 1, 1}, {1, 1, 1}}).valid);
+  EXPECT_FALSE(computePca({{1, 1, 1}}).valid);
+}
+
+TEST(PcaFeatures, ClassifiesLinePlaneAndBlob) {
+  std::mt19937 rng(11);
+  std::normal_distribution<double> noise(0.0, 0.005);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<Eigen::Vector3d> scan;
+  // A line (a pole) along (1,1,0)/sqrt2 around (10, 0, 0).
+  const Eigen::Vector3d dir = Eigen::Vector3d(1, 1, 0).normalized();
+  for (int i = 0; i < 200; ++i)
+    scan.push_back(Eigen::Vector3d(10, 0, 0) + u(rng) * 1.5 * dir +
+                   Eigen::Vector3d(noise(rng), noise(rng), noise(rng)));
+  const size_t line_end = scan.size();
+  // A plane (a wall) with normal (0, 0.6, 0.8) around (0, 10, 0).
+  const Eigen::Vector3d n(0, 0.6, 0.8), e1(1, 0, 0), e2 = n.cross(e1);
+  for (int i = 0; i < 600; ++i)
+    scan.push_back(Eigen::Vector3d(0, 10, 0) + 1.5 * u(rng) * e1 + 1.5 * u(rng) * e2 +
+                   noise(rng) * n);
+  const size_t plane_end = scan.size();
+  // A blob (a bush): isotropic scatter around (-10, 0, 0).
+  std::normal_distribution<double> blob(0.0, 0.3);
+  for (int i = 0; i < 400; ++i)
+    scan.push_back(Eigen::Vector3d(-10 + blob(rng), blob(rng), blob(rng)));
+
+  PcaFeatureParams params;
+  params.k = 20;
+  params.radius = 1.0;
+  const auto features = extractPcaFeatures(scan, params);
+  ASSERT_EQ(features.size(), scan.size());
+  int line_ok = 0, plane_ok = 0, point_ok = 0, dir_ok = 0, normal_ok = 0;
+  for (size_t i = 0; i < features.size(); ++i) {
+    const auto& f = features[i];
+    if (i < line_end) {
+      line_ok += f.type == FeatureType::kLine;
+      dir_ok += f.type == FeatureType::kLine && std::abs(f.direction.dot(dir)) > 0.99;
+    } else if (i < plane_end) {
+      plane_ok += f.type == FeatureType::kPlane;
+      normal_ok += f.type == FeatureType::kPlane && std::abs(f.direction.dot(n)) > 0.99;
+    } else {
+      point_ok += f.type == FeatureType::kPoint;
+    }
+  }
+  EXPECT_GT(line_ok, 0.95 * line_end);
+  EXPECT_GT(dir_ok, 0.95 * line_end);
+  EXPECT_GT(plane_ok, 0.9 * (plane_end - line_end));
+  EXPECT_GT(normal_ok, 0.9 * (plane_end - line_end));
+  EXPECT_GT(point_ok, 0.80 * (scan.size() - plane_end));
+}
+
+TEST(PcaFeatures, IsolatedPointsAreInvalidAndBadParamsThrow) {
+  const std::vector<Eigen::Vector3d> scan = {{0, 0, 0}, {5, 0, 0}, {0, 5, 0}};
+  for (const auto& f : extractPcaFeatures(scan, PcaFeatureParams{}))
+    EXPECT_EQ(f.type, FeatureType::kInvalid);
+  PcaFeatureParams bad;
+  bad.k = 2;
+  EXPECT_THROW(extractPcaFeatures(scan, bad), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace lidar
+}  // namespace superodom
