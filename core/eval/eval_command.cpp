@@ -1,0 +1,159 @@
+#include "core/eval/eval_command.h"
+
+#include <cctype>
+#include <cmath>
+#include <cstdio>
+#include <exception>
+#include <nlohmann/json.hpp>
+
+#include "core/eval/trajectory_eval.h"
+#include "core/eval/trajectory_plot.h"
+#include "core/io/trajectory_io.h"
+
+namespace superodom {
+namespace {
+
+bool endsWithCsv(const std::string& p) {
+  if (p.size() < 4) return false;
+  std::string e = p.substr(p.size() - 4);
+  for (auto& c : e) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return e == ".csv";
+}
+
+// TUM is the estimate format of every format except kitti; a .csv file is read as EuRoC.
+std::vector<StampedPose> readFor(const std::string& path, const std::string& format, bool is_gt,
+                                 const std::string& times) {
+  if (format == "kitti") return readKittiTrajectory(path, times);
+  if (format == "euroc" && (is_gt || endsWithCsv(path))) return readEurocGroundTruth(path);
+  if (format == "tum" || format == "euroc") {
+    return endsWithCsv(path) ? readEurocGroundTruth(path) : readTumTrajectory(path);
+  }
+  throw std::invalid_argument("unknown --format '" + format + "' (expected tum, kitti or euroc)");
+}
+
+nlohmann::json statsJson(const ErrorStats& s) {
+  return {{"count", s.count}, {"rmse", s.rmse}, {"mean", s.mean}, {"median", s.median},
+          {"std", s.std},     {"min", s.min},   {"max", s.max}};
+}
+
+std::string statsRow(const char* name, const ErrorStats& s) {
+  char b[256];
+  std::snprintf(b, sizeof(b), "%-22s %10.6f %10.6f %10.6f %10.6f %10.6f %10.6f\n", name, s.rmse,
+                s.mean, s.median, s.std, s.min, s.max);
+  return b;
+}
+
+}  // namespace
+
+int runEval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
+  try {
+    if (o.est.empty() || o.gt.empty()) {
+      throw std::invalid_argument("both --est and --gt are required");
+    }
+    const AlignmentMode mode = parseAlignmentMode(o.align);
+    RpeUnit unit;
+    if (o.rpe_unit == "m") {
+      unit = RpeUnit::kMeters;
+    } else if (o.rpe_unit == "frames") {
+      unit = RpeUnit::kFrames;
+    } else {
+      throw std::invalid_argument("unknown --rpe-unit '" + o.rpe_unit + "' (expected m or frames)");
+    }
+    if (!(o.rpe_delta > 0.0)) throw std::invalid_argument("--rpe-delta must be > 0");
+    if (!(o.max_time_diff >= 0.0)) throw std::invalid_argument("max time difference must be >= 0");
+
+    const auto est_all = readFor(o.est, o.format, false, o.gt_times);
+    const auto gt_all = readFor(o.gt, o.format, true, o.gt_times);
+
+    std::vector<StampedPose> est, gt;
+    if (o.format == "kitti") {
+      // KITTI poses carry no stamps of their own: pose i of one file is pose i of the other.
+      if (est_all.size() != gt_all.size()) {
+        throw std::invalid_argument("kitti files must have the same number of poses (" + o.est +
+                                    ": " + std::to_string(est_all.size()) + ", " + o.gt + ": " +
+                                    std::to_string(gt_all.size()) + ")");
+      }
+      est = est_all;
+      gt = gt_all;
+    } else {
+      for (const auto& [ie, ig] : associateByTime(est_all, gt_all, o.max_time_diff)) {
+        est.push_back(est_all[ie]);
+        gt.push_back(gt_all[ig]);
+      }
+    }
+    const size_t need = mode == AlignmentMode::kPosYaw ? 2 : mode == AlignmentMode::kNone ? 1 : 3;
+    if (est.size() < need) {
+      err << "eval: only " << est.size() << " of " << est_all.size() << " estimate poses match a "
+          << "ground-truth stamp within " << o.max_time_diff << " s (need " << need
+          << "); check that both files use the same clock\n";
+      return 2;
+    }
+    std::vector<Eigen::Vector3d> pe, pg;
+    for (size_t i = 0; i < est.size(); ++i) {
+      pe.push_back(est[i].p);
+      pg.push_back(gt[i].p);
+    }
+    const Alignment a = computeAlignment(pe, pg, mode);
+    const auto est_aligned = applyAlignment(a, est);
+    const AteResult ate = computeAte(est_aligned, gt);
+    const RpeResult rpe = computeRpe(est_aligned, gt, o.rpe_delta, unit);
+    const double gt_len = pathLength(gt);
+
+    if (!o.plot.empty()) {
+      TrajectoryPlotData pd;
+      pd.title = o.est + " vs " + o.gt + " (align " + o.align + ")";
+      pd.gt = gt;
+      pd.est_aligned = est_aligned;
+      pd.ate_translation = ate.translation_errors;
+      writeTrajectoryPlot(o.plot, pd);
+    }
+
+    const Eigen::Quaterniond qa(a.R);
+    if (o.json) {
+      nlohmann::json j;
+      j["est"] = o.est;
+      j["gt"] = o.gt;
+      j["format"] = o.format;
+      j["poses_est"] = est_all.size();
+      j["poses_gt"] = gt_all.size();
+      j["matched"] = est.size();
+      j["path_length_gt_m"] = gt_len;
+      j["alignment"] = {{"mode", o.align},
+                        {"scale", a.s},
+                        {"translation", {a.t.x(), a.t.y(), a.t.z()}},
+                        {"rotation_xyzw", {qa.x(), qa.y(), qa.z(), qa.w()}}};
+      j["ate"] = {{"translation_m", statsJson(ate.translation)},
+                  {"rotation_deg", statsJson(ate.rotation_deg)}};
+      j["rpe"] = {{"delta", o.rpe_delta},
+                  {"unit", o.rpe_unit},
+                  {"translation_m", statsJson(rpe.translation)},
+                  {"rotation_deg", statsJson(rpe.rotation_deg)}};
+      if (!o.plot.empty()) j["plot"] = o.plot;
+      out << j.dump(2) << "\n";
+    } else {
+      char b[512];
+      std::snprintf(b, sizeof(b),
+                    "estimate     %s (%zu poses)\nground truth %s (%zu poses)\nmatched      %zu "
+                    "poses, ground-truth path %.3f m\nalignment    %s, scale %.6f\n\n",
+                    o.est.c_str(), est_all.size(), o.gt.c_str(), gt_all.size(), est.size(), gt_len,
+                    o.align.c_str(), a.s);
+      out << b;
+      out << "metric                       rmse       mean     median        std        min"
+             "        max\n";
+      out << statsRow("ATE trans [m]", ate.translation);
+      out << statsRow("ATE rot [deg]", ate.rotation_deg);
+      std::snprintf(b, sizeof(b), "RPE trans [m] /%g%s", o.rpe_delta, o.rpe_unit.c_str());
+      out << statsRow(b, rpe.translation);
+      std::snprintf(b, sizeof(b), "RPE rot [deg] /%g%s", o.rpe_delta, o.rpe_unit.c_str());
+      out << statsRow(b, rpe.rotation_deg);
+      out << "(RPE over " << rpe.pairs.size() << " segments)\n";
+      if (!o.plot.empty()) out << "plot written to " << o.plot << "\n";
+    }
+    return 0;
+  } catch (const std::exception& e) {
+    err << "eval: " << e.what() << "\n";
+    return 1;
+  }
+}
+
+}  // namespace superodom

@@ -1,0 +1,161 @@
+// runEval on the evo test data: reproduces evo's published APE results, and checks output,
+// plots and error handling.
+#include "core/eval/eval_command.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+
+#include "core/eval/trajectory_plot.h"
+
+namespace fs = std::filesystem;
+using namespace superodom;
+
+namespace {
+
+std::string dataDir() { return std::string(SUPERODOM_SOURCE_DIR) + "/../shared/data"; }
+
+fs::path scratch(const std::string& name) {
+  const fs::path d = fs::path(SUPERODOM_BINARY_DIR) / "test_scratch" / name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+nlohmann::json evalJson(EvalOptions o) {
+  o.json = true;
+  std::ostringstream out, err;
+  const int rc = runEval(o, out, err);
+  EXPECT_EQ(rc, 0) << err.str();
+  if (rc != 0) return {};
+  const auto j = nlohmann::json::parse(out.str());
+  // Printed so that the agreement with the published numbers is visible in the test log.
+  std::cout << "[ reference ] " << fs::path(o.est).filename().string() << " align " << o.align
+            << ": matched " << j["matched"] << ", ATE rmse " << j["ate"]["translation_m"]["rmse"]
+            << " mean " << j["ate"]["translation_m"]["mean"] << " max "
+            << j["ate"]["translation_m"]["max"] << " m, rot rmse "
+            << j["ate"]["rotation_deg"]["rmse"] << " deg\n";
+  return j;
+}
+
+}  // namespace
+
+// evo doc/performance.md: `evo_ape tum fr2_desk_groundtruth.txt fr2_desk_ORB.txt --align`
+// gives rmse 0.008119 m, mean 0.007492 m, max 0.024300 m.
+TEST(EvalEvoReference, Fr2DeskOrbSe3MatchesEvo) {
+  EvalOptions o;
+  o.gt = dataDir() + "/evo_test_data/fr2_desk_groundtruth.txt";
+  o.est = dataDir() + "/evo_test_data/fr2_desk_ORB.txt";
+  const auto j = evalJson(o);
+  const auto& t = j["ate"]["translation_m"];
+  EXPECT_NEAR(t["rmse"].get<double>(), 0.008119, 5e-7);
+  EXPECT_NEAR(t["mean"].get<double>(), 0.007492, 5e-7);
+  EXPECT_NEAR(t["max"].get<double>(), 0.024300, 5e-7);
+}
+
+// evo's saved KITTI 00 ORB APE with SE(3) Umeyama: rmse 1.30345, mean 1.15700, max 3.58795 m.
+TEST(EvalEvoReference, Kitti00OrbSe3MatchesEvo) {
+  EvalOptions o;
+  o.format = "kitti";
+  o.gt = dataDir() + "/evo_test_data/KITTI_00_gt.txt";
+  o.est = dataDir() + "/evo_test_data/KITTI_00_ORB.txt";
+  o.rpe_delta = 100;
+  const auto j = evalJson(o);
+  EXPECT_EQ(j["matched"].get<int>(), 4541);
+  const auto& t = j["ate"]["translation_m"];
+  EXPECT_NEAR(t["rmse"].get<double>(), 1.30345, 5e-6);
+  EXPECT_NEAR(t["mean"].get<double>(), 1.15700, 5e-6);
+  EXPECT_NEAR(t["max"].get<double>(), 3.58795, 5e-6);
+}
+
+// OpenVINS eval-error.dox reports, for an OpenVINS run on V1_01_easy with posyaw alignment,
+// rmse_pos 0.055 m and rmse_ori 0.677 deg. evo's V101_openvins.txt is a comparable run.
+TEST(EvalEvoReference, V101OpenVinsPosYawIsInThePublishedRange) {
+  EvalOptions o;
+  o.gt = dataDir() + "/openvins_euroc_groundtruth/V1_01_easy.txt";
+  o.est = dataDir() + "/evo_test_data/V101_openvins.txt";
+  o.align = "posyaw";
+  const auto j = evalJson(o);
+  EXPECT_GT(j["matched"].get<int>(), 2700);
+  const double rmse = j["ate"]["translation_m"]["rmse"].get<double>();
+  EXPECT_GT(rmse, 0.02);
+  EXPECT_LT(rmse, 0.12);
+  EXPECT_LT(j["ate"]["rotation_deg"]["rmse"].get<double>(), 2.0);
+}
+
+TEST(EvalCommand, TableOutputAndPlots) {
+  const auto dir = scratch("eval_plots");
+  EvalOptions o;
+  o.gt = dataDir() + "/evo_test_data/V102_groundtruth.csv";
+  o.est = dataDir() + "/evo_test_data/V102.txt";
+  o.format = "euroc";
+  o.align = "sim3";
+  for (const std::string ext : {"png", "svg"}) {
+    o.plot = (dir / ("plot." + ext)).string();
+    std::ostringstream out, err;
+    ASSERT_EQ(runEval(o, out, err), 0) << err.str();
+    EXPECT_NE(out.str().find("ATE trans [m]"), std::string::npos);
+    EXPECT_NE(out.str().find("RPE rot [deg] /1m"), std::string::npos);
+    ASSERT_TRUE(fs::exists(o.plot));
+  }
+  const cv::Mat png = cv::imread((dir / "plot.png").string());
+  ASSERT_FALSE(png.empty());
+  EXPECT_EQ(png.cols, 1200);
+  EXPECT_EQ(png.rows, 620);
+  // Trajectory colour (estimate, BGR 189,114,0) must actually be drawn.
+  int est_pixels = 0;
+  for (int r = 0; r < png.rows; ++r) {
+    for (int c = 0; c < png.cols; ++c) {
+      const auto& px = png.at<cv::Vec3b>(r, c);
+      if (px[0] > 150 && px[1] > 80 && px[1] < 150 && px[2] < 60) ++est_pixels;
+    }
+  }
+  EXPECT_GT(est_pixels, 300);
+  std::ifstream svg(dir / "plot.svg");
+  std::stringstream ss;
+  ss << svg.rdbuf();
+  const std::string s = ss.str();
+  EXPECT_EQ(s.rfind("<?xml", 0), 0u);
+  EXPECT_NE(s.find("</svg>"), std::string::npos);
+  EXPECT_NE(s.find("ground truth"), std::string::npos);
+  EXPECT_NE(s.find("x [m]"), std::string::npos);
+  EXPECT_GE(std::count(s.begin(), s.end(), '\n'), 30);
+}
+
+TEST(EvalCommand, BadInputGivesOneMessageAndNonZero) {
+  const auto dir = scratch("eval_bad");
+  EvalOptions o;
+  o.gt = dataDir() + "/evo_test_data/fr2_desk_groundtruth.txt";
+  o.est = (dir / "missing.txt").string();
+  std::ostringstream out, err;
+  EXPECT_EQ(runEval(o, out, err), 1);
+  EXPECT_NE(err.str().find("missing.txt: cannot open"), std::string::npos);
+  // Different clocks: nothing associates.
+  o.est = dataDir() + "/evo_test_data/V102.txt";
+  err.str("");
+  EXPECT_EQ(runEval(o, out, err), 2);
+  EXPECT_NE(err.str().find("only 0 of 807"), std::string::npos);
+  o.est = dataDir() + "/evo_test_data/fr2_desk_ORB.txt";
+  o.align = "bogus";
+  err.str("");
+  EXPECT_EQ(runEval(o, out, err), 1);
+  EXPECT_NE(err.str().find("unknown alignment 'bogus'"), std::string::npos);
+  o.align = "se3";
+  o.plot = (dir / "plot.jpg").string();
+  err.str("");
+  EXPECT_EQ(runEval(o, out, err), 1);
+  EXPECT_NE(err.str().find(".png or .svg"), std::string::npos);
+}
+
+TEST(PlotTicks, NiceSpacing) {
+  const auto t = niceTicks(-3.2, 11.7);
+  ASSERT_GE(t.size(), 3u);
+  EXPECT_DOUBLE_EQ(t[1] - t[0], 5.0 / 2.0 * 2.0 / 2.0 * 2.0);  // step 2 or 5 family
+  EXPECT_GE(t.front(), -3.2);
+  EXPECT_LE(t.back(), 11.7 + 1e-9);
+}
