@@ -16,7 +16,8 @@ list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 
 # Layout of the build tree mirrors the install tree, so the CLI finds in-tree plugins at
 # <prefix>/lib/superodom/plugins relative to its own location (bin/../lib/superodom/plugins).
-set(SUPERODOM_PLUGIN_SUBDIR ${CMAKE_INSTALL_LIBDIR}/superodom/plugins)
+# Fixed "lib" (not the multiarch LIBDIR): the CLI looks in <exe>/../lib/superodom/plugins.
+set(SUPERODOM_PLUGIN_SUBDIR lib/superodom/plugins)
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
