@@ -1,0 +1,88 @@
+#include "core/imu/static_initializer.h"
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "core/imu/so3.h"
+
+namespace superodom {
+namespace {
+
+std::vector<ImuSample> staticSamples(const Eigen::Vector3d& up_acc, const Eigen::Vector3d& bg,
+                                     double duration, uint32_t seed, double rate_amp = 0.0) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n(0.0, 1.0);
+  std::vector<ImuSample> s;
+  for (int k = 0; k <= static_cast<int>(duration * 200); ++k) {
+    ImuSample x;
+    x.t = 1000000000LL + k * 5000000LL;
+    const double t = k / 200.0;
+    x.acc = up_acc + 0.02 * Eigen::Vector3d(n(rng), n(rng), n(rng));
+    x.gyro = bg + 0.002 * Eigen::Vector3d(n(rng), n(rng), n(rng)) +
+             rate_amp * Eigen::Vector3d(std::sin(3 * t), std::cos(2 * t), 0.5 * std::sin(t));
+    s.push_back(x);
+  }
+  return s;
+}
+
+void expectGravityAligned(const StaticInitResult& r, const Eigen::Vector3d& mean_acc) {
+  const Eigen::Vector3d up_W = r.q_WB * mean_acc.normalized();
+  EXPECT_LT((up_W - Eigen::Vector3d::UnitZ()).norm(), 1e-9);
+  const Eigen::Matrix3d R = r.q_WB.toRotationMatrix();
+  EXPECT_NEAR(std::atan2(R(1, 0), R(0, 0)), 0.0, 1e-9);  // yaw 0
+}
+
+TEST(StaticInitializer, LevelStart) {
+  const Eigen::Vector3d bg(0.003, -0.002, 0.01);
+  const auto s = staticSamples(Eigen::Vector3d(0, 0, 9.81), bg, 2.0, 1);
+  std::string reason;
+  const auto r = StaticInitializer().tryInitialize(s, &reason);
+  ASSERT_TRUE(r.has_value()) << reason;
+  expectGravityAligned(*r, r->mean_acc);
+  EXPECT_LT(so3::Log(r->q_WB).norm(), 0.005);  // level: about identity
+  EXPECT_LT((r->b_g - bg).norm(), 5e-4);       // 200 samples of 0.002 noise: ~1.5e-4 per axis
+  EXPECT_NEAR(r->duration_s, 1.0, 0.01);
+}
+
+TEST(StaticInitializer, TiltedStartWithGravityAlongY) {
+  const Eigen::Vector3d bg(-0.01, 0.02, 0.0);
+  const auto s = staticSamples(Eigen::Vector3d(0, 9.81, 0), bg, 1.5, 2);
+  std::string reason;
+  const auto r = StaticInitializer().tryInitialize(s, &reason);
+  ASSERT_TRUE(r.has_value()) << reason;
+  expectGravityAligned(*r, r->mean_acc);
+  // Body y is up: R_WB * e_y ~ e_z, i.e. a roll of +90 deg.
+  EXPECT_LT((r->q_WB * Eigen::Vector3d::UnitY() - Eigen::Vector3d::UnitZ()).norm(), 0.01);
+  EXPECT_LT((r->b_g - bg).norm(), 5e-4);
+  // Also upside down and along -x.
+  for (const Eigen::Vector3d& up : {Eigen::Vector3d(0, 0, -9.81), Eigen::Vector3d(-9.81, 0, 0)}) {
+    const auto r2 = StaticInitializer().tryInitialize(staticSamples(up, bg, 1.5, 3), &reason);
+    ASSERT_TRUE(r2.has_value()) << reason;
+    expectGravityAligned(*r2, r2->mean_acc);
+  }
+}
+
+TEST(StaticInitializer, RefusesMovingOrShortStart) {
+  std::string reason;
+  const auto moving =
+      staticSamples(Eigen::Vector3d(0, 0, 9.81), Eigen::Vector3d::Zero(), 2.0, 4, 0.5);
+  EXPECT_FALSE(StaticInitializer().tryInitialize(moving, &reason).has_value());
+  EXPECT_NE(reason.find("moving"), std::string::npos) << reason;
+  const auto shaking = [] {
+    auto s = staticSamples(Eigen::Vector3d(0, 0, 9.81), Eigen::Vector3d::Zero(), 2.0, 5);
+    for (size_t k = 0; k < s.size(); ++k) s[k].acc.x() += 2.0 * std::sin(0.3 * k);
+    return s;
+  }();
+  EXPECT_FALSE(StaticInitializer().tryInitialize(shaking, &reason).has_value());
+  EXPECT_NE(reason.find("accel"), std::string::npos) << reason;
+  const auto short_s = staticSamples(Eigen::Vector3d(0, 0, 9.81), Eigen::Vector3d::Zero(), 0.5, 6);
+  EXPECT_FALSE(StaticInitializer().tryInitialize(short_s, &reason).has_value());
+  EXPECT_NE(reason.find("need"), std::string::npos) << reason;
+  const auto free_fall = staticSamples(Eigen::Vector3d(0, 0, 0.5), Eigen::Vector3d::Zero(), 2.0, 7);
+  EXPECT_FALSE(StaticInitializer().tryInitialize(free_fall, &reason).has_value());
+  EXPECT_NE(reason.find("gravity"), std::string::npos) << reason;
+}
+
+}  // namespace
+}  // namespace superodom
