@@ -6,7 +6,15 @@
 find_package(PCL 1.10 REQUIRED COMPONENTS common io)
 
 add_library(superodom_lidar_core STATIC
+  cloud_registration.cpp
+  degeneracy.cpp
   dynamic_octree_map.cpp
-  pca_features.cpp)
+  multi_metric_icp.cpp
+  pca_features.cpp
+  point_cloud_io.cpp
+  scan_preprocessing.cpp)
 target_include_directories(superodom_lidar_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(superodom_lidar_core PUBLIC superodom::sdk Eigen3::Eigen)
+target_link_libraries(superodom_lidar_core PUBLIC superodom::sdk Eigen3::Eigen Ceres::ceres
+  PRIVATE ${PCL_LIBRARIES})
+target_include_directories(superodom_lidar_core SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_compile_definitions(superodom_lidar_core PRIVATE ${PCL_DEFINITIONS})

@@ -1,0 +1,216 @@
+#include "multi_metric_icp.h"
+
+#include <ceres/loss_function.h>
+#include <ceres/problem.h>
+#include <ceres/solver.h>
+
+#include <Eigen/Cholesky>
+
+#include <algorithm>
+#include <cmath>
+#include <memory>
+#include <stdexcept>
+#include <string>
+
+namespace superodom {
+namespace lidar {
+
+namespace {
+
+void checkParams(const IcpParams& p) {
+  if (p.max_iterations < 1 || p.max_solver_iterations < 1 ||
+      !(p.max_correspondence_distance > 0) || p.map_neighbors < 3 || !(p.point_sigma > 0) ||
+      !(p.robust_scale > 0) || !(p.d_max > 0) || !(p.sigma_3d_max > 0) ||
+      !(p.min_residual_sigma > 0) || p.min_correspondences < 6)
+    throw std::invalid_argument(
+        "registerScan: invalid IcpParams (iterations >= 1, map_neighbors >= 3, "
+        "min_correspondences >= 6, distances/sigmas > 0)");
+}
+
+// The residual's A matrix of the file comment, padded to 3 rows (a plane uses row 0 only).
+Mat3 metricMatrix(const Correspondence& c) {
+  switch (c.type) {
+    case FeatureType::kPlane: {
+      Mat3 A = Mat3::Zero();
+      A.row(0) = c.direction.transpose();
+      return A;
+    }
+    case FeatureType::kLine:
+      return skew(c.direction);
+    default:
+      return Mat3::Identity();
+  }
+}
+
+int residualDim(FeatureType t) { return t == FeatureType::kPlane ? 1 : 3; }
+
+}  // namespace
+
+std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& features,
+                                                const DynamicOctreeMap& map, const Pose& T_M_S,
+                                                const IcpParams& params) {
+  std::vector<Correspondence> out;
+  out.reserve(features.size());
+  std::vector<Eigen::Vector3d> nb;
+  const double dmax2 = params.d_max * params.d_max;
+  for (const auto& f : features) {
+    if (f.type == FeatureType::kInvalid) continue;
+    if (f.type == FeatureType::kPoint && !params.use_point) continue;
+    if (f.type == FeatureType::kLine && !params.use_line) continue;
+    if (f.type == FeatureType::kPlane && !params.use_plane) continue;
+    const Vec3 pm = T_M_S * f.p;
+    if (f.type == FeatureType::kPoint) {
+      const auto nn = map.knn(pm, 1, params.max_correspondence_distance);
+      if (nn.empty()) continue;
+      // Eq. w1: w = sigma_3D / sigma_3Dmax (clamped to 1).
+      const double w = std::min(1.0, f.sigma_3d / params.sigma_3d_max);
+      if (w < params.min_weight) continue;
+      out.push_back({FeatureType::kPoint, f.p, nn[0].point, Vec3::UnitZ(), w});
+      continue;
+    }
+    const auto found = map.knn(pm, params.map_neighbors, params.max_correspondence_distance);
+    if (static_cast<int>(found.size()) < params.map_neighbors) continue;
+    nb.clear();
+    for (const auto& n : found) nb.push_back(n.point);
+    const PcaResult pca = computePca(nb);
+    if (!pca.valid) continue;
+    // Eq. w2: w = 1 - sum_i (p_i - p_bar)^T A (p_i - p_bar) / (k d_max^2). With the PCA of the
+    // map neighbours the sum over k equals k * lambda_3 for a plane (A = n n^T) and
+    // k * (lambda_2 + lambda_3) for a line (A = I - v v^T). d_max is squared so that the ratio
+    // is dimensionless (the paper leaves d_max's unit open).
+    Correspondence c;
+    c.type = f.type;
+    c.p = f.p;
+    c.q = pca.mean;
+    if (f.type == FeatureType::kPlane) {
+      c.direction = pca.normal;
+      c.weight = 1.0 - pca.eigenvalues(2) / dmax2;
+      if (std::abs(c.direction.dot(c.q - pm)) > params.max_correspondence_distance) continue;
+    } else {
+      c.direction = pca.principal;
+      c.weight = 1.0 - (pca.eigenvalues(1) + pca.eigenvalues(2)) / dmax2;
+    }
+    if (!(c.weight >= params.min_weight)) continue;
+    out.push_back(c);
+  }
+  return out;
+}
+
+PosePriorCost::PosePriorCost(const Pose& T0, const PosePrior& prior) : T0_(T0), Tp_(prior.T) {
+  const Mat6 sym = 0.5 * (prior.covariance + prior.covariance.transpose());
+  const Eigen::LLT<Mat6> llt(sym);
+  if (llt.info() != Eigen::Success || !sym.allFinite())
+    throw std::invalid_argument("PosePriorCost: prior covariance is not symmetric positive-definite");
+  // Sigma = L L^T  =>  Sigma^-1 = L^-T L^-1, so the whitening is W = L^-1 (W^T W = Sigma^-1).
+  sqrt_information_ = llt.matrixL().solve(Mat6::Identity());
+}
+
+bool PosePriorCost::Evaluate(double const* const* parameters, double* residuals,
+                             double** jacobians) const {
+  const Eigen::Map<const Vec6> x(parameters[0]);
+  const Vec3 dtheta = x.tail<3>();
+  const Mat3 R = T0_.R * expSO3(dtheta);
+  Vec6 e;
+  e.head<3>() = T0_.t + x.head<3>() - Tp_.t;
+  const Vec3 phi = logSO3(Tp_.R.transpose() * R);
+  e.tail<3>() = phi;
+  Eigen::Map<Vec6> r(residuals);
+  r = sqrt_information_ * e;
+  if (jacobians && jacobians[0]) {
+    Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> J(jacobians[0]);
+    Mat6 De = Mat6::Zero();
+    De.topLeftCorner<3, 3>().setIdentity();
+    // Log(Rp^T R0 Exp(dtheta + d)) ~ phi + J_r^-1(phi) J_r(dtheta) d.
+    De.bottomRightCorner<3, 3>() = rightJacobianInvSO3(phi) * rightJacobianSO3(dtheta);
+    J = sqrt_information_ * De;
+  }
+  return true;
+}
+
+IcpResult registerScan(const std::vector<Feature>& features, const DynamicOctreeMap& map,
+                       const Pose& initial, const PosePrior* prior, const IcpParams& params) {
+  checkParams(params);
+  IcpResult result;
+  result.T = initial;
+  // Cauchy on residuals whitened by point_sigma: scale in those units.
+  const double loss_scale = params.robust_scale / params.point_sigma;
+  ceres::CauchyLoss loss(loss_scale);
+  std::vector<Correspondence> corr;
+  for (int it = 0; it < params.max_iterations; ++it) {
+    corr = findCorrespondences(features, map, result.T, params);
+    result.iterations = it + 1;
+    if (static_cast<int>(corr.size()) < params.min_correspondences) {
+      result.valid = false;
+      return result;
+    }
+    ceres::Problem::Options po;
+    po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    ceres::Problem problem(po);
+    double x[6] = {0, 0, 0, 0, 0, 0};
+    problem.AddParameterBlock(x, 6);
+    const double scale0 = 1.0 / params.point_sigma;
+    for (const auto& c : corr) {
+      // The paper's ||W_l e||^2: the residual is multiplied by its quality w.
+      const double s = c.weight * scale0;
+      if (c.type == FeatureType::kPlane)
+        problem.AddResidualBlock(
+            new MultiMetricCost<1>(result.T, c.p, c.q, c.direction.transpose(), s), &loss, x);
+      else
+        problem.AddResidualBlock(new MultiMetricCost<3>(result.T, c.p, c.q, metricMatrix(c), s),
+                                 &loss, x);
+    }
+    if (prior) problem.AddResidualBlock(new PosePriorCost(result.T, *prior), nullptr, x);
+    ceres::Solver::Options so;
+    so.minimizer_type = ceres::TRUST_REGION;
+    so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
+    so.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+    so.max_num_iterations = params.max_solver_iterations;
+    so.num_threads = 1;  // deterministic replay
+    so.logging_type = ceres::SILENT;
+    ceres::Solver::Summary summary;
+    ceres::Solve(so, &problem, &summary);
+    const Vec6 xi = Eigen::Map<const Vec6>(x);
+    result.T = result.T.boxplus(xi);
+    if (xi.head<3>().norm() < params.convergence_translation &&
+        xi.tail<3>().norm() < params.convergence_rotation) {
+      result.converged = true;
+      break;
+    }
+  }
+
+  // Normal matrix and residual variance of the geometric terms at the solution.
+  corr = findCorrespondences(features, map, result.T, params);
+  if (static_cast<int>(corr.size()) < params.min_correspondences) return result;
+  const double c2 = params.robust_scale * params.robust_scale;
+  double weighted_sq = 0, rho_sum = 0;
+  const double zero[6] = {0, 0, 0, 0, 0, 0};
+  const double* pars[1] = {zero};
+  for (const auto& c : corr) {
+    const Mat3 A = metricMatrix(c);
+    const int n = residualDim(c.type);
+    double r[3], jac[18];
+    double* jacs[1] = {jac};
+    if (n == 1)
+      MultiMetricCost<1>(result.T, c.p, c.q, A.topRows<1>(), c.weight).Evaluate(pars, r, jacs);
+    else
+      MultiMetricCost<3>(result.T, c.p, c.q, A, c.weight).Evaluate(pars, r, jacs);
+    const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 6, Eigen::RowMajor>> J(jac, n, 6);
+    const double sq = Eigen::Map<const Eigen::VectorXd>(r, n).squaredNorm();
+    // IRLS weight of the Cauchy loss rho(s) = c^2 log(1 + s/c^2): rho'(s) = 1 / (1 + s/c^2).
+    const double rho1 = 1.0 / (1.0 + sq / c2);
+    result.normal_matrix += rho1 * J.transpose() * J;
+    weighted_sq += rho1 * sq;
+    rho_sum += rho1 * n;
+    result.residual_dimension += n;
+    result.num_correspondences[static_cast<int>(c.type)]++;
+  }
+  result.rmse = std::sqrt(weighted_sq / std::max(1.0, rho_sum));
+  result.residual_variance =
+      std::max(params.min_residual_sigma * params.min_residual_sigma,
+               weighted_sq / std::max(1.0, rho_sum - 6.0));
+  result.valid = true;
+  return result;
+}
+
+}  // namespace lidar
+}  // namespace superodom

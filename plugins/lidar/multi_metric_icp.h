@@ -1,0 +1,132 @@
+// Multi-metric ICP (Super Odometry sec. IV-B-b/c): point-to-point, point-to-line and
+// point-to-plane residuals of scan features against the map, each weighted by the quality of
+// its correspondence (paper eqs. w1, w2), plus the IMU-predicted pose as a prior, solved by
+// Levenberg-Marquardt (Ceres) with a Cauchy robust loss.
+//
+// The estimated pose is T_M_S (scan frame S into map frame M), perturbed as
+// (t + dp_M, R * Exp(dtheta_S)), tangent [dp_M, dtheta_S]. Residuals (paper eq. e_po->po/li/pl),
+// with p the scan point, q the map correspondence, v the map line direction, n the map normal:
+//   e_po->po = q - (R p + t)            (3)
+//   e_po->li = v x (q - (R p + t))      (3)
+//   e_po->pl = n^T (q - (R p + t))      (1)
+// all of the form A (q - (R p + t)) with A = I, [v]x or n^T.
+//
+// Convergence (documented contract): correspondences are re-found after every solve; the loop
+// stops when one outer step moves the pose by less than convergence_translation [m] and
+// convergence_rotation [rad], or after max_iterations outer steps. Each solve runs at most
+// max_solver_iterations LM iterations.
+#pragma once
+
+#include "dynamic_octree_map.h"
+#include "pca_features.h"
+#include "se3.h"
+
+#include <ceres/sized_cost_function.h>
+
+#include <array>
+#include <vector>
+
+namespace superodom {
+namespace lidar {
+
+struct IcpParams {
+  int max_iterations = 12;                   // outer (re-association) iterations
+  int max_solver_iterations = 5;             // LM iterations per outer iteration
+  double max_correspondence_distance = 1.0;  // [m] search radius in the map
+  int map_neighbors = 5;                     // k of the map k-NN per feature
+  double point_sigma = 0.05;                 // residual whitening in the solve [m]
+  double robust_scale = 0.1;                 // Cauchy scale [m]
+  double d_max = 0.2;          // eq. w2: max RMS distance of map neighbours to line/plane [m]
+  double sigma_3d_max = 1.0;   // eq. w1: sigma_3Dmax; w = min(1, sigma_3D / sigma_3Dmax)
+  double min_weight = 0.05;    // correspondences with w below this are dropped
+  double convergence_translation = 1e-4;  // [m]
+  double convergence_rotation = 1e-4;     // [rad]
+  int min_correspondences = 30;           // fewer -> result.valid = false
+  double min_residual_sigma = 0.01;       // floor of the residual std used in the covariance [m]
+  bool use_point = true, use_line = true, use_plane = true;
+};
+
+// Pose prior on T_M_S with covariance over [dp_M, dtheta_S] (e.g. the IMU prediction).
+struct PosePrior {
+  Pose T;
+  Mat6 covariance = Mat6::Identity();
+};
+
+struct Correspondence {
+  FeatureType type;
+  Vec3 p;          // scan point (S) [m]
+  Vec3 q;          // map point: mean of the neighbours or nearest neighbour (M) [m]
+  Vec3 direction;  // map line direction v or plane normal n
+  double weight;   // w of eqs. w1/w2, in (0, 1]
+};
+
+struct IcpResult {
+  bool valid = false;  // enough correspondences for a 6-DoF solution
+  bool converged = false;
+  int iterations = 0;
+  Pose T;  // T_M_S
+  std::array<int, 3> num_correspondences{{0, 0, 0}};  // point, line, plane
+  // Normal matrix sum(rho' J^T J) of the geometric terms only (no prior), tangent [dp_M,
+  // dtheta_S], J of the unwhitened weighted residuals [m]; its inverse times residual_variance
+  // is the registration covariance.
+  Mat6 normal_matrix = Mat6::Zero();
+  int residual_dimension = 0;    // rows summed into normal_matrix
+  double residual_variance = 0;  // sigma_hat^2 [m^2], floored by min_residual_sigma^2
+  double rmse = 0;               // RMS of the weighted geometric residuals [m]
+};
+
+// Finds the correspondence of every feature (transformed by T_M_S) in the map, with weights.
+std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& features,
+                                                const DynamicOctreeMap& map, const Pose& T_M_S,
+                                                const IcpParams& params);
+
+// Registers scan features to the map starting at `initial`; `prior` may be null.
+IcpResult registerScan(const std::vector<Feature>& features, const DynamicOctreeMap& map,
+                       const Pose& initial, const PosePrior* prior, const IcpParams& params);
+
+// Residual r = scale * A (q - (R0 Exp(dtheta) p + t0 + dp)) over the increment
+// x = [dp, dtheta] around T0 (analytic Jacobian; N = 1 for planes, 3 for lines and points).
+template <int N>
+class MultiMetricCost : public ceres::SizedCostFunction<N, 6> {
+ public:
+  using MatA = Eigen::Matrix<double, N, 3>;
+  MultiMetricCost(const Pose& T0, const Vec3& p, const Vec3& q, const MatA& A, double scale)
+      : T0_(T0), p_(p), q_(q), A_(scale * A) {}
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    const Eigen::Map<const Vec6> x(parameters[0]);
+    const Vec3 dtheta = x.tail<3>();
+    const Mat3 R = T0_.R * expSO3(dtheta);
+    Eigen::Map<Eigen::Matrix<double, N, 1>> r(residuals);
+    r = A_ * (q_ - (R * p_ + T0_.t + x.head<3>()));
+    if (jacobians && jacobians[0]) {
+      Eigen::Map<Eigen::Matrix<double, N, 6, Eigen::RowMajor>> J(jacobians[0]);
+      // d(R p)/d dtheta = -R [p]x J_r(dtheta) (Forster eq. 8 applied to Exp(dtheta + d)).
+      J.template leftCols<3>() = -A_;
+      J.template rightCols<3>() = A_ * R * skew(p_) * rightJacobianSO3(dtheta);
+    }
+    return true;
+  }
+
+ private:
+  Pose T0_;
+  Vec3 p_, q_;
+  MatA A_;
+};
+
+// Prior residual r = L [t(x) - t_p; Log(R_p^T R(x))], L^T L = Sigma^-1, with
+// t(x) = t0 + dp and R(x) = R0 Exp(dtheta) (analytic Jacobian via J_r and J_r^-1).
+class PosePriorCost : public ceres::SizedCostFunction<6, 6> {
+ public:
+  PosePriorCost(const Pose& T0, const PosePrior& prior);
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override;
+
+ private:
+  Pose T0_, Tp_;
+  Mat6 sqrt_information_;
+};
+
+}  // namespace lidar
+}  // namespace superodom

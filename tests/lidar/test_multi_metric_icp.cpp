@@ -1,0 +1,135 @@
+// Multi-metric ICP: analytic Jacobians vs central differences, and registration of the real
+// small_gicp scan pair against its reference T_target_source (0.5 deg / 5 cm).
+#include "cloud_registration.h"
+#include "multi_metric_icp.h"
+#include "point_cloud_io.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <iostream>
+#include <random>
+
+namespace superodom {
+namespace lidar {
+namespace {
+
+const std::string kData = std::string(SUPERODOM_SOURCE_DIR) + "/../shared/data/small_gicp_scan_pair";
+
+// Central-difference Jacobian of a 6-parameter cost function.
+template <int N>
+Eigen::Matrix<double, N, 6> numericJacobian(const ceres::CostFunction& f, const Vec6& x) {
+  Eigen::Matrix<double, N, 6> J;
+  const double h = 1e-6;
+  for (int j = 0; j < 6; ++j) {
+    Vec6 xp = x, xm = x;
+    xp(j) += h;
+    xm(j) -= h;
+    Eigen::Matrix<double, N, 1> rp, rm;
+    const double* pp[1] = {xp.data()};
+    const double* pm[1] = {xm.data()};
+    f.Evaluate(pp, rp.data(), nullptr);
+    f.Evaluate(pm, rm.data(), nullptr);
+    J.col(j) = (rp - rm) / (2 * h);
+  }
+  return J;
+}
+
+template <int N>
+Eigen::Matrix<double, N, 6> analyticJacobian(const ceres::CostFunction& f, const Vec6& x) {
+  Eigen::Matrix<double, N, 6, Eigen::RowMajor> J;
+  Eigen::Matrix<double, N, 1> r;
+  const double* p[1] = {x.data()};
+  double* jac[1] = {J.data()};
+  EXPECT_TRUE(f.Evaluate(p, r.data(), jac));
+  return J;
+}
+
+Pose randomPose(std::mt19937& rng) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  Pose T;
+  T.R = expSO3(Vec3(n(rng), n(rng), n(rng)) * 0.7);
+  T.t = Vec3(n(rng), n(rng), n(rng)) * 3.0;
+  return T;
+}
+
+TEST(MultiMetricIcp, AnalyticJacobiansMatchNumericalDifferentiation) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (int trial = 0; trial < 20; ++trial) {
+    const Pose T0 = randomPose(rng);
+    const Vec3 p(n(rng) * 5, n(rng) * 5, n(rng)), q(n(rng) * 5, n(rng) * 5, n(rng));
+    const Vec3 dir = Vec3(n(rng), n(rng), n(rng)).normalized();
+    Vec6 x;
+    for (int i = 0; i < 6; ++i) x(i) = 0.3 * n(rng);  // away from the linearisation point
+    const MultiMetricCost<1> plane(T0, p, q, dir.transpose(), 7.0);
+    const MultiMetricCost<3> line(T0, p, q, skew(dir), 3.0);
+    const MultiMetricCost<3> point(T0, p, q, Mat3::Identity(), 2.0);
+    EXPECT_LT((analyticJacobian<1>(plane, x) - numericJacobian<1>(plane, x)).norm(), 1e-6);
+    EXPECT_LT((analyticJacobian<3>(line, x) - numericJacobian<3>(line, x)).norm(), 1e-6);
+    EXPECT_LT((analyticJacobian<3>(point, x) - numericJacobian<3>(point, x)).norm(), 1e-6);
+
+    PosePrior prior;
+    prior.T = randomPose(rng);
+    Eigen::Matrix<double, 6, 6> B = Eigen::Matrix<double, 6, 6>::Random();
+    prior.covariance = B * B.transpose() * 0.01 + Mat6::Identity() * 1e-3;
+    // Keep the prior rotation within pi of the estimate (Log's branch cut).
+    prior.T.R = T0.R * expSO3(Vec3(n(rng), n(rng), n(rng)) * 0.5);
+    const PosePriorCost pc(T0, prior);
+    const Mat6 Ja = analyticJacobian<6>(pc, x), Jn = numericJacobian<6>(pc, x);
+    EXPECT_LT((Ja - Jn).norm(), 1e-5 * std::max(1.0, Jn.norm())) << Ja << "\n\n" << Jn;
+  }
+}
+
+TEST(MultiMetricIcp, PriorRejectsNonPositiveDefiniteCovariance) {
+  PosePrior prior;
+  prior.covariance = -Mat6::Identity();
+  EXPECT_THROW(PosePriorCost(Pose{}, prior), std::invalid_argument);
+}
+
+Eigen::Matrix4d readMatrix(const std::string& path) {
+  std::ifstream in(path);
+  Eigen::Matrix4d M;
+  for (int i = 0; i < 16; ++i) in >> M(i / 4, i % 4);
+  EXPECT_TRUE(static_cast<bool>(in)) << path;
+  return M;
+}
+
+TEST(MultiMetricIcp, RealScanPairMatchesReference) {
+  const auto source = loadPointCloud(kData + "/source.ply");
+  const auto target = loadPointCloud(kData + "/target.ply");
+  ASSERT_EQ(source.size(), 69792u);
+  ASSERT_EQ(target.size(), 69088u);
+  const Pose ref = Pose::fromMatrix(readMatrix(kData + "/T_target_source.txt"));
+
+  RegistrationParams params;
+  const RegistrationResult r = registerClouds(source, target, Pose{}, nullptr, params);
+  ASSERT_TRUE(r.icp.valid);
+  EXPECT_TRUE(r.icp.converged);
+  const Pose err = ref.inverse() * r.icp.T;
+  const double rot_deg = logSO3(err.R).norm() * 180.0 / M_PI;
+  const double trans_m = (r.icp.T.t - ref.t).norm();
+  std::cout << "real pair: rotation error " << rot_deg << " deg, translation error "
+            << trans_m * 100 << " cm, iterations " << r.icp.iterations << ", correspondences "
+            << r.icp.num_correspondences[0] << "/" << r.icp.num_correspondences[1] << "/"
+            << r.icp.num_correspondences[2] << " (point/line/plane), rmse " << r.icp.rmse
+            << " m, sigma_t " << std::sqrt(r.covariance.topLeftCorner<3, 3>().trace()) * 100
+            << " cm, degenerate: " << r.degeneracy.summary() << "\n";
+  RecordProperty("rotation_error_deg", std::to_string(rot_deg));
+  RecordProperty("translation_error_m", std::to_string(trans_m));
+  EXPECT_LT(rot_deg, 0.5);
+  EXPECT_LT(trans_m, 0.05);
+  EXPECT_FALSE(r.degeneracy.isDegenerate()) << r.degeneracy.summary();
+  // The covariance is SPD.
+  EXPECT_EQ(Eigen::LLT<Mat6>(r.covariance).info(), Eigen::Success);
+}
+
+TEST(MultiMetricIcp, BadInputThrowsWithContext) {
+  EXPECT_THROW(loadPointCloud(kData + "/does_not_exist.ply"), std::runtime_error);
+  EXPECT_THROW(registerClouds({}, {Vec3::Zero()}, Pose{}, nullptr, RegistrationParams{}),
+               std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace lidar
+}  // namespace superodom
