@@ -113,7 +113,7 @@ TEST(MultiMetricIcp, RealScanPairMatchesReference) {
             << trans_m * 100 << " cm, iterations " << r.icp.iterations << ", correspondences "
             << r.icp.num_correspondences[0] << "/" << r.icp.num_correspondences[1] << "/"
             << r.icp.num_correspondences[2] << " (point/line/plane), rmse " << r.icp.rmse
-            << " m, sigma_t " << std::sqrt(r.covariance.topLeftCorner<3, 3>().trace()) * 100
+            << " m, eigenvalues/m " << r.degeneracy.eigenvalues.transpose() << ", sigma_t " << std::sqrt(r.covariance.topLeftCorner<3, 3>().trace()) * 100
             << " cm, degenerate: " << r.degeneracy.summary() << "\n";
   RecordProperty("rotation_error_deg", std::to_string(rot_deg));
   RecordProperty("translation_error_m", std::to_string(trans_m));
