@@ -21,7 +21,7 @@ class ConfigError : public std::runtime_error {
 
 // A rigid transform T_A_B (maps B coordinates into A).
 struct Extrinsic {
-  Eigen::Vector3d translation = Eigen::Vector3d::Zero();        // t_A_B [m]
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();         // t_A_B [m]
   Eigen::Quaterniond rotation = Eigen::Quaterniond::Identity();  // q_A_B
 };
 
@@ -53,7 +53,7 @@ enum class RobustLoss { kNone, kHuber, kCauchy };
 // Host-side weighting of one plugin's factors (the plugin owns honest covariances; the
 // deployment owns how much to trust them).
 struct Weighting {
-  double covariance_scale = 1.0;   // multiplies every submitted covariance
+  double covariance_scale = 1.0;  // multiplies every submitted covariance
   RobustLoss robust_loss = RobustLoss::kNone;
   double robust_loss_param = 1.0;  // in whitened units (sigmas)
   double gate_sigmas = 0.0;        // Mahalanobis gate (sqrt of chi^2); <= 0 disables gating
@@ -84,8 +84,8 @@ struct SourceConfig {
 };
 
 struct EstimatorConfig {
-  std::string mode = "replay";  // "replay" (deterministic, single thread) | "realtime"
-  int window_size = 10;         // keyframes in the sliding window
+  std::string mode = "replay";       // "replay" (deterministic, single thread) | "realtime"
+  int window_size = 10;              // keyframes in the sliding window
   double keyframe_interval_s = 0.1;  // minimum spacing of nodes [s]
   double imu_only_warning_s = 1.0;   // warn when no factor arrived for this long
   double static_init_duration_s = 1.0;
@@ -95,8 +95,20 @@ struct EstimatorConfig {
   double rebias_threshold_acc = 0.1;     // [m/s^2]
   int max_iterations = 10;
   double max_solve_time_s = 0.05;
-  bool estimate_enu_alignment = true;  // W-to-ENU yaw + translation when ENU factors arrive
+  bool estimate_enu_alignment = true;     // W-to-ENU yaw + translation when ENU factors arrive
   bool use_imu_for_bias_feedback = true;  // false: IMU only seeds the plugins (LOAM-like)
+  // Node commitment: factors wait this much IMU time so that every plugin's factors for a time
+  // span are in before its nodes are created in time order [s].
+  double factor_commit_lag_s = 0.3;
+  double node_snap_s = 0.0005;          // timestamps this close share a node [s]
+  double history_s = 3.0;               // IMU-odometry history kept for predictions [s]
+  double max_prediction_ahead_s = 0.2;  // predict_state answers this far past the newest IMU [s]
+  double initial_acc_bias_sigma = 0.1;  // prior std-dev of the accelerometer bias [m/s^2]
+  double moving_init_after_s = 2.0;     // give up waiting for rest after this much IMU [s]
+  double moving_init_velocity_sigma = 2.0;  // velocity prior std-dev for a moving start [m/s]
+  // Measurements other than IMU are delivered to plugins once the IMU has reached their stamp
+  // (plus a point cloud's sweep span) plus this margin, so predictions cover them [s].
+  double imu_lookahead_s = 0.01;
 };
 
 struct OutputConfig {
@@ -125,5 +137,14 @@ Deployment loadDeployment(const std::string& path);
 // Same, from JSON text; `origin` names it in messages and `base_dir` resolves relative paths.
 Deployment parseDeployment(const std::string& json_text, const std::string& origin,
                            const std::string& base_dir);
+
+// Checks that the input named by source.path exists and has the right kind (a file for
+// "rosbag", a directory for "euroc"). Separate from parsing so that a deployment can be
+// validated on a machine without its data; the CLI calls it before opening the source.
+// Throws ConfigError "<file>: /source/path: ...".
+void checkSourceExists(const Deployment& deployment);
+
+// "none" | "huber" | "cauchy", the spelling used in the deployment file.
+const char* robustLossName(RobustLoss loss);
 
 }  // namespace superodom

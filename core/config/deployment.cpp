@@ -1,0 +1,463 @@
+// Deployment file -> Deployment. The schema is documented key by key in docs/deployment.md; the
+// reading order below (imu, sensors, source, plugins, ...) is chosen so that every cross
+// reference (a topic's sensor, a plugin's inputs) is checked where it is written, with its path.
+#include "core/config/deployment.h"
+
+#include "core/config/json_document.h"
+
+#include <superodom/json_params.hpp>
+
+#include <Eigen/Dense>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+namespace superodom {
+
+namespace fs = std::filesystem;
+using json_params::ParamError;
+using json_params::Range;
+using json_params::Reader;
+using nlohmann::json;
+
+namespace {
+
+// A unit quaternion given with fewer digits than a double holds is normalised; anything further
+// from unit norm than this is a mistake (a swapped or missing component), not rounding.
+constexpr double kUnitNormTolerance = 1e-3;
+
+std::string fmt(double v) { return json_params::detail::fmtNumber(v); }
+
+// Sensor and plugin names end up in logs, file names and measurement routing: keep them simple.
+void checkName(const std::string& name, const std::string& path, const char* what) {
+  if (name.empty()) throw ParamError(path, std::string("expected a non-empty ") + what + " name");
+  const bool ok = std::all_of(name.begin(), name.end(), [](char c) {
+    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' ||
+           c == '-' || c == '.';
+  });
+  if (!ok || name[0] == '.') {
+    throw ParamError(path, std::string("invalid ") + what + " name " + json(name).dump() +
+                               " (use letters, digits, '_', '-', '.'; not starting with '.')");
+  }
+}
+
+std::string requireNonEmpty(Reader& r, const std::string& key) {
+  std::string v = r.require<std::string>(key);
+  if (v.empty()) throw ParamError(r.pathOf(key), "expected a non-empty string");
+  return v;
+}
+
+// Relative paths are relative to the deployment file's directory, so a deployment can ship
+// beside its data and be run from anywhere.
+std::string resolvePath(const std::string& p, const std::string& base_dir) {
+  fs::path path(p);
+  if (path.is_absolute() || base_dir.empty()) return path.lexically_normal().string();
+  return (fs::path(base_dir) / path).lexically_normal().string();
+}
+
+Eigen::Quaterniond quaternionFromXyzw(const std::array<double, 4>& q, const std::string& path) {
+  const double norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+  if (std::abs(norm - 1.0) > kUnitNormTolerance) {
+    throw ParamError(path, "not a unit quaternion (norm " + fmt(norm) +
+                               "; expected 1 within 1e-3; component order is x, y, z, w)");
+  }
+  return Eigen::Quaterniond(q[3] / norm, q[0] / norm, q[1] / norm, q[2] / norm);
+}
+
+// Fixed-axis roll (x), pitch (y), yaw (z): R = Rz(yaw) * Ry(pitch) * Rx(roll), the ROS/URDF
+// convention.
+Eigen::Quaterniond quaternionFromRpy(const std::array<double, 3>& rpy) {
+  return Eigen::Quaterniond(Eigen::AngleAxisd(rpy[2], Eigen::Vector3d::UnitZ()) *
+                            Eigen::AngleAxisd(rpy[1], Eigen::Vector3d::UnitY()) *
+                            Eigen::AngleAxisd(rpy[0], Eigen::Vector3d::UnitX()));
+}
+
+// T_B_S in one of three forms (docs/deployment.md, "Extrinsics"):
+//   {"translation": [x,y,z], "rotation_xyzw": [x,y,z,w]}
+//   {"translation": [x,y,z], "rpy": [roll,pitch,yaw]}       radians
+//   {"matrix": [[r,r,r,x],[r,r,r,y],[r,r,r,z],[0,0,0,1]]}    row-major homogeneous
+Extrinsic readExtrinsic(Reader r) {
+  Extrinsic e;
+  const bool has_matrix = r.has("matrix");
+  const bool has_q = r.has("rotation_xyzw");
+  const bool has_rpy = r.has("rpy");
+  const bool has_t = r.has("translation");
+  if (has_matrix) {
+    if (has_q || has_rpy || has_t) {
+      throw ParamError(r.path(),
+                       "give either \"matrix\" or \"translation\" with one of \"rotation_xyzw\" "
+                       "and \"rpy\", not both");
+    }
+    const auto m = r.require<std::array<std::array<double, 4>, 4>>("matrix");
+    const std::string mp = r.pathOf("matrix");
+    Eigen::Matrix3d R;
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) R(i, j) = m[i][j];
+      e.translation[i] = m[i][3];
+    }
+    if (std::abs(m[3][0]) > 1e-9 || std::abs(m[3][1]) > 1e-9 || std::abs(m[3][2]) > 1e-9 ||
+        std::abs(m[3][3] - 1.0) > 1e-9) {
+      throw ParamError(mp + "/3", "expected the homogeneous row [0, 0, 0, 1]");
+    }
+    const double orth_err = (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
+    if (orth_err > kUnitNormTolerance) {
+      throw ParamError(mp, "rotation block is not orthonormal (max |R^T R - I| = " + fmt(orth_err) +
+                               ", tolerance 1e-3)");
+    }
+    if (R.determinant() < 0) {
+      throw ParamError(mp, "rotation block has determinant " + fmt(R.determinant()) +
+                               " (a reflection, not a rotation)");
+    }
+    e.rotation = Eigen::Quaterniond(R).normalized();
+  } else {
+    if (!has_t) {
+      throw ParamError(r.pathOf("translation"),
+                       "required field is missing (or give the 4x4 \"matrix\" form)");
+    }
+    const auto t = r.require<std::array<double, 3>>("translation");
+    e.translation = Eigen::Vector3d(t[0], t[1], t[2]);
+    if (has_q == has_rpy) {
+      throw ParamError(r.path(), has_q ? "give one of \"rotation_xyzw\" and \"rpy\", not both"
+                                       : "missing the rotation: give \"rotation_xyzw\" "
+                                         "[x, y, z, w] or \"rpy\" [roll, pitch, yaw] in radians");
+    }
+    if (has_q) {
+      e.rotation = quaternionFromXyzw(r.require<std::array<double, 4>>("rotation_xyzw"),
+                                      r.pathOf("rotation_xyzw"));
+    } else {
+      e.rotation = quaternionFromRpy(r.require<std::array<double, 3>>("rpy"));
+    }
+  }
+  r.finish();
+  return e;
+}
+
+ImuConfig readImu(Reader r) {
+  ImuConfig imu;
+  imu.sensor = r.get<std::string>("sensor", imu.sensor);
+  checkName(imu.sensor, r.pathOf("sensor"), "sensor");
+  // Noise is required: the IMU factor's information matrix comes from it, and a silently
+  // defaulted IMU model is the most common cause of overconfident fusion.
+  Reader n = r.requireObject("noise");
+  const Range positive = Range::greaterThan(0.0);
+  imu.noise.gyro_noise_density = n.require<double>("gyro_noise_density", positive);
+  imu.noise.acc_noise_density = n.require<double>("acc_noise_density", positive);
+  imu.noise.gyro_random_walk = n.require<double>("gyro_random_walk", positive);
+  imu.noise.acc_random_walk = n.require<double>("acc_random_walk", positive);
+  n.finish();
+  imu.gravity = r.get<double>("gravity", imu.gravity, Range{0.0, 100.0, true, false});
+  imu.time_offset_s = r.get<double>("time_offset_s", imu.time_offset_s, Range{-10.0, 10.0});
+  r.finish();
+  return imu;
+}
+
+// The set of sensor names a topic or plugin may refer to, with words for messages.
+struct KnownSensors {
+  std::string imu;
+  std::set<std::string> names;  // including the IMU
+
+  void check(const std::string& name, const std::string& path) const {
+    if (names.count(name)) return;
+    std::vector<std::string> all(names.begin(), names.end());
+    std::string problem = "unknown sensor " + json(name).dump();
+    const std::string near = json_params::detail::closest(name, all);
+    if (!near.empty()) problem += " (did you mean '" + near + "'?)";
+    problem += "; known sensors: '" + imu + "' (the IMU, /imu/sensor)";
+    for (const auto& s : names) {
+      if (s != imu) problem += ", '" + s + "'";
+    }
+    throw ParamError(path, problem);
+  }
+};
+
+std::map<std::string, SensorConfig> readSensors(Reader r, const std::string& imu_name) {
+  std::map<std::string, SensorConfig> sensors;
+  for (const std::string& name : r.keys()) {
+    const std::string path = r.pathOf(name);
+    checkName(name, path, "sensor");
+    if (name == imu_name) {
+      throw ParamError(path, "'" + name +
+                                 "' is the IMU (/imu/sensor); the IMU defines the body frame B "
+                                 "and takes no extrinsic");
+    }
+    Reader s = r.requireObject(name);
+    SensorConfig cfg;
+    cfg.name = name;
+    cfg.T_B_S = readExtrinsic(s.requireObject("T_B_S"));
+    cfg.time_offset_s = s.get<double>("time_offset_s", 0.0, Range{-10.0, 10.0});
+    s.finish();
+    sensors.emplace(name, cfg);
+  }
+  r.finish();
+  return sensors;
+}
+
+SourceConfig readSource(Reader r, const KnownSensors& known, const std::string& base_dir) {
+  SourceConfig src;
+  src.type = r.oneOf("type", {"rosbag", "euroc"});
+  src.path = resolvePath(requireNonEmpty(r, "path"), base_dir);
+
+  src.topics = r.require<std::map<std::string, std::string>>("topics");
+  const std::string topics_path = r.pathOf("topics");
+  if (src.topics.empty()) {
+    throw ParamError(topics_path, "expected at least one entry (at least the IMU's)");
+  }
+  std::map<std::string, std::string> fed_by;  // sensor -> topic
+  for (const auto& [topic, sensor] : src.topics) {
+    const std::string p = json_params::detail::join(topics_path, topic);
+    if (topic.empty()) throw ParamError(p, "empty topic name");
+    known.check(sensor, p);
+    const auto [it, inserted] = fed_by.emplace(sensor, topic);
+    if (!inserted) {
+      throw ParamError(p, "sensor '" + sensor + "' is already fed by topic " +
+                              json(it->second).dump() + " (one topic per sensor)");
+    }
+  }
+  if (!fed_by.count(known.imu)) {
+    throw ParamError(topics_path, "no topic feeds the IMU sensor '" + known.imu +
+                                      "' (the IMU is required; map its topic to \"" + known.imu +
+                                      "\")");
+  }
+
+  src.stereo_pairs = r.get<std::map<std::string, std::string>>("stereo_pairs", {});
+  std::set<std::string> paired;
+  for (const auto& [left, right] : src.stereo_pairs) {
+    const std::string p = json_params::detail::join(r.pathOf("stereo_pairs"), left);
+    for (const std::string& cam : {left, right}) {
+      known.check(cam, p);
+      if (cam == known.imu) throw ParamError(p, "the IMU cannot be part of a stereo pair");
+      if (!fed_by.count(cam)) {
+        throw ParamError(p, "sensor '" + cam + "' is not fed by any topic in " + topics_path);
+      }
+      if (!paired.insert(cam).second) {
+        throw ParamError(p, "sensor '" + cam +
+                                "' appears in more than one stereo pair (or "
+                                "pairs with itself)");
+      }
+    }
+  }
+
+  const Range non_negative = Range::atLeast(0.0);
+  src.reorder_window_s = r.get<double>("reorder_window_s", src.reorder_window_s, non_negative);
+  src.start_offset_s = r.get<double>("start_offset_s", src.start_offset_s, non_negative);
+  src.duration_s = r.get<double>("duration_s", src.duration_s, non_negative);
+  src.ground_truth_topic = r.get<std::string>("ground_truth_topic", "");
+  r.finish();
+  return src;
+}
+
+Weighting readWeighting(Reader r) {
+  Weighting w;
+  w.covariance_scale =
+      r.get<double>("covariance_scale", w.covariance_scale, Range::greaterThan(0.0));
+  const std::string loss = r.oneOf("robust_loss", {"none", "huber", "cauchy"}, "none");
+  w.robust_loss = loss == "huber"    ? RobustLoss::kHuber
+                  : loss == "cauchy" ? RobustLoss::kCauchy
+                                     : RobustLoss::kNone;
+  w.robust_loss_param =
+      r.get<double>("robust_loss_param", w.robust_loss_param, Range::greaterThan(0.0));
+  w.gate_sigmas = r.get<double>("gate_sigmas", w.gate_sigmas, Range::atLeast(0.0));
+  Reader floor = r.object("covariance_floor");
+  w.covariance_floor_translation =
+      floor.get<double>("translation_m", w.covariance_floor_translation, Range::atLeast(0.0));
+  w.covariance_floor_rotation =
+      floor.get<double>("rotation_rad", w.covariance_floor_rotation, Range::atLeast(0.0));
+  floor.finish();
+  r.finish();
+  return w;
+}
+
+std::vector<PluginConfig> readPlugins(Reader& root, const KnownSensors& known,
+                                      const SourceConfig& source, const std::string& base_dir) {
+  std::set<std::string> fed;
+  for (const auto& [topic, sensor] : source.topics) fed.insert(sensor);
+
+  std::vector<PluginConfig> plugins;
+  std::map<std::string, std::string> name_paths;  // name -> path of its first use
+  for (Reader& r : root.objects("plugins")) {
+    PluginConfig p;
+    p.name = r.require<std::string>("name");
+    const std::string name_path = r.pathOf("name");
+    checkName(p.name, name_path, "plugin");
+    const auto [it, inserted] = name_paths.emplace(p.name, name_path);
+    if (!inserted) {
+      throw ParamError(name_path, "duplicate plugin name '" + p.name + "' (also at " + it->second +
+                                      "); instance names must be unique");
+    }
+    p.library = requireNonEmpty(r, "library");
+    // A reference with a directory part is a path (resolved like every path in the file); a
+    // bare id or file name is looked up in the plugin search path by the host.
+    if (p.library.find('/') != std::string::npos) p.library = resolvePath(p.library, base_dir);
+
+    p.inputs = r.require<std::vector<std::string>>("inputs");
+    const std::string inputs_path = r.pathOf("inputs");
+    if (p.inputs.empty()) throw ParamError(inputs_path, "expected at least one input sensor");
+    std::set<std::string> seen;
+    for (size_t k = 0; k < p.inputs.size(); ++k) {
+      const std::string ip = json_params::detail::join(inputs_path, k);
+      known.check(p.inputs[k], ip);
+      if (!fed.count(p.inputs[k])) {
+        throw ParamError(ip,
+                         "sensor '" + p.inputs[k] + "' is not fed by any topic in /source/topics");
+      }
+      if (!seen.insert(p.inputs[k]).second) {
+        throw ParamError(ip, "sensor '" + p.inputs[k] + "' is listed twice");
+      }
+    }
+    p.enabled = r.get<bool>("enabled", true);
+    if (const json* params = r.raw("params")) {
+      if (!params->is_object()) {
+        throw ParamError(r.pathOf("params"),
+                         "expected an object, got " + json_params::detail::describeValue(*params));
+      }
+      p.params_json = params->dump();
+    }
+    p.weighting = readWeighting(r.object("weighting"));
+    r.finish();
+    plugins.push_back(std::move(p));
+  }
+  return plugins;
+}
+
+EstimatorConfig readEstimator(Reader r) {
+  EstimatorConfig e;
+  const Range positive = Range::greaterThan(0.0);
+  const Range non_negative = Range::atLeast(0.0);
+  e.mode = r.oneOf("mode", {"replay", "realtime"}, e.mode);
+  e.window_size = r.get<int>("window_size", e.window_size, Range{2, 1000});
+  e.keyframe_interval_s = r.get<double>("keyframe_interval_s", e.keyframe_interval_s, non_negative);
+  e.imu_only_warning_s = r.get<double>("imu_only_warning_s", e.imu_only_warning_s, positive);
+  e.static_init_duration_s =
+      r.get<double>("static_init_duration_s", e.static_init_duration_s, non_negative);
+  e.static_init_max_gyro = r.get<double>("static_init_max_gyro", e.static_init_max_gyro, positive);
+  e.static_init_max_acc_std =
+      r.get<double>("static_init_max_acc_std", e.static_init_max_acc_std, positive);
+  e.rebias_threshold_gyro =
+      r.get<double>("rebias_threshold_gyro", e.rebias_threshold_gyro, non_negative);
+  e.rebias_threshold_acc =
+      r.get<double>("rebias_threshold_acc", e.rebias_threshold_acc, non_negative);
+  e.max_iterations = r.get<int>("max_iterations", e.max_iterations, Range{1, 1000});
+  e.max_solve_time_s = r.get<double>("max_solve_time_s", e.max_solve_time_s, positive);
+  e.estimate_enu_alignment = r.get<bool>("estimate_enu_alignment", e.estimate_enu_alignment);
+  e.use_imu_for_bias_feedback =
+      r.get<bool>("use_imu_for_bias_feedback", e.use_imu_for_bias_feedback);
+  e.factor_commit_lag_s = r.get<double>("factor_commit_lag_s", e.factor_commit_lag_s, non_negative);
+  e.node_snap_s = r.get<double>("node_snap_s", e.node_snap_s, non_negative);
+  e.history_s = r.get<double>("history_s", e.history_s, positive);
+  e.max_prediction_ahead_s =
+      r.get<double>("max_prediction_ahead_s", e.max_prediction_ahead_s, non_negative);
+  e.initial_acc_bias_sigma =
+      r.get<double>("initial_acc_bias_sigma", e.initial_acc_bias_sigma, positive);
+  e.moving_init_after_s = r.get<double>("moving_init_after_s", e.moving_init_after_s, non_negative);
+  e.moving_init_velocity_sigma =
+      r.get<double>("moving_init_velocity_sigma", e.moving_init_velocity_sigma, positive);
+  e.imu_lookahead_s = r.get<double>("imu_lookahead_s", e.imu_lookahead_s, non_negative);
+  r.finish();
+  return e;
+}
+
+OutputConfig readOutput(Reader r) {
+  OutputConfig o;
+  o.directory = r.get<std::string>("directory", o.directory);
+  if (o.directory.empty()) throw ParamError(r.pathOf("directory"), "expected a non-empty string");
+  o.imu_rate_trajectory = r.get<bool>("imu_rate_trajectory", o.imu_rate_trajectory);
+  o.write_map = r.get<bool>("write_map", o.write_map);
+  r.finish();
+  return o;
+}
+
+Deployment readDeployment(Reader root, const std::string& origin, const std::string& base_dir) {
+  Deployment d;
+  d.file = origin;
+  d.name = requireNonEmpty(root, "name");
+  d.description = root.get<std::string>("description", "");
+  d.imu = readImu(root.requireObject("imu"));
+  d.sensors = readSensors(root.object("sensors"), d.imu.sensor);
+
+  KnownSensors known;
+  known.imu = d.imu.sensor;
+  known.names.insert(d.imu.sensor);
+  for (const auto& [name, s] : d.sensors) known.names.insert(name);
+
+  d.source = readSource(root.requireObject("source"), known, base_dir);
+  d.plugins = readPlugins(root, known, d.source, base_dir);
+  const auto dirs = root.get<std::vector<std::string>>("plugin_paths", {});
+  for (size_t k = 0; k < dirs.size(); ++k) {
+    if (dirs[k].empty()) {
+      throw ParamError(json_params::detail::join(root.pathOf("plugin_paths"), k),
+                       "expected a non-empty path");
+    }
+    d.plugin_paths.push_back(resolvePath(dirs[k], base_dir));
+  }
+  d.estimator = readEstimator(root.object("estimator"));
+  d.output = readOutput(root.object("output"));
+  root.finish();
+  return d;
+}
+
+}  // namespace
+
+Deployment parseDeployment(const std::string& json_text, const std::string& origin,
+                           const std::string& base_dir) {
+  try {
+    json doc = parseJsonDocument(json_text);
+    substituteVariables(doc);
+    return readDeployment(Reader(doc, ""), origin, base_dir);
+  } catch (const JsonSyntaxError& e) {
+    throw ConfigError(origin + ":" + std::to_string(e.line()) + ":" + std::to_string(e.column()) +
+                      ": malformed JSON: " + e.detail());
+  } catch (const ParamError& e) {
+    throw ConfigError(origin + ": " + e.what());
+  }
+}
+
+Deployment loadDeployment(const std::string& path) {
+  std::error_code ec;
+  const fs::file_status st = fs::status(path, ec);
+  if (!fs::exists(st)) throw ConfigError(path + ": deployment file not found");
+  if (fs::is_directory(st)) {
+    throw ConfigError(path + ": is a directory, expected a deployment file (.json)");
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw ConfigError(path + ": cannot open deployment file for reading");
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw ConfigError(path + ": read error");
+  const fs::path abs = fs::absolute(path, ec);
+  const std::string base_dir =
+      ec ? fs::path(path).parent_path().string() : abs.parent_path().lexically_normal().string();
+  return parseDeployment(text.str(), path, base_dir);
+}
+
+void checkSourceExists(const Deployment& d) {
+  std::error_code ec;
+  const fs::file_status st = fs::status(d.source.path, ec);
+  const std::string where = d.file + ": /source/path: ";
+  if (!fs::exists(st)) throw ConfigError(where + "no such file or directory: " + d.source.path);
+  if (d.source.type == "rosbag" && !fs::is_regular_file(st)) {
+    throw ConfigError(where + "expected a bag file, found a directory: " + d.source.path);
+  }
+  if (d.source.type == "euroc" && !fs::is_directory(st)) {
+    throw ConfigError(
+        where + "expected a EuRoC folder (mav0 or its parent), found a file: " + d.source.path);
+  }
+}
+
+const char* robustLossName(RobustLoss loss) {
+  switch (loss) {
+    case RobustLoss::kHuber:
+      return "huber";
+    case RobustLoss::kCauchy:
+      return "cauchy";
+    case RobustLoss::kNone:
+    default:
+      return "none";
+  }
+}
+
+}  // namespace superodom
