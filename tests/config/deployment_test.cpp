@@ -660,3 +660,26 @@ TEST(Deployment, RepositoryConfigsValidate) {
   }
   std::cout << "validated " << files.size() << " deployment file(s) under " << configs << "\n";
 }
+
+// The complete example in docs/deployment.md (each ```json block after a
+// "<!-- validated-example -->" marker) is a valid deployment, so the reference cannot rot.
+TEST(Deployment, DocumentedExampleValidates) {
+  const fs::path doc = fs::path(SUPERODOM_SOURCE_DIR) / "docs" / "deployment.md";
+  std::ifstream in(doc);
+  ASSERT_TRUE(in) << "cannot read " << doc;
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string marker = "<!-- validated-example -->";
+  size_t examples = 0;
+  for (size_t at = text.find(marker); at != std::string::npos; at = text.find(marker, at + 1)) {
+    const size_t open = text.find("```json\n", at);
+    ASSERT_NE(open, std::string::npos);
+    const size_t begin = open + 8;
+    const size_t end = text.find("\n```", begin);
+    ASSERT_NE(end, std::string::npos);
+    const Deployment d =
+        parseDeployment(text.substr(begin, end - begin), doc.string(), doc.parent_path().string());
+    EXPECT_FALSE(d.name.empty());
+    ++examples;
+  }
+  EXPECT_GE(examples, 1u);
+}
