@@ -1,0 +1,277 @@
+// The "wheel" odometry plugin: wheel twists (or encoder speeds) integrated between consecutive
+// factor times into RELATIVE_POSE factors T_B0_B1 in the IMU frame, checked against the IMU's
+// prediction for slip. See README.md for the model and the params.
+#include <superodom/plugin.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <string>
+
+#include "plugins/wheel/params_reader.h"
+#include "plugins/wheel/slip_detector.h"
+#include "plugins/wheel/wheel_odometry.h"
+
+namespace superodom::wheel {
+namespace {
+
+constexpr double kNsToS = 1e-9;
+
+Pose poseFromAbi(const sod_pose& p) {
+  Pose out;
+  // ABI quaternion order (x, y, z, w); Eigen's constructor takes (w, x, y, z).
+  Eigen::Quaterniond q(p.rotation[3], p.rotation[0], p.rotation[1], p.rotation[2]);
+  if (!(q.norm() > 0.5) || !std::isfinite(q.norm()))
+    throw PluginError("wheel: extrinsic has a non-unit quaternion", SOD_INVALID_ARGUMENT);
+  out.R = q.normalized().toRotationMatrix();
+  out.t = Eigen::Vector3d(p.translation[0], p.translation[1], p.translation[2]);
+  return out;
+}
+
+bool allFinite(const double* v, int n) {
+  for (int i = 0; i < n; ++i)
+    if (!std::isfinite(v[i])) return false;
+  return true;
+}
+
+std::string fmt(const char* format, double a, double b = 0.0, double c = 0.0, double d = 0.0) {
+  char buf[256];
+  std::snprintf(buf, sizeof(buf), format, a, b, c, d);
+  return buf;
+}
+
+}  // namespace
+
+struct WheelParams {
+  double min_interval_s = 0.09;  // shortest factor [s]: 10 Hz messages give one factor each
+  double max_gap_s = 0.5;        // longer message gaps restart the interval [s]
+  double wheel_radius_m = 0.0;   // ENCODERS only
+  double track_width_m = 0.0;    // ENCODERS only
+  WheelNoiseModel noise;
+  SlipConfig slip;
+};
+
+WheelParams parseWheelParams(const std::string& json_text) {
+  ParamReader r("wheel", json_text);
+  WheelParams p;
+  p.min_interval_s = r.positive("min_interval_s", p.min_interval_s);
+  p.max_gap_s = r.positive("max_gap_s", p.max_gap_s);
+  p.wheel_radius_m = r.nonNegative("wheel_radius_m", p.wheel_radius_m);
+  p.track_width_m = r.nonNegative("track_width_m", p.track_width_m);
+  WheelNoiseModel& n = p.noise;
+  n.forward_sigma_per_sqrt_m =
+      r.nonNegative("forward_sigma_per_sqrt_m", n.forward_sigma_per_sqrt_m);
+  n.lateral_sigma_per_sqrt_m =
+      r.nonNegative("lateral_sigma_per_sqrt_m", n.lateral_sigma_per_sqrt_m);
+  n.yaw_sigma_per_sqrt_m = r.nonNegative("yaw_sigma_per_sqrt_m", n.yaw_sigma_per_sqrt_m);
+  n.yaw_sigma_per_sqrt_rad = r.nonNegative("yaw_sigma_per_sqrt_rad", n.yaw_sigma_per_sqrt_rad);
+  n.use_message_covariance = r.boolean("use_message_covariance", n.use_message_covariance);
+  n.lateral_observed = r.boolean("lateral_observed", n.lateral_observed);
+  n.planar_motion = r.boolean("planar_motion", n.planar_motion);
+  n.planar_sigma_translation = r.positive("planar_sigma_translation", n.planar_sigma_translation);
+  n.planar_sigma_rotation = r.positive("planar_sigma_rotation", n.planar_sigma_rotation);
+  n.unobserved_sigma_translation =
+      r.positive("unobserved_sigma_translation", n.unobserved_sigma_translation);
+  n.unobserved_sigma_rotation =
+      r.positive("unobserved_sigma_rotation", n.unobserved_sigma_rotation);
+  n.min_sigma_translation = r.positive("min_sigma_translation", n.min_sigma_translation);
+  n.min_sigma_rotation = r.positive("min_sigma_rotation", n.min_sigma_rotation);
+  ParamReader s = r.child("slip");
+  p.slip.enabled = s.boolean("enabled", p.slip.enabled);
+  p.slip.gate_chi2 = s.positive("gate_chi2", p.slip.gate_chi2);
+  p.slip.covariance_scale = s.number("covariance_scale", p.slip.covariance_scale);
+  s.require(p.slip.covariance_scale >= 1.0, "covariance_scale", "must be >= 1");
+  p.slip.recovery_factors = s.integer("recovery_factors", p.slip.recovery_factors);
+  s.require(p.slip.recovery_factors >= 1, "recovery_factors", "must be >= 1");
+  s.rejectUnknownKeys();
+  r.rejectUnknownKeys();
+  return p;
+}
+
+class WheelOdometryPlugin : public Plugin {
+ public:
+  WheelOdometryPlugin(const Host& host, const std::string& params_json)
+      : host_(host),
+        params_(parseWheelParams(params_json)),
+        integrator_(params_.noise),
+        slip_(params_.slip) {}
+
+  void onWheel(const std::string& sensor, const sod_wheel_odometry& w) override {
+    bindSensor(sensor);
+    const BodyTwist twist = toTwist(w);
+    if (!running_) {
+      restart(w.t, twist);
+      return;
+    }
+    if (w.t <= t_last_) {
+      ++num_out_of_order_;
+      host_.warn("wheel: message at t=" + std::to_string(w.t) +
+                 " ns is not after the previous one (" + std::to_string(t_last_) + " ns); skipped");
+      return;
+    }
+    const double dt = (w.t - t_last_) * kNsToS;
+    if (dt > params_.max_gap_s) {
+      ++num_gaps_;
+      host_.warn(fmt("wheel: %.3f s gap in wheel messages (max_gap_s %.3f); interval restarted", dt,
+                     params_.max_gap_s));
+      restart(w.t, twist);
+      return;
+    }
+    integrator_.integrate(twist, dt);
+    t_last_ = w.t;
+    if ((w.t - t0_) * kNsToS >= params_.min_interval_s - 1e-9) {
+      emitFactor(w.t);
+      restart(w.t, twist);
+    }
+  }
+
+  void stop() override {
+    host_.info("wheel: " + std::to_string(num_factors_) + " factors submitted, " +
+               std::to_string(num_rejected_) + " rejected by the host, " +
+               std::to_string(num_slip_factors_) + " with slip-inflated covariance, " +
+               std::to_string(num_gaps_) + " gaps, " + std::to_string(num_out_of_order_) +
+               " out-of-order messages");
+  }
+
+ private:
+  void bindSensor(const std::string& sensor) {
+    if (!sensor_.empty()) {
+      if (sensor != sensor_)
+        throw PluginError("wheel: one instance integrates one wheel sensor; got '" + sensor +
+                              "' after '" + sensor_ + "'",
+                          SOD_INVALID_ARGUMENT);
+      return;
+    }
+    T_B_S_ = poseFromAbi(host_.extrinsic(sensor));
+    sensor_ = sensor;
+  }
+
+  BodyTwist toTwist(const sod_wheel_odometry& w) const {
+    BodyTwist twist;
+    if (w.kind == SOD_WHEEL_BODY_TWIST) {
+      if (!allFinite(w.linear, 3) || !allFinite(w.angular, 3) || !allFinite(w.covariance, 36))
+        throw PluginError("wheel: non-finite twist at t=" + std::to_string(w.t) + " ns",
+                          SOD_INVALID_ARGUMENT);
+      twist.v_S = Eigen::Vector3d(w.linear[0], w.linear[1], w.linear[2]);
+      twist.w_S = Eigen::Vector3d(w.angular[0], w.angular[1], w.angular[2]);
+      twist.covariance =
+          Eigen::Map<const Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>(w.covariance);
+      for (int i = 0; i < 6; ++i)
+        if (twist.covariance(i, i) < 0.0)
+          throw PluginError(
+              "wheel: twist covariance has a negative diagonal at t=" + std::to_string(w.t) + " ns",
+              SOD_INVALID_ARGUMENT);
+      return twist;
+    }
+    if (w.kind == SOD_WHEEL_ENCODERS) {
+      if (!(params_.wheel_radius_m > 0.0) || !(params_.track_width_m > 0.0))
+        throw PluginError(
+            "wheel: encoder speeds received but params/wheel_radius_m and params/track_width_m "
+            "are not set",
+            SOD_INVALID_ARGUMENT);
+      if (!std::isfinite(w.wheel_speed_left) || !std::isfinite(w.wheel_speed_right))
+        throw PluginError("wheel: non-finite wheel speed at t=" + std::to_string(w.t) + " ns",
+                          SOD_INVALID_ARGUMENT);
+      return twistFromEncoders(w.wheel_speed_left, w.wheel_speed_right, params_.wheel_radius_m,
+                               params_.track_width_m);
+    }
+    throw PluginError("wheel: unknown wheel message kind " + std::to_string(int(w.kind)),
+                      SOD_UNSUPPORTED);
+  }
+
+  void restart(sod_time_ns t, const BodyTwist& twist) {
+    integrator_.reset(twist);
+    t0_ = t;
+    t_last_ = t;
+    running_ = true;
+  }
+
+  void emitFactor(sod_time_ns t1) {
+    Pose T_B0_B1;
+    Matrix6 P_B;
+    sensorToBody(integrator_.T_S0_S(), integrator_.factorCovariance(), T_B_S_, &T_B0_B1, &P_B);
+    if (params_.slip.enabled) P_B *= checkSlip(t1, T_B0_B1, P_B);
+
+    sod_factor f = makeFactor(SOD_FACTOR_RELATIVE_POSE);
+    f.t0 = t0_;
+    f.t1 = t1;
+    const Eigen::Quaterniond q(T_B0_B1.R);
+    const Eigen::Quaterniond qn = q.normalized();
+    for (int i = 0; i < 3; ++i) f.translation[i] = T_B0_B1.t[i];
+    for (int i = 0; i < 4; ++i) f.rotation[i] = qn.coeffs()[i];  // (x, y, z, w)
+    Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>(f.covariance) = P_B;
+    if (host_.submit(f) == SOD_OK) {
+      ++num_factors_;
+    } else {
+      ++num_rejected_;
+      host_.warn("wheel: factor [" + std::to_string(t0_) + ", " + std::to_string(t1) +
+                 "] ns rejected by the host");
+    }
+  }
+
+  // Compares the wheel motion with the IMU prediction; returns the covariance inflation.
+  double checkSlip(sod_time_ns t1, const Pose& T_wheel, const Matrix6& P_wheel) {
+    sod_imu_state s0, s1;
+    if (!host_.predictState(t0_, &s0) || !host_.predictState(t1, &s1)) return slipInflation();
+    if (!allFinite(s0.covariance, 225) || !allFinite(s1.covariance, 225)) return slipInflation();
+    Pose T_W_B0 = stateToPose(s0), T_W_B1 = stateToPose(s1);
+    Pose T_pred;
+    Matrix6 P_pred;
+    predictedRelativePose(T_W_B0, stateCovariance(s0), T_W_B1, stateCovariance(s1), &T_pred,
+                          &P_pred);
+    const double d2 = mahalanobisSquared(T_wheel, P_wheel, T_pred, P_pred);
+    const SlipDetector::Verdict v = slip_.update(d2);
+    last_inflation_ = v.inflation;
+    if (v.slipping) ++num_slip_factors_;
+    if (v.changed) {
+      if (v.slipping) {
+        host_.reportHealth(
+            SOD_HEALTH_DEGRADED, t1,
+            fmt("wheel slip: wheels moved %.3f m / %.3f rad, IMU predicts %.3f m / %.3f rad",
+                T_wheel.t.norm(), logSO3(T_wheel.R).norm(), T_pred.t.norm(),
+                logSO3(T_pred.R).norm()) +
+                fmt(" (Mahalanobis d^2 %.1f > gate %.1f); covariance x%.0f", d2,
+                    params_.slip.gate_chi2, v.inflation));
+      } else {
+        host_.reportHealth(SOD_HEALTH_OK, t1,
+                           "wheel: consistent with the IMU again for " +
+                               std::to_string(params_.slip.recovery_factors) + " factors");
+      }
+    }
+    return v.inflation;
+  }
+
+  // Without a prediction the slip state cannot change; keep inflating while slipping.
+  double slipInflation() const { return slip_.slipping() ? last_inflation_ : 1.0; }
+
+  static Pose stateToPose(const sod_imu_state& s) {
+    Pose p;
+    p.R = Eigen::Quaterniond(s.q_WB[3], s.q_WB[0], s.q_WB[1], s.q_WB[2])
+              .normalized()
+              .toRotationMatrix();
+    p.t = Eigen::Vector3d(s.p_W[0], s.p_W[1], s.p_W[2]);
+    return p;
+  }
+  static Matrix6 stateCovariance(const sod_imu_state& s) {
+    return Eigen::Map<const Eigen::Matrix<double, 15, 15, Eigen::RowMajor>>(s.covariance)
+        .block<6, 6>(0, 0);
+  }
+
+  Host host_;
+  WheelParams params_;
+  WheelOdometryIntegrator integrator_;
+  SlipDetector slip_;
+  std::string sensor_;
+  Pose T_B_S_;
+  bool running_ = false;
+  sod_time_ns t0_ = 0, t_last_ = 0;
+  double last_inflation_ = 1.0;
+  long num_factors_ = 0, num_rejected_ = 0, num_slip_factors_ = 0, num_gaps_ = 0,
+       num_out_of_order_ = 0;
+};
+
+}  // namespace superodom::wheel
+
+SUPERODOM_REGISTER_PLUGIN(
+    superodom::wheel::WheelOdometryPlugin, "wheel", "1.0.0",
+    "wheel odometry: relative-pose factors with slip detection against the IMU", SOD_MEAS_WHEEL,
+    SOD_FACTOR_RELATIVE_POSE)
