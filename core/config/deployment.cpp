@@ -402,6 +402,28 @@ Deployment readDeployment(Reader root, const std::string& origin, const std::str
 
 }  // namespace
 
+namespace {
+
+// ConfigError::what() is one line: control characters (from a key or value quoted in a message,
+// or from the file name) are written as escapes.
+std::string oneLine(const std::string& s) {
+  std::string out;
+  out.reserve(s.size());
+  for (char c : s) {
+    if (static_cast<unsigned char>(c) < 0x20) {
+      static const char* hex = "0123456789abcdef";
+      out += "\\u00";
+      out += hex[(c >> 4) & 0xF];
+      out += hex[c & 0xF];
+    } else {
+      out += c;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
 Deployment parseDeployment(const std::string& json_text, const std::string& origin,
                            const std::string& base_dir) {
   try {
@@ -409,10 +431,10 @@ Deployment parseDeployment(const std::string& json_text, const std::string& orig
     substituteVariables(doc);
     return readDeployment(Reader(doc, ""), origin, base_dir);
   } catch (const JsonSyntaxError& e) {
-    throw ConfigError(origin + ":" + std::to_string(e.line()) + ":" + std::to_string(e.column()) +
-                      ": malformed JSON: " + e.detail());
+    throw ConfigError(oneLine(origin + ":" + std::to_string(e.line()) + ":" +
+                              std::to_string(e.column()) + ": malformed JSON: " + e.detail()));
   } catch (const ParamError& e) {
-    throw ConfigError(origin + ": " + e.what());
+    throw ConfigError(oneLine(origin + ": " + e.what()));
   }
 }
 

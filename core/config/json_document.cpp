@@ -25,13 +25,19 @@ namespace {
 // can name where a duplicate key sits.
 class DuplicateKeyCheck {
  public:
+  static constexpr size_t kMaxDepth = 64;
+
   bool operator()(int /*depth*/, json::parse_event_t event, json& parsed) {
     switch (event) {
       case json::parse_event_t::object_start:
-        frames_.emplace_back(false);
-        break;
       case json::parse_event_t::array_start:
-        frames_.emplace_back(true);
+        // A configuration is a few levels deep; refusing absurd nesting keeps the recursive
+        // walks over the document (substitution, dump) far from the stack limit.
+        if (frames_.size() >= kMaxDepth) {
+          throw ParamError(containerPath(),
+                           "nesting deeper than " + std::to_string(kMaxDepth) + " levels");
+        }
+        frames_.emplace_back(event == json::parse_event_t::array_start);
         break;
       case json::parse_event_t::key: {
         Frame& top = frames_.back();

@@ -28,6 +28,7 @@ class JsonSyntaxError : public std::runtime_error {
 
 // Parses strict JSON. A key repeated within one object is a ParamError at its JSON pointer
 // ("/sensors/lidar: duplicate key") — nlohmann would otherwise keep the last one silently.
+// Nesting deeper than 64 levels is a ParamError too.
 nlohmann::json parseJsonDocument(const std::string& text);
 
 // Looks a variable up; the default reads the process environment.

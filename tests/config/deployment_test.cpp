@@ -683,3 +683,81 @@ TEST(Deployment, DocumentedExampleValidates) {
   }
   EXPECT_GE(examples, 1u);
 }
+
+TEST(Deployment, MessagesStayOnOneLine) {
+  json j = validDeployment();
+  j["estimator"]["bad\nkey"] = 1;
+  const std::string msg = errorOf(j);
+  EXPECT_EQ(msg.rfind("test.json: /estimator/bad\\u000akey: unknown key (known keys: ", 0), 0u)
+      << msg;
+  EXPECT_EQ(msg.find('\n'), std::string::npos);
+  j = validDeployment();
+  j["name"] = 42;
+  j["description"] = "line one\nline two";
+  EXPECT_EQ(errorOf(j), "test.json: /name: expected a string, got number 42");
+  j = validDeployment();
+  j["source"]["type"] = "ros\nbag";
+  EXPECT_EQ(errorOf(j),
+            "test.json: /source/type: expected one of 'rosbag', 'euroc', got string "
+            "\"ros\\nbag\" (did you mean 'rosbag'?)");
+}
+
+TEST(Deployment, AbsurdNestingIsRefused) {
+  std::string deep = R"({"name": "x", "plugins": [{"params": {"a": )";
+  for (int i = 0; i < 100000; ++i) deep += "[";
+  const std::string msg = errorOfText(deep);
+  EXPECT_EQ(msg.rfind("test.json: /plugins/0/params/a/0/0/", 0), 0u) << msg.substr(0, 80);
+  EXPECT_NE(msg.find(": nesting deeper than 64 levels"), std::string::npos);
+}
+
+// Whatever the bytes, the loader answers with a ConfigError or a Deployment: no other exception
+// type and no crash. Fixed-seed mutations of a valid file: byte deletions, insertions of JSON
+// punctuation, and replacements.
+TEST(Deployment, MutatedFilesGiveConfigErrorsOnly) {
+  json base = validDeployment();
+  base["source"]["stereo_pairs"] = {{"cam0", "cam1"}};
+  base["plugins"][0]["weighting"] = {{"gate_sigmas", 5}, {"robust_loss", "huber"}};
+  const std::string text = base.dump(1);
+  const std::string alphabet = "{}[]\":,0123456789.-eE+ntfalsru\\/ $\n";
+  uint64_t state = 0x9E3779B97F4A7C15ull;  // splitmix64, fixed seed
+  auto next = [&state] {
+    uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+  };
+  int accepted = 0, rejected = 0;
+  for (int trial = 0; trial < 3000; ++trial) {
+    std::string t = text;
+    const int edits = 1 + static_cast<int>(next() % 3);
+    for (int k = 0; k < edits; ++k) {
+      const size_t pos = next() % t.size();
+      const char c = alphabet[next() % alphabet.size()];
+      switch (next() % 3) {
+        case 0:
+          t.erase(pos, 1);
+          break;
+        case 1:
+          t.insert(pos, 1, c);
+          break;
+        default:
+          t[pos] = c;
+      }
+    }
+    try {
+      parseDeployment(t, "fuzz.json", "/base");
+      ++accepted;
+    } catch (const ConfigError& e) {
+      const std::string msg = e.what();
+      EXPECT_EQ(msg.find('\n'), std::string::npos) << msg;
+      EXPECT_EQ(msg.rfind("fuzz.json", 0), 0u) << msg;
+      ++rejected;
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << "non-ConfigError exception: " << e.what() << "\nfor input:\n" << t;
+    }
+  }
+  // Most single-byte edits break something the validator must notice; some (digits inside
+  // numbers, whitespace) are still valid files.
+  EXPECT_GT(rejected, 2000);
+  EXPECT_GT(accepted, 10);
+}
