@@ -2,16 +2,17 @@
 // ENU frame E (GeographicLib::LocalCartesian), with the antenna lever arm from the extrinsic,
 // the fix's own covariance, status filtering, outage health and an optional jump check. See
 // README.md for the params.
+#include <superodom/json_params.hpp>
 #include <superodom/plugin.hpp>
 
 #include <GeographicLib/LocalCartesian.hpp>
 #include <cmath>
 #include <cstdio>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "plugins/gps/gnss_position_model.h"
-#include "plugins/gps/params_reader.h"
 
 namespace superodom::gps {
 namespace {
@@ -38,46 +39,53 @@ struct GpsParams {
   JumpCheckConfig jump;
 };
 
+// Reads and validates the params object; every error is "gps: params/<key>: <problem>".
 GpsParams parseGpsParams(const std::string& json_text) {
-  ParamReader r("gps", json_text);
-  GpsParams p;
-  p.min_status = r.integer("min_status", p.min_status);
-  r.require(
-      p.min_status >= SOD_GNSS_NO_FIX && p.min_status <= SOD_GNSS_GBAS_FIX, "min_status",
-      "must be in [-1, 2] (NO_FIX, FIX, SBAS_FIX, GBAS_FIX), got " + std::to_string(p.min_status));
-  ParamReader o = r.child("origin");  // absent = empty object
-  if (r.has("origin")) {
-    for (const char* key : {"latitude_deg", "longitude_deg", "altitude_m"})
-      o.require(o.has(key), key, "required when params/origin is given");
-    p.has_origin = true;
-    p.origin_latitude_deg = o.number("latitude_deg", 0.0);
-    p.origin_longitude_deg = o.number("longitude_deg", 0.0);
-    p.origin_altitude_m = o.number("altitude_m", 0.0);
-    o.require(std::abs(p.origin_latitude_deg) <= 90.0, "latitude_deg", "must be in [-90, 90]");
-    o.require(std::abs(p.origin_longitude_deg) <= 180.0, "longitude_deg", "must be in [-180, 180]");
-    o.rejectUnknownKeys();
+  namespace jp = superodom::json_params;
+  const jp::Range positive = jp::Range::greaterThan(0.0), non_negative = jp::Range::atLeast(0.0);
+  try {
+    const nlohmann::json j = jp::parse(json_text.empty() ? "{}" : json_text, "params");
+    jp::Reader r(j, "params");
+    GpsParams p;
+    // -1 NO_FIX, 0 FIX, 1 SBAS_FIX, 2 GBAS_FIX (sod_gnss_status).
+    p.min_status = r.get("min_status", p.min_status, jp::Range{-1, 2});
+    if (r.has("origin")) {
+      jp::Reader o = r.object("origin");
+      p.has_origin = true;
+      p.origin_latitude_deg = o.require<double>("latitude_deg", jp::Range{-90, 90});
+      p.origin_longitude_deg = o.require<double>("longitude_deg", jp::Range{-180, 180});
+      p.origin_altitude_m = o.require<double>("altitude_m");
+      o.finish();
+    }
+    GnssCovarianceConfig& c = p.covariance;
+    c.unknown_sigma_horizontal_m =
+        r.get("unknown_sigma_horizontal_m", c.unknown_sigma_horizontal_m, positive);
+    c.unknown_sigma_vertical_m =
+        r.get("unknown_sigma_vertical_m", c.unknown_sigma_vertical_m, positive);
+    c.min_sigma_m = r.get("min_sigma_m", c.min_sigma_m, positive);
+    p.outage_timeout_s = r.get("outage_timeout_s", p.outage_timeout_s, positive);
+    const std::optional<double> start = r.optional<double>("outage_start_s", non_negative);
+    const std::optional<double> end = r.optional<double>("outage_end_s", non_negative);
+    if (start.has_value() != end.has_value())
+      throw jp::ParamError(r.pathOf(start ? "outage_end_s" : "outage_start_s"),
+                           "outage_start_s and outage_end_s must be given together");
+    if (start) {
+      if (!(*end > *start))
+        throw jp::ParamError(r.pathOf("outage_end_s"),
+                             "must be > outage_start_s (" + std::to_string(*start) + ")");
+      p.has_outage_window = true;
+      p.outage_start_s = *start;
+      p.outage_end_s = *end;
+    }
+    p.jump.max_speed_mps = r.get("max_speed_mps", p.jump.max_speed_mps, non_negative);
+    p.jump.margin_sigmas = r.get("jump_margin_sigmas", p.jump.margin_sigmas, non_negative);
+    p.jump.max_consecutive =
+        r.get("max_consecutive_jumps", p.jump.max_consecutive, jp::Range::atLeast(0));
+    r.finish();
+    return p;
+  } catch (const jp::ParamError& e) {
+    throw PluginError(std::string("gps: ") + e.what(), SOD_INVALID_ARGUMENT);
   }
-  GnssCovarianceConfig& c = p.covariance;
-  c.unknown_sigma_horizontal_m =
-      r.positive("unknown_sigma_horizontal_m", c.unknown_sigma_horizontal_m);
-  c.unknown_sigma_vertical_m = r.positive("unknown_sigma_vertical_m", c.unknown_sigma_vertical_m);
-  c.min_sigma_m = r.positive("min_sigma_m", c.min_sigma_m);
-  p.outage_timeout_s = r.positive("outage_timeout_s", p.outage_timeout_s);
-  const bool has_start = r.has("outage_start_s"), has_end = r.has("outage_end_s");
-  p.outage_start_s = r.nonNegative("outage_start_s", 0.0);
-  p.outage_end_s = r.nonNegative("outage_end_s", 0.0);
-  r.require(has_start == has_end, has_start ? "outage_end_s" : "outage_start_s",
-            "outage_start_s and outage_end_s must be given together");
-  p.has_outage_window = has_start;
-  if (has_start)
-    r.require(p.outage_end_s > p.outage_start_s, "outage_end_s",
-              "must be > outage_start_s (" + std::to_string(p.outage_start_s) + ")");
-  p.jump.max_speed_mps = r.nonNegative("max_speed_mps", p.jump.max_speed_mps);
-  p.jump.margin_sigmas = r.nonNegative("jump_margin_sigmas", p.jump.margin_sigmas);
-  p.jump.max_consecutive = r.integer("max_consecutive_jumps", p.jump.max_consecutive);
-  r.require(p.jump.max_consecutive >= 0, "max_consecutive_jumps", "must be >= 0");
-  r.rejectUnknownKeys();
-  return p;
 }
 
 class GpsPlugin : public Plugin {

@@ -1,13 +1,13 @@
 // The "wheel" odometry plugin: wheel twists (or encoder speeds) integrated between consecutive
 // factor times into RELATIVE_POSE factors T_B0_B1 in the IMU frame, checked against the IMU's
 // prediction for slip. See README.md for the model and the params.
+#include <superodom/json_params.hpp>
 #include <superodom/plugin.hpp>
 
 #include <cmath>
 #include <cstdio>
 #include <string>
 
-#include "plugins/wheel/params_reader.h"
 #include "plugins/wheel/slip_detector.h"
 #include "plugins/wheel/wheel_odometry.h"
 
@@ -50,41 +50,51 @@ struct WheelParams {
   SlipConfig slip;
 };
 
+// Reads and validates the params object; every error is "wheel: params/<key>: <problem>".
 WheelParams parseWheelParams(const std::string& json_text) {
-  ParamReader r("wheel", json_text);
-  WheelParams p;
-  p.min_interval_s = r.positive("min_interval_s", p.min_interval_s);
-  p.max_gap_s = r.positive("max_gap_s", p.max_gap_s);
-  p.wheel_radius_m = r.nonNegative("wheel_radius_m", p.wheel_radius_m);
-  p.track_width_m = r.nonNegative("track_width_m", p.track_width_m);
-  WheelNoiseModel& n = p.noise;
-  n.forward_sigma_per_sqrt_m =
-      r.nonNegative("forward_sigma_per_sqrt_m", n.forward_sigma_per_sqrt_m);
-  n.lateral_sigma_per_sqrt_m =
-      r.nonNegative("lateral_sigma_per_sqrt_m", n.lateral_sigma_per_sqrt_m);
-  n.yaw_sigma_per_sqrt_m = r.nonNegative("yaw_sigma_per_sqrt_m", n.yaw_sigma_per_sqrt_m);
-  n.yaw_sigma_per_sqrt_rad = r.nonNegative("yaw_sigma_per_sqrt_rad", n.yaw_sigma_per_sqrt_rad);
-  n.use_message_covariance = r.boolean("use_message_covariance", n.use_message_covariance);
-  n.lateral_observed = r.boolean("lateral_observed", n.lateral_observed);
-  n.planar_motion = r.boolean("planar_motion", n.planar_motion);
-  n.planar_sigma_translation = r.positive("planar_sigma_translation", n.planar_sigma_translation);
-  n.planar_sigma_rotation = r.positive("planar_sigma_rotation", n.planar_sigma_rotation);
-  n.unobserved_sigma_translation =
-      r.positive("unobserved_sigma_translation", n.unobserved_sigma_translation);
-  n.unobserved_sigma_rotation =
-      r.positive("unobserved_sigma_rotation", n.unobserved_sigma_rotation);
-  n.min_sigma_translation = r.positive("min_sigma_translation", n.min_sigma_translation);
-  n.min_sigma_rotation = r.positive("min_sigma_rotation", n.min_sigma_rotation);
-  ParamReader s = r.child("slip");
-  p.slip.enabled = s.boolean("enabled", p.slip.enabled);
-  p.slip.gate_chi2 = s.positive("gate_chi2", p.slip.gate_chi2);
-  p.slip.covariance_scale = s.number("covariance_scale", p.slip.covariance_scale);
-  s.require(p.slip.covariance_scale >= 1.0, "covariance_scale", "must be >= 1");
-  p.slip.recovery_factors = s.integer("recovery_factors", p.slip.recovery_factors);
-  s.require(p.slip.recovery_factors >= 1, "recovery_factors", "must be >= 1");
-  s.rejectUnknownKeys();
-  r.rejectUnknownKeys();
-  return p;
+  namespace jp = superodom::json_params;
+  const jp::Range positive = jp::Range::greaterThan(0.0), non_negative = jp::Range::atLeast(0.0);
+  try {
+    const nlohmann::json j = jp::parse(json_text.empty() ? "{}" : json_text, "params");
+    jp::Reader r(j, "params");
+    WheelParams p;
+    p.min_interval_s = r.get("min_interval_s", p.min_interval_s, positive);
+    p.max_gap_s = r.get("max_gap_s", p.max_gap_s, positive);
+    p.wheel_radius_m = r.get("wheel_radius_m", p.wheel_radius_m, non_negative);
+    p.track_width_m = r.get("track_width_m", p.track_width_m, non_negative);
+    WheelNoiseModel& n = p.noise;
+    n.forward_sigma_per_sqrt_m =
+        r.get("forward_sigma_per_sqrt_m", n.forward_sigma_per_sqrt_m, non_negative);
+    n.lateral_sigma_per_sqrt_m =
+        r.get("lateral_sigma_per_sqrt_m", n.lateral_sigma_per_sqrt_m, non_negative);
+    n.yaw_sigma_per_sqrt_m = r.get("yaw_sigma_per_sqrt_m", n.yaw_sigma_per_sqrt_m, non_negative);
+    n.yaw_sigma_per_sqrt_rad =
+        r.get("yaw_sigma_per_sqrt_rad", n.yaw_sigma_per_sqrt_rad, non_negative);
+    n.use_message_covariance = r.get("use_message_covariance", n.use_message_covariance);
+    n.lateral_observed = r.get("lateral_observed", n.lateral_observed);
+    n.planar_motion = r.get("planar_motion", n.planar_motion);
+    n.planar_sigma_translation =
+        r.get("planar_sigma_translation", n.planar_sigma_translation, positive);
+    n.planar_sigma_rotation = r.get("planar_sigma_rotation", n.planar_sigma_rotation, positive);
+    n.unobserved_sigma_translation =
+        r.get("unobserved_sigma_translation", n.unobserved_sigma_translation, positive);
+    n.unobserved_sigma_rotation =
+        r.get("unobserved_sigma_rotation", n.unobserved_sigma_rotation, positive);
+    n.min_sigma_translation = r.get("min_sigma_translation", n.min_sigma_translation, positive);
+    n.min_sigma_rotation = r.get("min_sigma_rotation", n.min_sigma_rotation, positive);
+    jp::Reader s = r.object("slip");
+    p.slip.enabled = s.get("enabled", p.slip.enabled);
+    p.slip.gate_chi2 = s.get("gate_chi2", p.slip.gate_chi2, positive);
+    p.slip.covariance_scale =
+        s.get("covariance_scale", p.slip.covariance_scale, jp::Range::atLeast(1.0));
+    p.slip.recovery_factors =
+        s.get("recovery_factors", p.slip.recovery_factors, jp::Range::atLeast(1));
+    s.finish();
+    r.finish();
+    return p;
+  } catch (const jp::ParamError& e) {
+    throw PluginError(std::string("wheel: ") + e.what(), SOD_INVALID_ARGUMENT);
+  }
 }
 
 class WheelOdometryPlugin : public Plugin {

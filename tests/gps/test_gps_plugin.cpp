@@ -233,16 +233,17 @@ TEST_F(GpsPluginTest, ParamErrorsNameTheJsonPath) {
     const char* params;
     const char* expected;
   } cases[] = {
-      {R"({"min_stauts": 1})", "gps: params/min_stauts: unknown key"},
+      {R"({"min_stauts": 1})", "gps: params/min_stauts: unknown key (did you mean 'min_status'?)"},
       {R"({"min_status": "sbas"})", "gps: params/min_status: expected an integer, got string"},
-      {R"({"min_status": 7})", "gps: params/min_status: must be in [-1, 2]"},
+      {R"({"min_status": 7})", "gps: params/min_status: expected a value in [-1, 2], got 7"},
       {R"({"outage_start_s": 5})", "gps: params/outage_end_s: outage_start_s and outage_end_s"},
       {R"({"outage_start_s": 5, "outage_end_s": 4})", "gps: params/outage_end_s: must be >"},
-      {R"({"origin": {"latitude_deg": 42}})", "gps: params/origin/longitude_deg: required"},
+      {R"({"origin": {"latitude_deg": 42}})",
+       "gps: params/origin/longitude_deg: required field is missing"},
       {R"({"origin": {"latitude_deg": 42, "longitude_deg": 1, "altitude_m": 0, "h": 1}})",
        "gps: params/origin/h: unknown key"},
       {R"({"origin": 3})", "gps: params/origin: expected an object, got number"},
-      {R"({"min_sigma_m": 0})", "gps: params/min_sigma_m: must be > 0"},
+      {R"({"min_sigma_m": 0})", "gps: params/min_sigma_m: expected a value > 0, got 0"},
   };
   for (const Case& c : cases) {
     EXPECT_EQ(plugin_->create(host_, c.params), SOD_INVALID_ARGUMENT) << c.params;

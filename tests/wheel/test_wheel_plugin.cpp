@@ -336,18 +336,20 @@ TEST_F(WheelPluginTest, ParamErrorsNameTheJsonPath) {
     const char* params;
     const char* expected;
   } cases[] = {
-      {R"({"min_intervall_s": 0.1})", "wheel: params/min_intervall_s: unknown key"},
+      {R"({"min_intervall_s": 0.1})",
+       "wheel: params/min_intervall_s: unknown key (did you mean 'min_interval_s'?)"},
       {R"({"min_interval_s": "fast"})",
        "wheel: params/min_interval_s: expected a number, got string"},
       {R"({"planar_motion": 1})", "wheel: params/planar_motion: expected a boolean, got number"},
-      {R"({"min_interval_s": -0.1})", "wheel: params/min_interval_s: must be > 0"},
+      {R"({"min_interval_s": -0.1})",
+       "wheel: params/min_interval_s: expected a value > 0, got -0.1"},
       {R"({"slip": {"gate_chi2": true}})",
        "wheel: params/slip/gate_chi2: expected a number, got boolean"},
       {R"({"slip": {"gate": 3}})", "wheel: params/slip/gate: unknown key"},
       {R"({"slip": {"recovery_factors": 1.5}})",
        "wheel: params/slip/recovery_factors: expected an integer"},
       {R"([1, 2])", "wheel: params: expected an object, got array"},
-      {R"({"min_interval_s": )", "wheel: params: invalid JSON"},
+      {R"({"min_interval_s": )", "wheel: params: malformed JSON at line 1"},
   };
   for (const Case& c : cases) {
     EXPECT_EQ(plugin_->create(host_, c.params), SOD_INVALID_ARGUMENT) << c.params;
