@@ -1,0 +1,189 @@
+#include "core/sim/bag_output.h"
+
+#include <geometry_msgs/PoseStamped.h>
+#include <nav_msgs/Odometry.h>
+#include <rosbag/bag.h>
+#include <sensor_msgs/Image.h>
+#include <sensor_msgs/Imu.h>
+#include <sensor_msgs/NavSatFix.h>
+#include <sensor_msgs/PointCloud2.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstring>
+#include <stdexcept>
+
+namespace superodom::sim {
+namespace {
+
+ros::Time rosTime(sod_time_ns t) {
+  ros::Time r;
+  r.fromNSec(static_cast<uint64_t>(t));
+  return r;
+}
+
+std_msgs::Header header(sod_time_ns t, const std::string& frame, uint32_t seq) {
+  std_msgs::Header h;
+  h.seq = seq;
+  h.stamp = rosTime(t);
+  h.frame_id = frame;
+  return h;
+}
+
+sensor_msgs::PointField field(const std::string& name, uint32_t offset, uint8_t type) {
+  sensor_msgs::PointField f;
+  f.name = name;
+  f.offset = offset;
+  f.datatype = type;
+  f.count = 1;
+  return f;
+}
+
+}  // namespace
+
+struct BagSink::Impl {
+  std::string path, tmp;
+  rosbag::Bag bag;
+  bool open = false;
+  uint32_t seq[6] = {0, 0, 0, 0, 0, 0};
+};
+
+BagSink::BagSink(const std::string& path) : impl_(std::make_unique<Impl>()) {
+  impl_->path = path;
+  impl_->tmp = path + ".tmp." + std::to_string(::getpid());
+  try {
+    impl_->bag.open(impl_->tmp, rosbag::bagmode::Write);
+  } catch (const std::exception& e) {
+    throw std::runtime_error("cannot create bag '" + path + "': " + e.what());
+  }
+  impl_->open = true;
+}
+
+BagSink::~BagSink() {
+  if (impl_ && impl_->open) {
+    try {
+      impl_->bag.close();
+    } catch (...) {
+    }
+    std::remove(impl_->tmp.c_str());
+  }
+}
+
+void BagSink::onMeasurement(const Measurement& m, sod_time_ns arrival) {
+  rosbag::Bag& bag = impl_->bag;
+  const ros::Time rec = rosTime(arrival);
+  switch (m.kind) {
+    case SOD_MEAS_IMU: {
+      sensor_msgs::Imu msg;
+      msg.header = header(m.t, "imu", impl_->seq[0]++);
+      msg.orientation_covariance[0] = -1.0;  // no orientation estimate
+      msg.angular_velocity.x = m.imu.gyro[0];
+      msg.angular_velocity.y = m.imu.gyro[1];
+      msg.angular_velocity.z = m.imu.gyro[2];
+      msg.linear_acceleration.x = m.imu.acc[0];
+      msg.linear_acceleration.y = m.imu.acc[1];
+      msg.linear_acceleration.z = m.imu.acc[2];
+      bag.write(topicFor("imu"), rec, msg);
+      break;
+    }
+    case SOD_MEAS_POINT_CLOUD: {
+      // Velodyne layout: x, y, z, intensity float32, ring uint16, time float32 [s since stamp].
+      sensor_msgs::PointCloud2 msg;
+      msg.header = header(m.t, "velodyne", impl_->seq[1]++);
+      const uint32_t n = static_cast<uint32_t>(m.cloud.size());
+      msg.height = 1;
+      msg.width = n;
+      msg.fields = {field("x", 0, sensor_msgs::PointField::FLOAT32),
+                    field("y", 4, sensor_msgs::PointField::FLOAT32),
+                    field("z", 8, sensor_msgs::PointField::FLOAT32),
+                    field("intensity", 12, sensor_msgs::PointField::FLOAT32),
+                    field("ring", 16, sensor_msgs::PointField::UINT16),
+                    field("time", 18, sensor_msgs::PointField::FLOAT32)};
+      msg.is_bigendian = false;
+      msg.point_step = 22;
+      msg.row_step = msg.point_step * n;
+      msg.is_dense = true;
+      msg.data.resize(static_cast<size_t>(msg.row_step));
+      for (uint32_t i = 0; i < n; ++i) {
+        uint8_t* p = msg.data.data() + static_cast<size_t>(i) * msg.point_step;
+        std::memcpy(p, &m.cloud.xyz[3 * i], 12);
+        std::memcpy(p + 12, &m.cloud.intensity[i], 4);
+        std::memcpy(p + 16, &m.cloud.ring[i], 2);
+        const float t = static_cast<float>(m.cloud.time_offset[i] * 1e-9);
+        std::memcpy(p + 18, &t, 4);
+      }
+      bag.write(topicFor("lidar"), rec, msg);
+      break;
+    }
+    case SOD_MEAS_IMAGE: {
+      const ImageData& im = m.images.at(0);
+      sensor_msgs::Image msg;
+      msg.header = header(m.t, "camera", impl_->seq[2]++);
+      msg.width = im.width;
+      msg.height = im.height;
+      msg.step = im.stride;
+      msg.encoding = "mono8";
+      msg.is_bigendian = 0;
+      msg.data = im.data;
+      bag.write(topicFor("camera"), rec, msg);
+      break;
+    }
+    case SOD_MEAS_WHEEL: {
+      nav_msgs::Odometry msg;
+      msg.header = header(m.t, "odom", impl_->seq[3]++);
+      msg.child_frame_id = "wheel";
+      msg.pose.covariance[0] = -1.0;  // pose not provided: twist only
+      msg.twist.twist.linear.x = m.wheel.linear[0];
+      msg.twist.twist.linear.y = m.wheel.linear[1];
+      msg.twist.twist.linear.z = m.wheel.linear[2];
+      msg.twist.twist.angular.x = m.wheel.angular[0];
+      msg.twist.twist.angular.y = m.wheel.angular[1];
+      msg.twist.twist.angular.z = m.wheel.angular[2];
+      for (int i = 0; i < 36; ++i) msg.twist.covariance[i] = m.wheel.covariance[i];
+      bag.write(topicFor("wheel"), rec, msg);
+      break;
+    }
+    case SOD_MEAS_GNSS: {
+      sensor_msgs::NavSatFix msg;
+      msg.header = header(m.t, "gnss", impl_->seq[4]++);
+      msg.status.status = static_cast<int8_t>(m.gnss.status);
+      msg.status.service = sensor_msgs::NavSatStatus::SERVICE_GPS;
+      msg.latitude = m.gnss.latitude_deg;
+      msg.longitude = m.gnss.longitude_deg;
+      msg.altitude = m.gnss.altitude_m;
+      for (int i = 0; i < 9; ++i) msg.position_covariance[i] = m.gnss.position_covariance[i];
+      msg.position_covariance_type = static_cast<uint8_t>(m.gnss.covariance_type);
+      bag.write(topicFor("gnss"), rec, msg);
+      break;
+    }
+    default:
+      throw std::invalid_argument("BagSink: unsupported measurement kind " +
+                                  std::to_string(m.kind));
+  }
+}
+
+void BagSink::onGroundTruth(const GroundTruthSample& g) {
+  geometry_msgs::PoseStamped msg;
+  msg.header = header(g.t, "world", impl_->seq[5]++);
+  msg.pose.position.x = g.p_W.x();
+  msg.pose.position.y = g.p_W.y();
+  msg.pose.position.z = g.p_W.z();
+  msg.pose.orientation.x = g.q_W_B.x();
+  msg.pose.orientation.y = g.q_W_B.y();
+  msg.pose.orientation.z = g.q_W_B.z();
+  msg.pose.orientation.w = g.q_W_B.w();
+  impl_->bag.write(topicFor("ground_truth"), rosTime(g.t), msg);
+}
+
+void BagSink::close() {
+  if (!impl_->open) return;
+  impl_->bag.close();
+  impl_->open = false;
+  if (std::rename(impl_->tmp.c_str(), impl_->path.c_str()) != 0) {
+    const std::string why = std::strerror(errno);
+    std::remove(impl_->tmp.c_str());
+    throw std::runtime_error("cannot rename bag onto '" + impl_->path + "': " + why);
+  }
+}
+
+}  // namespace superodom::sim

@@ -1,0 +1,10 @@
+# Simulator tests: trajectory derivatives, IMU, ray casting, LiDAR, camera, runs and bags.
+if(TARGET superodom_sim)
+  superodom_add_test(test_sim_trajectory SOURCES test_trajectory.cpp LIBS superodom_sim)
+  superodom_add_test(test_sim_imu SOURCES test_imu.cpp LIBS superodom_sim)
+  superodom_add_test(test_sim_world SOURCES test_world.cpp LIBS superodom_sim)
+  superodom_add_test(test_sim_lidar SOURCES test_lidar.cpp LIBS superodom_sim)
+  superodom_add_test(test_sim_camera SOURCES test_camera.cpp LIBS superodom_sim)
+  superodom_add_test(test_sim_run SOURCES test_run.cpp
+    LIBS superodom_sim RosbagStorage::RosbagStorage)
+endif()

@@ -1,0 +1,189 @@
+// VLP-16 model: ranges on a known plane, sweep layout, motion distortion, corridor degeneracy
+// and dust returns.
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
+
+#include "core/sim/scenario.h"
+#include "core/sim/sensors.h"
+#include "core/sim/simulator.h"
+
+using namespace superodom::sim;
+using V3 = Eigen::Vector3d;
+
+namespace {
+
+World wallWorld(double x_wall) {
+  World w;
+  Material m;
+  m.lidar_reflectivity = 0.5;
+  const int id = w.addMaterial(m);
+  w.addPlane(0, x_wall, Eigen::Vector2d(-50, -50), Eigen::Vector2d(50, 50), id);
+  w.build();
+  return w;
+}
+
+// Points of a sweep in W, each transformed with the true pose at its own firing time.
+std::vector<V3> sweepInWorld(const superodom::Measurement& m, const Trajectory& traj,
+                             const LidarParams& p, double t_start) {
+  std::vector<V3> out;
+  const Eigen::Matrix3d R_B_L = p.T_B_L.rotation.toRotationMatrix();
+  for (size_t i = 0; i < m.cloud.size(); ++i) {
+    const TrajectoryState s = traj.evaluate(t_start + m.cloud.time_offset[i] * 1e-9);
+    const V3 x_L(m.cloud.xyz[3 * i], m.cloud.xyz[3 * i + 1], m.cloud.xyz[3 * i + 2]);
+    out.push_back(s.p_W + s.R_W_B * (p.T_B_L.translation + R_B_L * x_L));
+  }
+  return out;
+}
+
+// Sum of n n^T over PCA normals of planar neighbourhoods: the geometric information a
+// point-to-plane scan matcher gets about translation.
+Eigen::Matrix3d normalInformation(const std::vector<V3>& pts) {
+  Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
+  for (size_t i = 0; i < pts.size(); i += 37) {
+    std::vector<std::pair<double, size_t>> d;
+    for (size_t j = 0; j < pts.size(); ++j) d.emplace_back((pts[j] - pts[i]).squaredNorm(), j);
+    std::partial_sort(d.begin(), d.begin() + 20, d.end());
+    if (d[19].first > 0.6 * 0.6) continue;
+    V3 mean = V3::Zero();
+    for (int k = 0; k < 20; ++k) mean += pts[d[k].second];
+    mean /= 20;
+    Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+    for (int k = 0; k < 20; ++k) {
+      const V3 e = pts[d[k].second] - mean;
+      C += e * e.transpose();
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
+    const auto ev = es.eigenvalues();
+    if (ev[1] < 0.05 * ev[2] || ev[0] > 0.1 * ev[1]) continue;  // not a clear plane
+    const V3 n = es.eigenvectors().col(0);
+    info += n * n.transpose();
+  }
+  return info;
+}
+
+}  // namespace
+
+TEST(Lidar, RangesOnAKnownPlane) {
+  const World w = wallWorld(10.0);
+  LidarParams p;
+  p.dropout_probability = 0.0;
+  p.range_noise_sigma = 0.0;
+  LidarModel lidar(p, 1);
+  const Trajectory traj = makeStaticTrajectory(V3(0, 0, 0), 0, 0, 0, 1.0);
+  const auto m = lidar.sweep(traj, w, 0.0);
+  ASSERT_GT(m.cloud.size(), 4000u);
+  ASSERT_EQ(m.cloud.ring.size(), m.cloud.size());
+  for (size_t i = 0; i < m.cloud.size(); ++i) {
+    const V3 x(m.cloud.xyz[3 * i], m.cloud.xyz[3 * i + 1], m.cloud.xyz[3 * i + 2]);
+    EXPECT_NEAR(x.x(), 10.0, 1e-4);  // float precision
+    // The ring's elevation is the point's elevation.
+    EXPECT_NEAR(std::asin(x.z() / x.norm()), lidar.elevationRad(m.cloud.ring[i]), 1e-5);
+  }
+  // Noise: the range error has the configured sigma.
+  LidarParams pn;
+  pn.dropout_probability = 0.0;
+  LidarModel noisy(pn, 2);
+  const auto mn = noisy.sweep(traj, w, 0.0);
+  double s2 = 0;
+  for (size_t i = 0; i < mn.cloud.size(); ++i) {
+    const V3 x(mn.cloud.xyz[3 * i], mn.cloud.xyz[3 * i + 1], mn.cloud.xyz[3 * i + 2]);
+    const double r_true = 10.0 / (x.x() / x.norm());
+    s2 += std::pow(x.norm() - r_true, 2);
+  }
+  EXPECT_NEAR(std::sqrt(s2 / mn.cloud.size()), 0.02, 0.002);
+}
+
+TEST(Lidar, SweepLayoutTimesAndRings) {
+  const Scenario s = makeScenario("courtyard");
+  LidarModel lidar(s.rig.lidar, 1);
+  const Trajectory traj = makeScenarioTrajectory(s, "walk", 10.0);
+  const auto m = lidar.sweep(traj, s.world, 5.0);
+  EXPECT_GT(m.cloud.size(), 20000u);  // of 28,800 rays (sky returns nothing)
+  EXPECT_LE(m.cloud.size(), 28800u);
+  int64_t tmax = 0;
+  std::vector<int> per_ring(16, 0);
+  for (size_t i = 0; i < m.cloud.size(); ++i) {
+    ASSERT_GE(m.cloud.time_offset[i], 0);
+    tmax = std::max(tmax, m.cloud.time_offset[i]);
+    ASSERT_LT(m.cloud.ring[i], 16);
+    ++per_ring[m.cloud.ring[i]];
+    if (i > 0) {
+      ASSERT_GE(m.cloud.time_offset[i], m.cloud.time_offset[i - 1]);
+    }
+  }
+  EXPECT_GT(tmax, 99'000'000);
+  EXPECT_LT(tmax, 100'000'000);
+  for (int r = 0; r < 8; ++r) EXPECT_GT(per_ring[r], 1500) << r;  // lower rings hit the ground
+}
+
+// Moving sensor: re-projecting each point with the pose at its own time puts it on the wall
+// exactly; using one pose for the whole sweep does not (the sweep is motion-distorted).
+TEST(Lidar, MotionDistortionFollowsFiringTime) {
+  const World w = wallWorld(8.0);
+  LidarParams p;
+  p.dropout_probability = 0.0;
+  p.range_noise_sigma = 0.0;
+  LidarModel lidar(p, 1);
+  RouteBuilder b(0.5, V3(0, 0, 0), 0.0, 0.0);
+  b.turnBy(3.0, 3.0).hold(1.0);  // fast yaw, ~3 rad/s
+  const Trajectory traj(UniformCubicBSpline(0.5, b.finish()), {}, 0.0, 1.0);
+  const double t0 = 0.6;
+  const auto m = lidar.sweep(traj, w, t0);
+  const auto pts = sweepInWorld(m, traj, p, t0);
+  double worst_exact = 0, worst_single = 0;
+  const TrajectoryState s0 = traj.evaluate(t0);
+  const Eigen::Matrix3d R_B_L = p.T_B_L.rotation.toRotationMatrix();
+  for (size_t i = 0; i < pts.size(); ++i) {
+    worst_exact = std::max(worst_exact, std::abs(pts[i].x() - 8.0));
+    const V3 x_L(m.cloud.xyz[3 * i], m.cloud.xyz[3 * i + 1], m.cloud.xyz[3 * i + 2]);
+    const V3 single = s0.p_W + s0.R_W_B * (p.T_B_L.translation + R_B_L * x_L);
+    worst_single = std::max(worst_single, std::abs(single.x() - 8.0));
+  }
+  EXPECT_LT(worst_exact, 1e-4);
+  EXPECT_GT(worst_single, 0.5);
+}
+
+// The corridor constrains every direction but its axis (x): the normals of its planar patches
+// carry no x component.
+TEST(Lidar, CorridorIsDegenerateAlongItsAxis) {
+  const Scenario s = makeScenario("corridor");
+  LidarModel lidar(s.rig.lidar, 1);
+  const Trajectory traj = makeScenarioTrajectory(s, "walk", 20.0);
+  const auto m = lidar.sweep(traj, s.world, 10.0);
+  const auto pts = sweepInWorld(m, traj, s.rig.lidar, 10.0);
+  const Eigen::Matrix3d info = normalInformation(pts);
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(info);
+  EXPECT_GT(std::abs(es.eigenvectors().col(0).x()), 0.99);  // weakest direction = corridor axis
+  EXPECT_LT(es.eigenvalues()[0], 0.01 * es.eigenvalues()[2]);
+  // Control: the courtyard constrains all three axes.
+  const Scenario c = makeScenario("courtyard");
+  LidarModel lc(c.rig.lidar, 1);
+  const Trajectory tc = makeScenarioTrajectory(c, "walk", 20.0);
+  const auto mc = lc.sweep(tc, c.world, 10.0);
+  const Eigen::Matrix3d ic = normalInformation(sweepInWorld(mc, tc, c.rig.lidar, 10.0));
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> ec(ic);
+  EXPECT_GT(ec.eigenvalues()[0], 0.05 * ec.eigenvalues()[2]);
+}
+
+TEST(Lidar, DustAddsNearSpuriousReturns) {
+  const Scenario s = makeScenario("dust");
+  const Trajectory traj = makeScenarioTrajectory(s, "uav", 20.0);
+  LidarModel dusty(s.rig.lidar, 1);
+  LidarParams clean_p = s.rig.lidar;
+  clean_p.dust_return_probability = 0.0;
+  LidarModel clean(clean_p, 1);
+  auto nearFraction = [](const superodom::Measurement& m) {
+    int n = 0;
+    for (size_t i = 0; i < m.cloud.size(); ++i) {
+      const double r =
+          V3(m.cloud.xyz[3 * i], m.cloud.xyz[3 * i + 1], m.cloud.xyz[3 * i + 2]).norm();
+      n += (r >= 0.5 && r <= 2.0) ? 1 : 0;
+    }
+    return static_cast<double>(n) / m.cloud.size();
+  };
+  const double fd = nearFraction(dusty.sweep(traj, s.world, 8.0));
+  const double fc = nearFraction(clean.sweep(traj, s.world, 8.0));
+  EXPECT_GT(fd - fc, 0.04);  // ~6% of rays return from the dust
+  EXPECT_LT(fd - fc, 0.08);
+}
