@@ -11,7 +11,8 @@ endif()
 add_library(superodom_eval STATIC
   trajectory_eval.cpp
   trajectory_plot.cpp
-  eval_command.cpp)
+  eval_command.cpp
+  gnss_track.cpp)
 target_include_directories(superodom_eval PUBLIC ${PROJECT_SOURCE_DIR})
 target_include_directories(superodom_eval SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIR})
 target_link_libraries(superodom_eval

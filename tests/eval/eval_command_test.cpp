@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -12,6 +13,7 @@
 #include <sstream>
 
 #include "core/eval/trajectory_plot.h"
+#include "core/io/trajectory_io.h"
 
 namespace fs = std::filesystem;
 using namespace superodom;
@@ -158,4 +160,40 @@ TEST(PlotTicks, NiceSpacing) {
   EXPECT_DOUBLE_EQ(t[1] - t[0], 5.0 / 2.0 * 2.0 / 2.0 * 2.0);  // step 2 or 5 family
   EXPECT_GE(t.front(), -3.2);
   EXPECT_LE(t.back(), 11.7 + 1e-9);
+}
+
+// gnss-track on the real husky bag: README says the extent is about 57 m east-west and 146 m
+// north-south and the last fix is 13.4 m E and -1.4 m N of the first.
+TEST(GnssTrack, HuskyBagToLocalEnu) {
+  const auto dir = scratch("gnss_track");
+  const std::string bag = dataDir() + "/robot_localization_husky_test1/test1.bag";
+  const std::string out = (dir / "gps.tum").string();
+  std::ostringstream err;
+  ASSERT_EQ(runGnssTrack(bag, "/fix", out, err), 0) << err.str();
+  const auto track = readTumTrajectory(out);
+  ASSERT_EQ(track.size(), 989u);
+  EXPECT_LT(track.front().p.norm(), 1e-9);
+  double xmin = 0, xmax = 0, ymin = 0, ymax = 0;
+  for (const auto& sp : track) {
+    xmin = std::min(xmin, sp.p.x());
+    xmax = std::max(xmax, sp.p.x());
+    ymin = std::min(ymin, sp.p.y());
+    ymax = std::max(ymax, sp.p.y());
+  }
+  EXPECT_NEAR(xmax - xmin, 57.0, 1.5);
+  EXPECT_NEAR(ymax - ymin, 146.0, 1.5);
+  EXPECT_NEAR(track.back().p.x(), 13.4, 0.1);
+  EXPECT_NEAR(track.back().p.y(), -1.4, 0.1);
+  // Independent check of the last fix (gps_fix.csv) with the WGS-84 meridian and prime-vertical
+  // radii at the origin: good to ~1e-5 relative over 150 m.
+  const double lat0 = 42.3758120000, lon0 = -71.1473946667;
+  const double lat1 = 42.3757998333, lon1 = -71.1472321667;
+  const double a = 6378137.0, f = 1 / 298.257223563, e2 = f * (2 - f);
+  const double s = std::sin(lat0 * M_PI / 180), w = std::sqrt(1 - e2 * s * s);
+  const double M = a * (1 - e2) / (w * w * w), N = a / w;
+  EXPECT_NEAR(track.back().p.y(), (lat1 - lat0) * M_PI / 180 * M, 0.01);
+  EXPECT_NEAR(track.back().p.x(), (lon1 - lon0) * M_PI / 180 * N * std::cos(lat0 * M_PI / 180),
+              0.01);
+  EXPECT_EQ(runGnssTrack(bag, "/imu/data", out, err), 1);
+  EXPECT_NE(err.str().find("has type sensor_msgs/Imu"), std::string::npos) << err.str();
 }

@@ -1,0 +1,573 @@
+#include "core/io/rosbag_source.h"
+
+#include <geometry_msgs/PoseStamped.h>
+#include <nav_msgs/Odometry.h>
+#include <rosbag/bag.h>
+#include <rosbag/view.h>
+#include <sensor_msgs/Image.h>
+#include <sensor_msgs/Imu.h>
+#include <sensor_msgs/NavSatFix.h>
+#include <sensor_msgs/PointCloud2.h>
+
+#include <algorithm>
+#include <cstring>
+#include <fstream>
+#include <set>
+
+#include "core/io/point_cloud_decode.h"
+
+namespace superodom {
+namespace {
+
+const std::string kImu = "sensor_msgs/Imu";
+const std::string kCloud = "sensor_msgs/PointCloud2";
+const std::string kImage = "sensor_msgs/Image";
+const std::string kFix = "sensor_msgs/NavSatFix";
+const std::string kOdom = "nav_msgs/Odometry";
+const std::string kPose = "geometry_msgs/PoseStamped";
+
+// ------------------------------------------------------------------ structure validation
+class BagWalker {
+ public:
+  explicit BagWalker(const std::string& path) : path_(path) {
+    std::ifstream in(path, std::ios::binary | std::ios::ate);
+    if (!in) throw SourceError(path + ": cannot open bag file");
+    size_ = static_cast<uint64_t>(in.tellg());
+    in_ = std::move(in);
+  }
+
+  void run() {
+    static const char kMagic[] = "#ROSBAG V2.0\n";
+    std::string magic = readBytes(0, 13);
+    if (magic != kMagic) {
+      if (magic.rfind("#ROSBAG V", 0) == 0) fail(0, "unsupported bag version (need 2.0)");
+      fail(0, "not a ROS1 bag (bad magic)");
+    }
+    uint64_t off = 13;
+    uint64_t index_pos = 0;
+    uint32_t conn_count = 0, chunk_count = 0;
+    std::set<uint64_t> record_offsets, chunk_offsets;
+    uint32_t conns_after_index = 0, chunk_infos = 0;
+    // Inner record offsets of the last uncompressed chunk, for its index entries.
+    std::set<uint32_t> chunk_inner;
+    uint32_t chunk_size = 0;
+    bool chunk_plain = false;
+    bool first = true;
+    while (off < size_) {
+      Record r = readRecord(off, size_);
+      record_offsets.insert(off);
+      if (first) {
+        if (r.op != 0x03) fail(off, "first record is not the bag header");
+        index_pos = u64(r, "index_pos", off);
+        conn_count = u32(r, "conn_count", off);
+        chunk_count = u32(r, "chunk_count", off);
+        if (index_pos == 0) {
+          fail(off, "bag is not indexed (the recording was not closed; try `rosbag reindex`)");
+        }
+        if (index_pos > size_) {
+          fail(off, "index position " + std::to_string(index_pos) +
+                        " lies beyond the end of the "
+                        "file (" +
+                        std::to_string(size_) + " bytes): the bag is truncated");
+        }
+        first = false;
+      } else if (r.op == 0x05) {
+        chunk_offsets.insert(off);
+        chunk_size = u32(r, "size", off);
+        const std::string comp = field(r, "compression", off);
+        chunk_plain = comp == "none";
+        if (comp != "none" && comp != "lz4" && comp != "bz2") {
+          fail(off, "unknown chunk compression '" + comp + "'");
+        }
+        chunk_inner.clear();
+        if (chunk_plain) {
+          if (chunk_size != r.data_len) {
+            fail(off, "uncompressed chunk size " + std::to_string(chunk_size) +
+                          " differs from its data length " + std::to_string(r.data_len));
+          }
+          uint64_t ioff = r.data_off;
+          const uint64_t iend = r.data_off + r.data_len;
+          while (ioff < iend) {
+            Record ir = readRecord(ioff, iend);
+            if (ir.op != 0x02 && ir.op != 0x07) {
+              fail(ioff, "unexpected record op " + std::to_string(ir.op) + " inside a chunk");
+            }
+            chunk_inner.insert(static_cast<uint32_t>(ioff - r.data_off));
+            ioff = ir.data_off + ir.data_len;
+          }
+        }
+      } else if (r.op == 0x04) {
+        if (chunk_offsets.empty()) fail(off, "index data before any chunk");
+        const uint32_t count = u32(r, "count", off);
+        if (static_cast<uint64_t>(count) * 12 != r.data_len) {
+          fail(off, "index data length " + std::to_string(r.data_len) + " does not hold " +
+                        std::to_string(count) + " entries");
+        }
+        const std::string entries = readBytes(r.data_off, r.data_len);
+        for (uint32_t k = 0; k < count; ++k) {
+          uint32_t sec, nsec, eoff;
+          std::memcpy(&sec, entries.data() + 12 * k, 4);
+          std::memcpy(&nsec, entries.data() + 12 * k + 4, 4);
+          std::memcpy(&eoff, entries.data() + 12 * k + 8, 4);
+          const bool ok = chunk_plain ? chunk_inner.count(eoff) > 0 : eoff < chunk_size;
+          if (!ok || nsec >= 1000000000u) {
+            fail(r.data_off + 12 * k,
+                 "index entry " + std::to_string(k) + " points outside its chunk's records");
+          }
+        }
+      } else if (r.op == 0x06) {
+        const uint64_t pos = u64(r, "chunk_pos", off);
+        if (!chunk_offsets.count(pos)) {
+          fail(off, "chunk info points to byte " + std::to_string(pos) + ", which is no chunk");
+        }
+        ++chunk_infos;
+      } else if (r.op == 0x07) {
+        if (off >= index_pos) ++conns_after_index;
+      } else if (r.op != 0x02) {
+        fail(off, "unexpected record op " + std::to_string(r.op));
+      }
+      off = r.data_off + r.data_len;
+    }
+    if (first) fail(13, "no bag header record: the file is truncated");
+    if (!record_offsets.count(index_pos)) {
+      fail(index_pos, "the bag header's index position is not the start of a record");
+    }
+    if (conns_after_index != conn_count || chunk_infos != chunk_count) {
+      fail(index_pos, "index holds " + std::to_string(conns_after_index) + " connections and " +
+                          std::to_string(chunk_infos) + " chunk infos, the header announces " +
+                          std::to_string(conn_count) + " and " + std::to_string(chunk_count) +
+                          ": the bag is truncated or corrupt");
+    }
+  }
+
+ private:
+  struct Record {
+    uint8_t op = 0;
+    std::map<std::string, std::string> fields;
+    uint64_t data_off = 0;
+    uint32_t data_len = 0;
+  };
+
+  [[noreturn]] void fail(uint64_t at, const std::string& what) const {
+    throw SourceError(path_ + ": corrupt bag at byte " + std::to_string(at) + ": " + what);
+  }
+
+  std::string readBytes(uint64_t at, uint64_t n) {
+    if (at + n > size_) fail(at, "unexpected end of file (truncated bag)");
+    std::string s(n, '\0');
+    in_.seekg(static_cast<std::streamoff>(at));
+    in_.read(s.data(), static_cast<std::streamsize>(n));
+    if (!in_) fail(at, "read error");
+    return s;
+  }
+
+  uint32_t readU32(uint64_t at, uint64_t limit) {
+    if (at + 4 > limit) fail(at, "record length field runs past the end of its container");
+    const std::string b = readBytes(at, 4);
+    uint32_t v;
+    std::memcpy(&v, b.data(), 4);
+    return v;
+  }
+
+  Record readRecord(uint64_t off, uint64_t limit) {
+    Record r;
+    const uint32_t hlen = readU32(off, limit);
+    if (off + 4 + hlen + 4 > limit)
+      fail(off,
+           "record header length " + std::to_string(hlen) + " runs past the end of its container");
+    const std::string h = readBytes(off + 4, hlen);
+    size_t p = 0;
+    while (p < h.size()) {
+      if (p + 4 > h.size()) fail(off + 4 + p, "truncated header field length");
+      uint32_t flen;
+      std::memcpy(&flen, h.data() + p, 4);
+      p += 4;
+      if (flen > h.size() - p) fail(off + 4 + p, "header field runs past its header");
+      const std::string f = h.substr(p, flen);
+      p += flen;
+      const auto eq = f.find('=');
+      if (eq == std::string::npos) fail(off + 4 + p - flen, "header field without '='");
+      r.fields[f.substr(0, eq)] = f.substr(eq + 1);
+    }
+    const auto op = r.fields.find("op");
+    if (op == r.fields.end() || op->second.size() != 1) fail(off, "record without an op field");
+    r.op = static_cast<uint8_t>(op->second[0]);
+    r.data_len = readU32(off + 4 + hlen, limit);
+    r.data_off = off + 8 + hlen;
+    if (r.data_off + r.data_len > limit) {
+      fail(off, "record data length " + std::to_string(r.data_len) +
+                    " runs past the end of its container (truncated bag?)");
+    }
+    return r;
+  }
+
+  const std::string& field(const Record& r, const char* name, uint64_t off) const {
+    const auto it = r.fields.find(name);
+    if (it == r.fields.end()) fail(off, std::string("record lacks field '") + name + "'");
+    return it->second;
+  }
+  uint32_t u32(const Record& r, const char* name, uint64_t off) const {
+    const std::string& v = field(r, name, off);
+    if (v.size() != 4) fail(off, std::string("field '") + name + "' is not 4 bytes");
+    uint32_t x;
+    std::memcpy(&x, v.data(), 4);
+    return x;
+  }
+  uint64_t u64(const Record& r, const char* name, uint64_t off) const {
+    const std::string& v = field(r, name, off);
+    if (v.size() != 8) fail(off, std::string("field '") + name + "' is not 8 bytes");
+    uint64_t x;
+    std::memcpy(&x, v.data(), 8);
+    return x;
+  }
+
+  std::string path_;
+  std::ifstream in_;
+  uint64_t size_ = 0;
+};
+
+// ------------------------------------------------------------------ bag access helpers
+void openBag(rosbag::Bag& bag, const std::string& path) {
+  validateBagStructure(path);
+  try {
+    bag.open(path, rosbag::bagmode::Read);
+  } catch (const std::exception& e) {
+    throw SourceError(path + ": cannot open bag: " + e.what());
+  }
+}
+
+std::string topicList(const std::vector<BagTopicInfo>& topics) {
+  std::string s;
+  for (const auto& t : topics) {
+    if (!s.empty()) s += ", ";
+    s += t.topic + " (" + t.datatype + ", " + std::to_string(t.messages) + " msgs)";
+  }
+  return s.empty() ? "none" : s;
+}
+
+std::vector<BagTopicInfo> topicsOf(const rosbag::Bag& bag) {
+  std::map<std::string, BagTopicInfo> by_topic;
+  rosbag::View all(bag);
+  for (const rosbag::ConnectionInfo* c : all.getConnections()) {
+    auto& info = by_topic[c->topic];
+    info.topic = c->topic;
+    info.datatype = c->datatype;
+  }
+  for (auto& [topic, info] : by_topic) {
+    rosbag::View v(bag, rosbag::TopicQuery(topic));
+    info.messages = v.size();
+  }
+  std::vector<BagTopicInfo> out;
+  for (auto& [topic, info] : by_topic) out.push_back(info);
+  return out;
+}
+
+// Checks that `topic` exists with `type`; throws with the list of what the bag has.
+void requireTopic(const std::string& path, const std::vector<BagTopicInfo>& topics,
+                  const std::string& topic, const std::string* type) {
+  for (const auto& t : topics) {
+    if (t.topic != topic) continue;
+    if (type && t.datatype != *type) {
+      throw SourceError(path + ": topic " + topic + " has type " + t.datatype + ", expected " +
+                        *type);
+    }
+    return;
+  }
+  throw SourceError(path + ": topic " + topic + " is not in the bag; it has: " + topicList(topics));
+}
+
+sod_time_ns stampNs(const ros::Time& t) { return static_cast<sod_time_ns>(t.toNSec()); }
+
+template <typename Msg>
+boost::shared_ptr<Msg> decode(const rosbag::MessageInstance& m, const std::string& path,
+                              uint64_t index) {
+  try {
+    boost::shared_ptr<Msg> msg = m.instantiate<Msg>();
+    if (!msg) throw std::runtime_error("type mismatch (" + m.getDataType() + ")");
+    return msg;
+  } catch (const std::exception& e) {
+    throw SourceError(path + ": message " + std::to_string(index) + " on " + m.getTopic() +
+                      " cannot be decoded: " + e.what());
+  }
+}
+
+bool imageEncoding(const std::string& enc, sod_image_encoding& out, uint32_t& bpp) {
+  if (enc == "mono8" || enc == "8UC1") {
+    out = SOD_IMAGE_MONO8;
+    bpp = 1;
+  } else if (enc == "bgr8" || enc == "8UC3") {
+    out = SOD_IMAGE_BGR8;
+    bpp = 3;
+  } else if (enc == "rgb8") {
+    out = SOD_IMAGE_RGB8;
+    bpp = 3;
+  } else if (enc == "mono16" || enc == "16UC1") {
+    out = SOD_IMAGE_MONO16;
+    bpp = 2;
+  } else {
+    return false;
+  }
+  return true;
+}
+
+// ------------------------------------------------------------------ the source
+class RosbagSource : public OrderedSource {
+ public:
+  RosbagSource(const SourceConfig& cfg, const std::map<std::string, double>& offsets)
+      : OrderedSource(cfg, offsets), path_(cfg.path) {
+    if (cfg.topics.empty()) throw SourceError(path_ + ": source.topics maps no topic to a sensor");
+    openBag(bag_, path_);
+    try {
+      const auto topics = topicsOf(bag_);
+      std::vector<std::string> wanted;
+      for (const auto& [topic, sensor] : cfg.topics) {
+        requireTopic(path_, topics, topic, nullptr);
+        topic_to_sensor_[topic] = sensor;
+        wanted.push_back(topic);
+      }
+      for (const auto& [topic, sensor] : cfg.topics) {
+        bool is_right = false;
+        for (const auto& [l, r] : cfg.stereo_pairs) is_right |= (r == sensor);
+        if (!is_right) sensors_.push_back(sensor);
+      }
+      rosbag::View span(bag_, rosbag::TopicQuery(wanted));
+      if (span.size() == 0) throw SourceError(path_ + ": the mapped topics hold no messages");
+      begin_ = stampNs(span.getBeginTime());
+      end_ = stampNs(span.getEndTime());
+      initCrop();
+      // Restrict the bag-time range to the crop, with a margin for header/receive latency.
+      const sod_time_ns margin = 2000000000LL;
+      const sod_time_ns b = std::max<sod_time_ns>(
+          begin_,
+          begin_ + static_cast<sod_time_ns>(std::max(0.0, cfg.start_offset_s) * 1e9) - margin);
+      ros::Time tb, te;
+      tb.fromNSec(static_cast<uint64_t>(b));
+      te = ros::TIME_MAX;
+      if (cfg.duration_s > 0.0) {
+        te.fromNSec(static_cast<uint64_t>(b + margin +
+                                          static_cast<sod_time_ns>(cfg.duration_s * 1e9) + margin));
+      }
+      view_ = std::make_unique<rosbag::View>(bag_, rosbag::TopicQuery(wanted), tb, te);
+      it_ = view_->begin();
+    } catch (const SourceError&) {
+      throw;
+    } catch (const std::exception& e) {
+      throw SourceError(path_ + ": cannot index bag: " + e.what());
+    }
+  }
+
+  sod_time_ns startTime() const override { return begin_; }
+  sod_time_ns endTime() const override { return end_; }
+  std::vector<std::string> sensors() const override { return sensors_; }
+
+ protected:
+  bool readRaw(Measurement& out) override {
+    while (true) {
+      try {
+        if (it_ == view_->end()) return false;
+        const rosbag::MessageInstance& m = *it_;
+        const uint64_t index = index_++;
+        const bool ok = convert(m, index, out);
+        ++it_;
+        if (ok) return true;
+      } catch (const SourceError&) {
+        throw;
+      } catch (const std::exception& e) {
+        throw SourceError(path_ + ": reading message " + std::to_string(index_) +
+                          " failed: " + e.what());
+      }
+    }
+  }
+
+ private:
+  void malformed(const rosbag::MessageInstance& m, uint64_t index, const std::string& why) {
+    ++stats_.malformed;
+    logEvent(path_ + ": message " + std::to_string(index) + " on " + m.getTopic() + " (" +
+             m.getDataType() + ") skipped: " + why);
+  }
+
+  bool convert(const rosbag::MessageInstance& m, uint64_t index, Measurement& out) {
+    const std::string& type = m.getDataType();
+    out = Measurement{};
+    out.sensor = topic_to_sensor_.at(m.getTopic());
+    if (type == kImu) {
+      const auto msg = decode<sensor_msgs::Imu>(m, path_, index);
+      out.kind = SOD_MEAS_IMU;
+      out.t = stampNs(msg->header.stamp);
+      const auto& w = msg->angular_velocity;
+      const auto& a = msg->linear_acceleration;
+      out.imu.gyro[0] = w.x, out.imu.gyro[1] = w.y, out.imu.gyro[2] = w.z;
+      out.imu.acc[0] = a.x, out.imu.acc[1] = a.y, out.imu.acc[2] = a.z;
+      for (double v : {w.x, w.y, w.z, a.x, a.y, a.z}) {
+        if (!std::isfinite(v)) {
+          malformed(m, index, "non-finite IMU value");
+          return false;
+        }
+      }
+    } else if (type == kCloud) {
+      const auto msg = decode<sensor_msgs::PointCloud2>(m, path_, index);
+      out.kind = SOD_MEAS_POINT_CLOUD;
+      out.t = stampNs(msg->header.stamp);
+      PointCloud2View v;
+      v.width = msg->width;
+      v.height = msg->height;
+      v.point_step = msg->point_step;
+      v.row_step = msg->row_step;
+      v.is_bigendian = msg->is_bigendian;
+      v.data = msg->data.data();
+      v.data_size = msg->data.size();
+      v.stamp = out.t;
+      for (const auto& f : msg->fields) v.fields.push_back({f.name, f.offset, f.datatype, f.count});
+      std::string why;
+      if (!decodePointCloud2(v, out.cloud, why)) {
+        malformed(m, index, why);
+        return false;
+      }
+    } else if (type == kImage) {
+      const auto msg = decode<sensor_msgs::Image>(m, path_, index);
+      out.kind = SOD_MEAS_IMAGE;
+      out.t = stampNs(msg->header.stamp);
+      ImageData img;
+      uint32_t bpp = 1;
+      if (!imageEncoding(msg->encoding, img.encoding, bpp)) {
+        malformed(m, index, "unsupported image encoding '" + msg->encoding + "'");
+        return false;
+      }
+      img.width = msg->width;
+      img.height = msg->height;
+      img.stride = msg->step;
+      if (static_cast<uint64_t>(msg->step) < static_cast<uint64_t>(msg->width) * bpp ||
+          static_cast<uint64_t>(msg->step) * msg->height > msg->data.size()) {
+        malformed(m, index,
+                  "image data (" + std::to_string(msg->data.size()) + " bytes, step " +
+                      std::to_string(msg->step) + ") too small for " + std::to_string(msg->width) +
+                      "x" + std::to_string(msg->height));
+        return false;
+      }
+      img.data.assign(msg->data.begin(),
+                      msg->data.begin() + static_cast<size_t>(msg->step) * msg->height);
+      if (img.encoding == SOD_IMAGE_MONO16 && msg->is_bigendian) {
+        for (size_t k = 0; k + 1 < img.data.size(); k += 2) std::swap(img.data[k], img.data[k + 1]);
+      }
+      out.images.push_back(std::move(img));
+    } else if (type == kFix) {
+      const auto msg = decode<sensor_msgs::NavSatFix>(m, path_, index);
+      out.kind = SOD_MEAS_GNSS;
+      out.t = stampNs(msg->header.stamp);
+      out.gnss.status = msg->status.status;
+      out.gnss.latitude_deg = msg->latitude;
+      out.gnss.longitude_deg = msg->longitude;
+      out.gnss.altitude_m = msg->altitude;
+      std::copy(msg->position_covariance.begin(), msg->position_covariance.end(),
+                out.gnss.position_covariance);
+      out.gnss.covariance_type = msg->position_covariance_type;
+    } else if (type == kOdom) {
+      const auto msg = decode<nav_msgs::Odometry>(m, path_, index);
+      out.kind = SOD_MEAS_WHEEL;
+      out.t = stampNs(msg->header.stamp);
+      out.wheel.kind = SOD_WHEEL_BODY_TWIST;
+      const auto& tw = msg->twist.twist;
+      out.wheel.linear[0] = tw.linear.x, out.wheel.linear[1] = tw.linear.y;
+      out.wheel.linear[2] = tw.linear.z;
+      out.wheel.angular[0] = tw.angular.x, out.wheel.angular[1] = tw.angular.y;
+      out.wheel.angular[2] = tw.angular.z;
+      std::copy(msg->twist.covariance.begin(), msg->twist.covariance.end(), out.wheel.covariance);
+    } else {
+      out.kind = SOD_MEAS_GENERIC;
+      out.t = stampNs(m.getTime());
+      out.generic.type_name = type;
+      out.generic.bytes.resize(m.size());
+      ros::serialization::OStream s(out.generic.bytes.data(),
+                                    static_cast<uint32_t>(out.generic.bytes.size()));
+      m.write(s);
+    }
+    return true;
+  }
+
+  std::string path_;
+  rosbag::Bag bag_;
+  std::unique_ptr<rosbag::View> view_;
+  rosbag::View::iterator it_;
+  std::map<std::string, std::string> topic_to_sensor_;
+  std::vector<std::string> sensors_;
+  sod_time_ns begin_ = 0, end_ = 0;
+  uint64_t index_ = 0;
+};
+
+// Iterates every message of one topic of the expected type.
+template <typename Msg, typename Fn>
+void forEachMessage(const std::string& path, const std::string& topic, const std::string& type,
+                    Fn fn) {
+  rosbag::Bag bag;
+  openBag(bag, path);
+  try {
+    requireTopic(path, topicsOf(bag), topic, &type);
+    rosbag::View view(bag, rosbag::TopicQuery(topic));
+    uint64_t index = 0;
+    for (const rosbag::MessageInstance& m : view) fn(*decode<Msg>(m, path, index++));
+  } catch (const SourceError&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw SourceError(path + ": reading " + topic + " failed: " + e.what());
+  }
+}
+
+}  // namespace
+
+void validateBagStructure(const std::string& bag) {
+  BagWalker w(bag);
+  w.run();
+}
+
+std::vector<BagTopicInfo> listBagTopics(const std::string& path) {
+  rosbag::Bag bag;
+  openBag(bag, path);
+  try {
+    return topicsOf(bag);
+  } catch (const std::exception& e) {
+    throw SourceError(path + ": cannot list topics: " + e.what());
+  }
+}
+
+std::unique_ptr<Source> makeRosbagSource(const SourceConfig& cfg,
+                                         const std::map<std::string, double>& offsets_s) {
+  return std::make_unique<RosbagSource>(cfg, offsets_s);
+}
+
+std::vector<StampedPose> readGroundTruth(const std::string& bag, const std::string& topic) {
+  std::vector<StampedPose> out;
+  forEachMessage<geometry_msgs::PoseStamped>(
+      bag, topic, kPose, [&](const geometry_msgs::PoseStamped& msg) {
+        StampedPose sp;
+        sp.t = stampNs(msg.header.stamp);
+        sp.p = {msg.pose.position.x, msg.pose.position.y, msg.pose.position.z};
+        const auto& o = msg.pose.orientation;
+        sp.q = Eigen::Quaterniond(o.w, o.x, o.y, o.z);
+        const double n = sp.q.norm();
+        if (n > 1e-9)
+          sp.q.coeffs() /= n;
+        else
+          sp.q = Eigen::Quaterniond::Identity();
+        out.push_back(sp);
+      });
+  return out;
+}
+
+std::vector<StampedGnssFix> readNavSatFixes(const std::string& bag, const std::string& topic) {
+  std::vector<StampedGnssFix> out;
+  forEachMessage<sensor_msgs::NavSatFix>(bag, topic, kFix, [&](const sensor_msgs::NavSatFix& msg) {
+    StampedGnssFix f;
+    f.t = stampNs(msg.header.stamp);
+    f.fix.status = msg.status.status;
+    f.fix.latitude_deg = msg.latitude;
+    f.fix.longitude_deg = msg.longitude;
+    f.fix.altitude_m = msg.altitude;
+    std::copy(msg.position_covariance.begin(), msg.position_covariance.end(),
+              f.fix.position_covariance);
+    f.fix.covariance_type = msg.position_covariance_type;
+    out.push_back(f);
+  });
+  return out;
+}
+
+}  // namespace superodom

@@ -1,0 +1,117 @@
+// Data sources: a time-ordered stream of Measurements from a recording (ROS1 bag, EuRoC folder).
+// Every source applies the per-sensor time offsets of the deployment (t_host = t_sensor +
+// offset), restores non-decreasing host time with a bounded reorder buffer, merges stereo pairs
+// and crops to [start_offset_s, start_offset_s + duration_s] after startTime() (no lower bound
+// when start_offset_s is 0, so stamps slightly before the file's first record time survive).
+// The reorder buffer holds a measurement until the newest input is reorder_window_s plus the
+// spread of the configured offsets (max - min, a known shift between streams) past it; anything
+// arriving later than that behind the delivered stream is dropped and counted.
+#pragma once
+
+#include <superodom/plugin_abi.h>
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "core/config/deployment.h"
+#include "core/io/measurement.h"
+
+namespace superodom {
+
+// Thrown for unreadable input; what() says where: file, line or message index and topic, and
+// the byte offset for a corrupt bag.
+class SourceError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct SourceStats {
+  uint64_t delivered = 0;             // measurements returned by next()
+  uint64_t reordered = 0;             // arrived late but within the reorder window: re-sorted
+  uint64_t dropped_out_of_order = 0;  // arrived later than the reorder window allows: dropped
+  uint64_t malformed = 0;             // unusable messages skipped (each also logged in events)
+  uint64_t unpaired_stereo = 0;       // stereo images without a partner within 1 ms: dropped
+  std::vector<std::string> events;    // human-readable log of recoverable problems (capped)
+};
+
+class Source {
+ public:
+  virtual ~Source();
+  // Fills `out` with the next measurement in non-decreasing host time; false at the end.
+  // Throws SourceError for unrecoverable input problems.
+  virtual bool next(Measurement& out) = 0;
+  // Share of the input time span already delivered, 0..1.
+  virtual double progress() const = 0;
+  // Host-clock span of the input [ns] (before cropping).
+  virtual sod_time_ns startTime() const = 0;
+  virtual sod_time_ns endTime() const = 0;
+  // Sensor names this source produces (stereo right cameras are merged into the left).
+  virtual std::vector<std::string> sensors() const = 0;
+  virtual const SourceStats& stats() const { return stats_; }
+
+ protected:
+  SourceStats stats_;
+};
+
+// cfg.type "rosbag" or "euroc". time_offset_s_by_sensor: sensor name -> offset [s] (missing
+// names have 0). Throws SourceError (bad path, missing topic/folder, corrupt file) or
+// ConfigError (unknown type).
+std::unique_ptr<Source> makeSource(const SourceConfig& cfg,
+                                   const std::map<std::string, double>& time_offset_s_by_sensor);
+
+// Implementation helper shared by the concrete sources: a reader hands over measurements in
+// file order (host clock not yet applied) through readRaw(); this class applies offsets, merges
+// stereo pairs, crops, and reorders.
+class OrderedSource : public Source {
+ public:
+  bool next(Measurement& out) override;
+  double progress() const override;
+
+ protected:
+  OrderedSource(const SourceConfig& cfg, const std::map<std::string, double>& offsets_s);
+  // Next measurement in file order with `sensor` and `t` (sensor clock) set; false at the end.
+  virtual bool readRaw(Measurement& out) = 0;
+  // Must be called by the derived constructor once startTime() is known.
+  void initCrop();
+  void logEvent(const std::string& what);
+  std::string rightOf(const std::string& left) const;  // "" if not a stereo left
+  // Host-time crop bounds (valid after initCrop()), so readers can skip expensive decoding.
+  sod_time_ns cropBegin() const { return crop_begin_; }
+  sod_time_ns cropEnd() const { return crop_end_; }
+
+ private:
+  struct Entry {
+    sod_time_ns t;
+    uint64_t seq;
+    std::shared_ptr<Measurement> m;
+  };
+  struct Later {
+    bool operator()(const Entry& a, const Entry& b) const {
+      return a.t != b.t ? a.t > b.t : a.seq > b.seq;
+    }
+  };
+  void accept(std::shared_ptr<Measurement> m);
+  void push(std::shared_ptr<Measurement> m);
+  void flushStereo(bool all);
+  bool fill();
+
+  SourceConfig cfg_;
+  std::map<std::string, sod_time_ns> offsets_ns_;
+  std::map<std::string, std::string> right_to_left_;
+  sod_time_ns window_ns_ = 0;   // configured reorder window
+  sod_time_ns horizon_ns_ = 0;  // window + spread of the time offsets
+  sod_time_ns crop_begin_ = 0, crop_end_ = 0;
+  std::vector<Entry> heap_;
+  uint64_t seq_ = 0;
+  sod_time_ns newest_in_ = INT64_MIN;  // newest host time that entered the buffer
+  sod_time_ns last_out_ = INT64_MIN;   // last host time delivered
+  bool input_done_ = false;
+  // Unmatched stereo halves, by left sensor name; 0 = left view, 1 = right view.
+  std::map<std::string, std::vector<std::shared_ptr<Measurement>>> pending_[2];
+};
+
+}  // namespace superodom
