@@ -31,6 +31,8 @@ struct SlipConfig {
   double gate_chi2 = 22.46;         // chi-square(6 dof) 99.9 % quantile
   double covariance_scale = 100.0;  // minimum covariance inflation while slipping
   int recovery_factors = 5;
+  // How long a factor may wait for the IMU prediction to cover its end time [s] (plugin only).
+  double max_delay_s = 0.25;
 };
 
 class SlipDetector {

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <deque>
 #include <string>
 
 #include "plugins/wheel/slip_detector.h"
@@ -89,6 +90,7 @@ WheelParams parseWheelParams(const std::string& json_text) {
         s.get("covariance_scale", p.slip.covariance_scale, jp::Range::atLeast(1.0));
     p.slip.recovery_factors =
         s.get("recovery_factors", p.slip.recovery_factors, jp::Range::atLeast(1));
+    p.slip.max_delay_s = s.get("max_delay_s", p.slip.max_delay_s, non_negative);
     s.finish();
     r.finish();
     return p;
@@ -123,11 +125,13 @@ class WheelOdometryPlugin : public Plugin {
       ++num_gaps_;
       host_.warn(fmt("wheel: %.3f s gap in wheel messages (max_gap_s %.3f); interval restarted", dt,
                      params_.max_gap_s));
+      processPending(w.t, false);
       restart(w.t, twist);
       return;
     }
     integrator_.integrate(twist, dt);
     t_last_ = w.t;
+    processPending(w.t, false);
     if ((w.t - t0_) * kNsToS >= params_.min_interval_s - 1e-9) {
       emitFactor(w.t);
       restart(w.t, twist);
@@ -135,9 +139,11 @@ class WheelOdometryPlugin : public Plugin {
   }
 
   void stop() override {
+    processPending(t_last_, true);
     host_.info("wheel: " + std::to_string(num_factors_) + " factors submitted, " +
                std::to_string(num_rejected_) + " rejected by the host, " +
                std::to_string(num_slip_factors_) + " with slip-inflated covariance, " +
+               std::to_string(num_unchecked_) + " without an IMU prediction to check, " +
                std::to_string(num_gaps_) + " gaps, " + std::to_string(num_out_of_order_) +
                " out-of-order messages");
   }
@@ -195,17 +201,50 @@ class WheelOdometryPlugin : public Plugin {
     running_ = true;
   }
 
-  void emitFactor(sod_time_ns t1) {
+  // A finished interval waits here until the IMU prediction covers t1: in replay the wheel
+  // message at t1 usually arrives before the IMU sample after t1, so predictState(t1) would
+  // still be SOD_UNAVAILABLE.
+  struct PendingFactor {
+    sod_time_ns t0, t1;
     Pose T_B0_B1;
     Matrix6 P_B;
-    sensorToBody(integrator_.T_S0_S(), integrator_.factorCovariance(), T_B_S_, &T_B0_B1, &P_B);
-    if (params_.slip.enabled) P_B *= checkSlip(t1, T_B0_B1, P_B);
+  };
 
+  void emitFactor(sod_time_ns t1) {
+    PendingFactor p{t0_, t1, Pose(), Matrix6::Zero()};
+    sensorToBody(integrator_.T_S0_S(), integrator_.factorCovariance(), T_B_S_, &p.T_B0_B1, &p.P_B);
+    pending_.push_back(p);
+    processPending(t1, false);
+  }
+
+  // Checks and submits pending factors in order. A factor whose prediction is still missing
+  // after slip/max_delay_s (or at stop) goes out unchecked with the current slip inflation.
+  void processPending(sod_time_ns now, bool flush) {
+    while (!pending_.empty()) {
+      PendingFactor& p = pending_.front();
+      double inflation = 1.0;
+      if (params_.slip.enabled) {
+        double d2 = 0.0;
+        Pose T_pred;
+        if (predictRelative(p.t0, p.t1, &T_pred, &d2, p.T_B0_B1, p.P_B)) {
+          inflation = applySlipVerdict(p, T_pred, d2);
+        } else if (flush || (now - p.t1) * kNsToS > params_.slip.max_delay_s) {
+          ++num_unchecked_;
+          inflation = slip_.slipping() ? last_inflation_ : 1.0;
+        } else {
+          return;  // wait for the IMU
+        }
+      }
+      submit(p.t0, p.t1, p.T_B0_B1, inflation * p.P_B);
+      pending_.pop_front();
+    }
+  }
+
+  void submit(sod_time_ns t0, sod_time_ns t1, const Pose& T_B0_B1, const Matrix6& P_B) {
     sod_factor f = makeFactor(SOD_FACTOR_RELATIVE_POSE);
-    f.t0 = t0_;
+    f.t0 = t0;
     f.t1 = t1;
-    const Eigen::Quaterniond q(T_B0_B1.R);
-    const Eigen::Quaterniond qn = q.normalized();
+    const Eigen::Quaterniond qn = Eigen::Quaterniond(T_B0_B1.R).normalized();
     for (int i = 0; i < 3; ++i) f.translation[i] = T_B0_B1.t[i];
     for (int i = 0; i < 4; ++i) f.rotation[i] = qn.coeffs()[i];  // (x, y, z, w)
     Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>(f.covariance) = P_B;
@@ -213,22 +252,31 @@ class WheelOdometryPlugin : public Plugin {
       ++num_factors_;
     } else {
       ++num_rejected_;
-      host_.warn("wheel: factor [" + std::to_string(t0_) + ", " + std::to_string(t1) +
+      host_.warn("wheel: factor [" + std::to_string(t0) + ", " + std::to_string(t1) +
                  "] ns rejected by the host");
     }
   }
 
-  // Compares the wheel motion with the IMU prediction; returns the covariance inflation.
-  double checkSlip(sod_time_ns t1, const Pose& T_wheel, const Matrix6& P_wheel) {
+  // IMU-predicted T_B0_B1 and the squared Mahalanobis distance of the wheel factor from it;
+  // false while the host cannot predict both ends.
+  bool predictRelative(sod_time_ns t0, sod_time_ns t1, Pose* T_pred, double* d2,
+                       const Pose& T_wheel, const Matrix6& P_wheel) const {
     sod_imu_state s0, s1;
-    if (!host_.predictState(t0_, &s0) || !host_.predictState(t1, &s1)) return slipInflation();
-    if (!allFinite(s0.covariance, 225) || !allFinite(s1.covariance, 225)) return slipInflation();
-    Pose T_W_B0 = stateToPose(s0), T_W_B1 = stateToPose(s1);
-    Pose T_pred;
+    if (!host_.predictState(t0, &s0) || !host_.predictState(t1, &s1)) return false;
+    if (!allFinite(s0.covariance, 225) || !allFinite(s1.covariance, 225) || !allFinite(s0.p_W, 3) ||
+        !allFinite(s1.p_W, 3) || !allFinite(s0.q_WB, 4) || !allFinite(s1.q_WB, 4))
+      return false;
     Matrix6 P_pred;
-    predictedRelativePose(T_W_B0, stateCovariance(s0), T_W_B1, stateCovariance(s1), &T_pred,
-                          &P_pred);
-    const double d2 = mahalanobisSquared(T_wheel, P_wheel, T_pred, P_pred);
+    predictedRelativePose(stateToPose(s0), stateCovariance(s0), stateToPose(s1),
+                          stateCovariance(s1), T_pred, &P_pred);
+    *d2 = mahalanobisSquared(T_wheel, P_wheel, *T_pred, P_pred);
+    return true;
+  }
+
+  // Feeds the slip detector; reports health changes; returns the covariance inflation.
+  double applySlipVerdict(const PendingFactor& p, const Pose& T_pred, double d2) {
+    const Pose& T_wheel = p.T_B0_B1;
+    const sod_time_ns t1 = p.t1;
     const SlipDetector::Verdict v = slip_.update(d2);
     last_inflation_ = v.inflation;
     if (v.slipping) ++num_slip_factors_;
@@ -249,9 +297,6 @@ class WheelOdometryPlugin : public Plugin {
     }
     return v.inflation;
   }
-
-  // Without a prediction the slip state cannot change; keep inflating while slipping.
-  double slipInflation() const { return slip_.slipping() ? last_inflation_ : 1.0; }
 
   static Pose stateToPose(const sod_imu_state& s) {
     Pose p;
@@ -275,8 +320,9 @@ class WheelOdometryPlugin : public Plugin {
   bool running_ = false;
   sod_time_ns t0_ = 0, t_last_ = 0;
   double last_inflation_ = 1.0;
+  std::deque<PendingFactor> pending_;
   long num_factors_ = 0, num_rejected_ = 0, num_slip_factors_ = 0, num_gaps_ = 0,
-       num_out_of_order_ = 0;
+       num_out_of_order_ = 0, num_unchecked_ = 0;
 };
 
 }  // namespace superodom::wheel

@@ -68,6 +68,14 @@ class WheelPluginTest : public ::testing::Test {
   void SetUp() override {
     plugin_ = std::make_unique<LoadedPlugin>(SUPERODOM_WHEEL_PLUGIN_PATH);
     setExtrinsic(Eigen::Isometry3d::Identity());
+    // Default IMU: always available, uninformative (the slip gate cannot fire), so factors
+    // go out immediately. Slip tests install an informative one.
+    host_.predict = [](sod_time_ns t, sod_imu_state* s) {
+      s->t = t;
+      s->q_WB[3] = 1.0;
+      for (int i = 0; i < 15; ++i) s->covariance[i * 15 + i] = 1e6;
+      return true;
+    };
   }
   void setExtrinsic(const Eigen::Isometry3d& T_B_S) {
     host_.extrinsics[kSensor] = makePose(T_B_S.translation(), Eigen::Quaterniond(T_B_S.linear()));
@@ -81,6 +89,7 @@ class WheelPluginTest : public ::testing::Test {
     const int n = static_cast<int>(std::llround((t_end - t_begin) * rate_hz));
     for (int k = 0; k <= n; ++k) {
       sod_wheel_odometry m = twistMessage(t_begin + k / rate_hz, v, w);
+      imu_horizon_ = m.t - 1;  // the newest IMU sample is just before this wheel message
       for (int i = 0; i < 3; ++i) m.covariance[i * 6 + i] = cov_v;
       for (int i = 3; i < 6; ++i) m.covariance[i * 6 + i] = cov_w;
       ASSERT_EQ(plugin_->send(SOD_MEAS_WHEEL, kSensor, &m), SOD_OK) << plugin_->error();
@@ -94,7 +103,18 @@ class WheelPluginTest : public ::testing::Test {
 
   FakeHost host_;
   std::unique_ptr<LoadedPlugin> plugin_;
+  sod_time_ns imu_horizon_ = 0;
 };
+
+// The IMU truth of the slip tests: 1 m/s straight ahead along W x, known to 1 mm / 0.1 mrad.
+bool straightAhead(sod_time_ns t, sod_imu_state* s) {
+  s->t = t;
+  s->p_W[0] = 1.0 * t * 1e-9;
+  s->q_WB[3] = 1.0;
+  s->v_W[0] = 1.0;
+  for (int i = 0; i < 15; ++i) s->covariance[i * 15 + i] = i < 3 ? 1e-6 : 1e-8;
+  return true;
+}
 
 TEST_F(WheelPluginTest, DescriptorDeclaresWheelToRelativePose) {
   const sod_plugin_descriptor& d = plugin_->descriptor();
@@ -232,14 +252,7 @@ TEST_F(WheelPluginTest, HuskyExtrinsicIsApplied) {
 TEST_F(WheelPluginTest, SlipDegradesHealthAndInflatesCovariance) {
   // The IMU knows the truth: 1 m/s straight ahead along W x. From 2 s to 3 s the wheels spin
   // at 2x the speed (slip); the plugin must notice, inflate, and recover.
-  host_.predict = [](sod_time_ns t, sod_imu_state* s) {
-    s->t = t;
-    s->p_W[0] = 1.0 * t * 1e-9;
-    s->q_WB[3] = 1.0;
-    s->v_W[0] = 1.0;
-    for (int i = 0; i < 15; ++i) s->covariance[i * 15 + i] = i < 3 ? 1e-6 : 1e-8;
-    return true;
-  };
+  host_.predict = straightAhead;
   create();
   drive(0.0, 2.0, 10.0, Eigen::Vector3d(1.0, 0, 0), Eigen::Vector3d::Zero());
   const size_t before = host_.factors.size();
@@ -258,6 +271,38 @@ TEST_F(WheelPluginTest, SlipDegradesHealthAndInflatesCovariance) {
   EXPECT_EQ(host_.health[1].state, SOD_HEALTH_OK);
   EXPECT_TRUE(host_.rejections.empty());
   EXPECT_NEAR(factorCovariance(host_.factors.back())(0, 0), normal_var, 1e-12);
+}
+
+// In replay the wheel message at t1 arrives before the IMU sample after t1: the factor waits
+// one message for the prediction and the slip is still caught.
+TEST_F(WheelPluginTest, SlipIsCaughtWhenTheImuLagsTheWheels) {
+  host_.predict = [this](sod_time_ns t, sod_imu_state* s) {
+    return t <= imu_horizon_ && straightAhead(t, s);
+  };
+  create();
+  drive(0.0, 2.0, 10.0, Eigen::Vector3d(1.0, 0, 0), Eigen::Vector3d::Zero());
+  EXPECT_EQ(host_.factors.size(), 19u);  // the last one waits for the IMU
+  drive(2.1, 3.0, 10.0, Eigen::Vector3d(2.0, 0, 0), Eigen::Vector3d::Zero());
+  ASSERT_EQ(host_.health.size(), 1u);
+  EXPECT_EQ(host_.health[0].state, SOD_HEALTH_DEGRADED);
+  EXPECT_EQ(host_.health[0].t, 2100 * kSecond / 1000);  // the first slipping factor's end
+  ASSERT_EQ(plugin_->stop(), SOD_OK);
+  EXPECT_EQ(host_.factors.size(), 30u);  // stop() flushes the waiting factor
+  for (size_t k = 1; k < host_.factors.size(); ++k)
+    EXPECT_EQ(host_.factors[k].t0, host_.factors[k - 1].t1);  // in order, no gaps
+  EXPECT_TRUE(host_.logged("1 without an IMU prediction"));
+}
+
+TEST_F(WheelPluginTest, FactorsGoOutUncheckedWhenNoPredictionComes) {
+  host_.predict = [](sod_time_ns, sod_imu_state*) { return false; };
+  create(R"({"slip": {"max_delay_s": 0.25}})");
+  drive(0.0, 2.0, 10.0, Eigen::Vector3d(1.0, 0, 0), Eigen::Vector3d::Zero());
+  // Factors ending within 0.25 s of the newest message (t1 = 1.8, 1.9, 2.0 s) still wait.
+  EXPECT_EQ(host_.factors.size(), 17u);
+  ASSERT_EQ(plugin_->stop(), SOD_OK);
+  EXPECT_EQ(host_.factors.size(), 20u);
+  EXPECT_TRUE(host_.health.empty());
+  EXPECT_TRUE(host_.logged("20 without an IMU prediction"));
 }
 
 TEST_F(WheelPluginTest, NoSlipAlarmWhenWheelsAgreeWithTheImu) {
