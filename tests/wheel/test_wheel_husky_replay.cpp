@@ -70,6 +70,11 @@ class GyroPrediction {
       R_.push_back(R);
     }
   }
+  // Stamp of the newest IMU sample at or before t (what a time-ordered replay has seen).
+  sod_time_ns newestSampleAtOrBefore(sod_time_ns t) const {
+    const auto it = std::upper_bound(t_.begin(), t_.end(), t);
+    return it == t_.begin() ? t_.front() - 1 : *(it - 1);
+  }
   bool operator()(sod_time_ns t, sod_imu_state* s) const {
     if (t < t_.front() || t > t_.back()) return false;
     const size_t i = std::upper_bound(t_.begin(), t_.end(), t) - t_.begin() - 1;
@@ -109,11 +114,17 @@ struct ReplayResult {
   // RMS over factors of the rotation difference between the wheel factor and the gyro's
   // prediction: full angle, and its component about the base z (yaw) axis [rad].
   double rms_rotation_residual = 0, rms_yaw_residual = 0;
+  long num_unchecked = -1;  // factors submitted without an IMU prediction (from stop()'s log)
 };
 
 ReplayResult replay(const std::vector<Row>& wheel, const GyroPrediction& gyro, bool ros2_swapped) {
   FakeHost host;
-  host.predict = [&gyro](sod_time_ns t, sod_imu_state* s) { return gyro(t, s); };
+  // As in the core's time-ordered replay, the prediction only reaches the newest IMU sample
+  // delivered before the wheel message; factors wait for it (slip/max_delay_s).
+  sod_time_ns imu_horizon = 0;
+  host.predict = [&gyro, &imu_horizon](sod_time_ns t, sod_imu_state* s) {
+    return t <= imu_horizon && gyro(t, s);
+  };
   const Eigen::Isometry3d T_S_B = huskyT_S_B(ros2_swapped), T_B_S = T_S_B.inverse();
   host.extrinsics["wheel_odom"] = makePose(T_B_S.translation(), Eigen::Quaterniond(T_B_S.linear()));
   LoadedPlugin plugin(SUPERODOM_WHEEL_PLUGIN_PATH);
@@ -123,6 +134,7 @@ ReplayResult replay(const std::vector<Row>& wheel, const GyroPrediction& gyro, b
     std::memset(&m, 0, sizeof(m));
     m.struct_size = sizeof(m);
     m.t = r.t;
+    imu_horizon = gyro.newestSampleAtOrBefore(r.t);
     m.kind = SOD_WHEEL_BODY_TWIST;
     for (int i = 0; i < 3; ++i) {
       m.linear[i] = r.v[8 + i];
@@ -136,6 +148,12 @@ ReplayResult replay(const std::vector<Row>& wheel, const GyroPrediction& gyro, b
   EXPECT_EQ(plugin.stop(), SOD_OK);
 
   ReplayResult res;
+  for (const LogLine& l : host.logs) {
+    const size_t pos = l.message.find(" without an IMU prediction");
+    if (pos == std::string::npos) continue;
+    const size_t begin = l.message.rfind(", ", pos);
+    res.num_unchecked = std::stol(l.message.substr(begin + 2, pos - begin - 2));
+  }
   res.num_factors = host.factors.size();
   res.num_rejected = host.rejections.size();
   size_t h = 0, slipping_factors = 0;
@@ -191,6 +209,8 @@ TEST_F(HuskyReplay, PathLengthAndEndPoseMatchTheWheelController) {
   // One factor per 10 Hz message (two gaps of ~0.2 s are bridged, none restarts).
   EXPECT_EQ(res.num_factors, wheel_->size() - 1);
   EXPECT_EQ(res.num_rejected, 0u);
+  // Every factor but the one flushed by stop() waited for and got its IMU slip check.
+  EXPECT_EQ(res.num_unchecked, 1);
   // The README's ~359 m, within 2 %.
   EXPECT_NEAR(res.path_length_m, 359.0, 0.02 * 359.0) << res.path_length_m;
 
