@@ -13,6 +13,11 @@
 namespace superodom {
 namespace {
 
+std::string fileName(const std::string& path) {
+  const auto slash = path.find_last_of('/');
+  return slash == std::string::npos ? path : path.substr(slash + 1);
+}
+
 bool endsWithCsv(const std::string& p) {
   if (p.size() < 4) return false;
   std::string e = p.substr(p.size() - 4);
@@ -101,7 +106,7 @@ int runEval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
 
     if (!o.plot.empty()) {
       TrajectoryPlotData pd;
-      pd.title = o.est + " vs " + o.gt + " (align " + o.align + ")";
+      pd.title = fileName(o.est) + " vs " + fileName(o.gt) + " (align " + o.align + ")";
       pd.gt = gt;
       pd.est_aligned = est_aligned;
       pd.ate_translation = ate.translation_errors;

@@ -150,7 +150,7 @@ void drawAxes(Canvas& c, const Axes& a, const std::string& xlabel, const std::st
   c.polyline({{l, t}, {r, t}, {r, b}, {l, b}, {l, t}}, kBlack, 1);
   c.text(xlabel, {l + a.pw / 2, b + 40}, 14, kBlack, 1);
   c.text(ylabel, {l - 50, t - 8}, 14, kBlack, 0);
-  c.text(title, {l + a.pw / 2, t - 24}, 15, kBlack, 1);
+  c.text(title, {l + a.pw / 2, t - 12}, 15, kBlack, 1);
 }
 
 void drawLegend(Canvas& c, double x, double y, const std::vector<std::pair<std::string, Rgb>>& e) {
@@ -174,7 +174,7 @@ void render(Canvas& c, const TrajectoryPlotData& d) {
   }
   const double span = std::max({xmax - xmin, ymax - ymin, 1e-3}) * 1.08;
   const double cx = 0.5 * (xmin + xmax), cy = 0.5 * (ymin + ymax);
-  Axes top{80, 60, 480, 480, cx - span / 2, cx + span / 2, cy - span / 2, cy + span / 2};
+  Axes top{80, 70, 480, 470, cx - span / 2, cx + span / 2, cy - span / 2, cy + span / 2};
   drawAxes(c, top, "x [m]", "y [m]", "top view (aligned)");
   for (const auto& [traj, col] :
        {std::make_pair(&d.gt, kGt), std::make_pair(&d.est_aligned, kEst)}) {
@@ -189,7 +189,7 @@ void render(Canvas& c, const TrajectoryPlotData& d) {
   const double t0 = static_cast<double>(d.gt.front().t);
   const double t_end = (static_cast<double>(d.gt.back().t) - t0) * 1e-9;
   const double emax = *std::max_element(d.ate_translation.begin(), d.ate_translation.end());
-  Axes err{700, 60, 460, 480, 0.0, std::max(t_end, 1e-3), 0.0, std::max(emax * 1.1, 1e-6)};
+  Axes err{700, 70, 460, 470, 0.0, std::max(t_end, 1e-3), 0.0, std::max(emax * 1.1, 1e-6)};
   drawAxes(c, err, "time [s]", "error [m]", "absolute translation error");
   std::vector<cv::Point2d> pts;
   for (size_t i = 0; i < d.gt.size(); ++i) {
@@ -197,7 +197,7 @@ void render(Canvas& c, const TrajectoryPlotData& d) {
   }
   c.polyline(pts, kErr, 1.5);
   drawLegend(c, err.px0 + 10, err.py0 + 18, {{"|p_gt - p_est|", kErr}});
-  c.text(d.title, {620, 24}, 16, kBlack, 1);
+  c.text(d.title, {600, 22}, 16, kBlack, 1);
 }
 
 std::string lowerExtension(const std::string& path) {

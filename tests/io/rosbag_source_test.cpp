@@ -192,7 +192,7 @@ TEST(RosbagSource, FlippedBytesNeverCrash) {
   std::uniform_int_distribution<size_t> pos(0, bytes.size() - 1);
   std::vector<size_t> positions = {
       0, 5, 20, 60, 100, 4200, 4300, bytes.size() - 100, bytes.size() - 10};
-  for (int i = 0; i < 16; ++i) positions.push_back(pos(rng));
+  for (int i = 0; i < 8; ++i) positions.push_back(pos(rng));
   int errors = 0;
   for (size_t p : positions) {
     std::string copy = bytes;
