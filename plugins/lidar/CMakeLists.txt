@@ -9,12 +9,19 @@ add_library(superodom_lidar_core STATIC
   cloud_registration.cpp
   degeneracy.cpp
   dynamic_octree_map.cpp
+  lidar_odometry.cpp
+  lidar_params.cpp
   multi_metric_icp.cpp
   pca_features.cpp
   point_cloud_io.cpp
   scan_preprocessing.cpp)
 target_include_directories(superodom_lidar_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(superodom_lidar_core PUBLIC superodom::sdk Eigen3::Eigen Ceres::ceres
-  PRIVATE ${PCL_LIBRARIES})
+  PRIVATE nlohmann_json::nlohmann_json ${PCL_LIBRARIES})
 target_include_directories(superodom_lidar_core SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(superodom_lidar_core PRIVATE ${PCL_DEFINITIONS})
+# Linked into the plugin module: keep its symbols hidden so the module exports only the entry.
+set_target_properties(superodom_lidar_core PROPERTIES
+  CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+
+superodom_add_plugin(lidar SOURCES lidar_plugin.cpp LIBS superodom_lidar_core)

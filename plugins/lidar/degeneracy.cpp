@@ -32,8 +32,9 @@ DegeneracyResult analyzeDegeneracy(const Mat6& normal_matrix, int residual_rows,
       !(params.min_eigenvalue > 0) || !(params.degenerate_variance > 0))
     throw std::invalid_argument(
         "analyzeDegeneracy: need residual_rows >= 1, residual_variance > 0, a finite normal "
-        "matrix and positive thresholds (got residual_rows=" + std::to_string(residual_rows) +
-        ", residual_variance=" + std::to_string(residual_variance) + ")");
+        "matrix and positive thresholds (got residual_rows=" +
+        std::to_string(residual_rows) + ", residual_variance=" + std::to_string(residual_variance) +
+        ")");
   DegeneracyResult out;
   const Mat6 N = 0.5 * (normal_matrix + normal_matrix.transpose());
   const Eigen::SelfAdjointEigenSolver<Mat6> es(N);

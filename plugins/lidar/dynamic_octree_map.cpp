@@ -24,8 +24,8 @@ int octantOf(const Eigen::Vector3d& p, const Eigen::Vector3d& center) {
 
 Eigen::Vector3d octantCenter(const Eigen::Vector3d& center, double half, int octant) {
   const double q = 0.5 * half;
-  return center + Eigen::Vector3d((octant & 1) ? q : -q, (octant & 2) ? q : -q,
-                                  (octant & 4) ? q : -q);
+  return center +
+         Eigen::Vector3d((octant & 1) ? q : -q, (octant & 2) ? q : -q, (octant & 4) ? q : -q);
 }
 
 // Bounded max-heap of the k best candidates, kept as a sorted small vector (k is small).
@@ -65,13 +65,15 @@ struct AnyCollector {
 
 DynamicOctreeMap::DynamicOctreeMap(const DynamicOctreeMapParams& params) : params_(params) {
   if (!(params.voxel_size > 0.0) || !(params.min_point_spacing >= 0.0) ||
-      params.max_points_per_voxel < 1 || params.leaf_capacity < 1 || !(params.min_leaf_size > 0.0) ||
+      params.max_points_per_voxel < 1 || params.leaf_capacity < 1 ||
+      !(params.min_leaf_size > 0.0) ||
       params.voxel_size / params.min_leaf_size > 1e6)  // bounds the octree depth (search stack)
     throw std::invalid_argument(
         "DynamicOctreeMap: voxel_size and min_leaf_size must be > 0, min_point_spacing >= 0, "
         "max_points_per_voxel and leaf_capacity >= 1, voxel_size/min_leaf_size <= 1e6 (got "
-        "voxel_size=" + std::to_string(params.voxel_size) + ", min_leaf_size=" +
-        std::to_string(params.min_leaf_size) + ")");
+        "voxel_size=" +
+        std::to_string(params.voxel_size) +
+        ", min_leaf_size=" + std::to_string(params.min_leaf_size) + ")");
 }
 
 DynamicOctreeMap::Key DynamicOctreeMap::keyOf(const Eigen::Vector3d& p) const {
@@ -164,8 +166,7 @@ void DynamicOctreeMap::splitLeaf(Voxel& v, int32_t node) {
 }
 
 template <class Visitor>
-void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q,
-                                   Visitor& visit) const {
+void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Visitor& visit) const {
   // Depth-first, nearest octant first, pruning nodes whose box lies beyond the current bound.
   int32_t stack[8 * 32];
   int top = 0;
@@ -247,7 +248,8 @@ size_t DynamicOctreeMap::removeFarVoxels(const Eigen::Vector3d& center, double m
 std::vector<Eigen::Vector3d> DynamicOctreeMap::points() const {
   std::vector<Eigen::Vector3d> out;
   out.reserve(num_points_);
-  for (const auto& kv : voxels_) out.insert(out.end(), kv.second.points.begin(), kv.second.points.end());
+  for (const auto& kv : voxels_)
+    out.insert(out.end(), kv.second.points.begin(), kv.second.points.end());
   return out;
 }
 

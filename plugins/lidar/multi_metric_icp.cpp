@@ -18,10 +18,9 @@ namespace lidar {
 namespace {
 
 void checkParams(const IcpParams& p) {
-  if (p.max_iterations < 1 || p.max_solver_iterations < 1 ||
-      !(p.max_correspondence_distance > 0) || p.map_neighbors < 3 || !(p.point_sigma > 0) ||
-      !(p.robust_scale > 0) || !(p.d_max > 0) || !(p.sigma_3d_max > 0) ||
-      !(p.min_residual_sigma > 0) || p.min_correspondences < 6)
+  if (p.max_iterations < 1 || p.max_solver_iterations < 1 || !(p.max_correspondence_distance > 0) ||
+      p.map_neighbors < 3 || !(p.point_sigma > 0) || !(p.robust_scale > 0) || !(p.d_max > 0) ||
+      !(p.sigma_3d_max > 0) || !(p.min_residual_sigma > 0) || p.min_correspondences < 6)
     throw std::invalid_argument(
         "registerScan: invalid IcpParams (iterations >= 1, map_neighbors >= 3, "
         "min_correspondences >= 6, distances/sigmas > 0)");
@@ -56,8 +55,6 @@ std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& feat
   for (const auto& f : features) {
     if (f.type == FeatureType::kInvalid) continue;
     if (f.type == FeatureType::kPoint && !params.use_point) continue;
-    if (f.type == FeatureType::kLine && !params.use_line) continue;
-    if (f.type == FeatureType::kPlane && !params.use_plane) continue;
     const Vec3 pm = T_M_S * f.p;
     if (f.type == FeatureType::kPoint) {
       const auto nn = map.knn(pm, 1, params.max_correspondence_distance);
@@ -78,17 +75,25 @@ std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& feat
     // map neighbours the sum over k equals k * lambda_3 for a plane (A = n n^T) and
     // k * (lambda_2 + lambda_3) for a line (A = I - v v^T). d_max is squared so that the ratio
     // is dimensionless (the paper leaves d_max's unit open).
+    // The metric follows the map's local shape: a 16-ring scan's own neighbourhoods on the
+    // ground are often single ring arcs (classified "line"), and a plane fitted to collinear map
+    // points has an arbitrary normal that would drag the scan onto the previous rings. So a
+    // line/plane feature is matched point-to-plane where the map is planar, point-to-line where
+    // it is linear, and not at all where it is scattered.
     Correspondence c;
-    c.type = f.type;
     c.p = f.p;
     c.q = pca.mean;
-    if (f.type == FeatureType::kPlane) {
+    if (pca.sigma_2d >= pca.sigma_1d && pca.sigma_2d >= pca.sigma_3d && params.use_plane) {
+      c.type = FeatureType::kPlane;
       c.direction = pca.normal;
       c.weight = 1.0 - pca.eigenvalues(2) / dmax2;
       if (std::abs(c.direction.dot(c.q - pm)) > params.max_correspondence_distance) continue;
-    } else {
+    } else if (pca.sigma_1d > pca.sigma_2d && pca.sigma_1d >= pca.sigma_3d && params.use_line) {
+      c.type = FeatureType::kLine;
       c.direction = pca.principal;
       c.weight = 1.0 - (pca.eigenvalues(1) + pca.eigenvalues(2)) / dmax2;
+    } else {
+      continue;
     }
     if (!(c.weight >= params.min_weight)) continue;
     out.push_back(c);
@@ -100,7 +105,8 @@ PosePriorCost::PosePriorCost(const Pose& T0, const PosePrior& prior) : T0_(T0), 
   const Mat6 sym = 0.5 * (prior.covariance + prior.covariance.transpose());
   const Eigen::LLT<Mat6> llt(sym);
   if (llt.info() != Eigen::Success || !sym.allFinite())
-    throw std::invalid_argument("PosePriorCost: prior covariance is not symmetric positive-definite");
+    throw std::invalid_argument(
+        "PosePriorCost: prior covariance is not symmetric positive-definite");
   // Sigma = L L^T  =>  Sigma^-1 = L^-T L^-1, so the whitening is W = L^-1 (W^T W = Sigma^-1).
   sqrt_information_ = llt.matrixL().solve(Mat6::Identity());
 }
@@ -205,9 +211,8 @@ IcpResult registerScan(const std::vector<Feature>& features, const DynamicOctree
     result.num_correspondences[static_cast<int>(c.type)]++;
   }
   result.rmse = std::sqrt(weighted_sq / std::max(1.0, rho_sum));
-  result.residual_variance =
-      std::max(params.min_residual_sigma * params.min_residual_sigma,
-               weighted_sq / std::max(1.0, rho_sum - 6.0));
+  result.residual_variance = std::max(params.min_residual_sigma * params.min_residual_sigma,
+                                      weighted_sq / std::max(1.0, rho_sum - 6.0));
   result.valid = true;
   return result;
 }

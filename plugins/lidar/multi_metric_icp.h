@@ -33,7 +33,7 @@ struct IcpParams {
   int max_iterations = 12;                   // outer (re-association) iterations
   int max_solver_iterations = 5;             // LM iterations per outer iteration
   double max_correspondence_distance = 1.0;  // [m] search radius in the map
-  int map_neighbors = 5;                     // k of the map k-NN per feature
+  int map_neighbors = 8;                     // k of the map k-NN per feature
   double point_sigma = 0.05;                 // residual whitening in the solve [m]
   double robust_scale = 0.1;                 // Cauchy scale [m]
   double d_max = 0.2;          // eq. w2: max RMS distance of map neighbours to line/plane [m]

@@ -58,8 +58,7 @@ std::vector<Feature> extractPcaFeatures(const std::vector<Eigen::Vector3d>& scan
       params.min_neighbors > params.k)
     throw std::invalid_argument(
         "extractPcaFeatures: need k >= min_neighbors >= 3 and radius > 0 (got k=" +
-        std::to_string(params.k) + ", min_neighbors=" + std::to_string(params.min_neighbors) +
-        ")");
+        std::to_string(params.k) + ", min_neighbors=" + std::to_string(params.min_neighbors) + ")");
   std::vector<Feature> out(scan.size());
   std::vector<Eigen::Vector3d> nb;
   for (size_t i = 0; i < scan.size(); ++i) {

@@ -35,8 +35,7 @@ std::vector<Vec3> loadPointCloud(const std::string& path) {
     const Vec3 v(p.x, p.y, p.z);
     if (v.allFinite()) out.push_back(v);
   }
-  if (out.empty())
-    throw std::runtime_error("point cloud '" + path + "' has no finite points");
+  if (out.empty()) throw std::runtime_error("point cloud '" + path + "' has no finite points");
   return out;
 }
 
@@ -54,7 +53,8 @@ void savePointCloudPcd(const std::string& path, const std::vector<Vec3>& points)
                              (cloud.empty() ? std::string(": the map is empty") : ""));
   std::error_code ec;
   std::filesystem::rename(tmp, path, ec);
-  if (ec) throw std::runtime_error("cannot rename '" + tmp + "' to '" + path + "': " + ec.message());
+  if (ec)
+    throw std::runtime_error("cannot rename '" + tmp + "' to '" + path + "': " + ec.message());
 }
 
 }  // namespace lidar

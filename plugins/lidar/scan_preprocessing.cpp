@@ -15,8 +15,7 @@ bool deskewScan(std::vector<Vec3>& points_L, const std::vector<int64_t>& time_of
                 int64_t sample_interval_ns) {
   if (time_offset_ns.size() != points_L.size())
     throw std::invalid_argument("deskewScan: " + std::to_string(time_offset_ns.size()) +
-                                " time offsets for " + std::to_string(points_L.size()) +
-                                " points");
+                                " time offsets for " + std::to_string(points_L.size()) + " points");
   if (sample_interval_ns <= 0)
     throw std::invalid_argument("deskewScan: sample_interval_ns must be > 0");
   if (points_L.empty()) return true;
@@ -53,8 +52,8 @@ bool deskewScan(std::vector<Vec3>& points_L, const std::vector<int64_t>& time_of
   return true;
 }
 
-std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L, double min_range,
-                              double max_range, std::vector<size_t>* keep) {
+std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L, double min_range, double max_range,
+                              std::vector<size_t>* keep) {
   std::vector<Vec3> out;
   out.reserve(points_L.size());
   if (keep) keep->clear();
@@ -77,8 +76,8 @@ std::vector<Vec3> bodyBoxFilter(const std::vector<Vec3>& points_L, const Pose& T
   out.reserve(points_L.size());
   for (const auto& p : points_L) {
     const Vec3 pb = T_B_L * p;
-    const bool inside = (pb.array() >= box_min_B.array()).all() &&
-                        (pb.array() <= box_max_B.array()).all();
+    const bool inside =
+        (pb.array() >= box_min_B.array()).all() && (pb.array() <= box_max_B.array()).all();
     if (!inside) out.push_back(p);
   }
   return out;
@@ -89,43 +88,30 @@ std::vector<Vec3> voxelDownsample(const std::vector<Vec3>& points, double voxel_
   if (!(voxel_size > 0.0))
     throw std::invalid_argument("voxelDownsample: voxel_size must be > 0, got " +
                                 std::to_string(voxel_size));
-  struct Acc {
-    Vec3 sum;
-    int n;
-  };
   struct KeyHash {
     size_t operator()(const std::array<int64_t, 3>& k) const {
       return static_cast<size_t>(k[0] * 73856093LL) ^ static_cast<size_t>(k[1] * 19349669LL) ^
              static_cast<size_t>(k[2] * 83492791LL);
     }
   };
+  // One measured point per voxel (the first), not the centroid: a centroid of a voxel that
+  // straddles an edge or corner lies off every surface, and because the grid moves with the
+  // sensor that offset moves with it and biases the motion estimate toward zero.
   std::unordered_map<std::array<int64_t, 3>, size_t, KeyHash> index;
   index.reserve(points.size());
-  std::vector<Acc> acc;
+  std::vector<Vec3> kept;
   for (const auto& p : points) {
     if (!p.allFinite()) continue;
     const std::array<int64_t, 3> k = {static_cast<int64_t>(std::floor(p.x() / voxel_size)),
                                       static_cast<int64_t>(std::floor(p.y() / voxel_size)),
                                       static_cast<int64_t>(std::floor(p.z() / voxel_size))};
-    auto [it, inserted] = index.emplace(k, acc.size());
-    if (inserted) acc.push_back({p, 1});
-    else {
-      acc[it->second].sum += p;
-      acc[it->second].n++;
-    }
+    if (index.emplace(k, kept.size()).second) kept.push_back(p);
   }
+  if (max_points == 0 || kept.size() <= max_points) return kept;
   std::vector<Vec3> out;
-  if (max_points == 0 || acc.size() <= max_points) {
-    out.reserve(acc.size());
-    for (const auto& a : acc) out.push_back(a.sum / a.n);
-    return out;
-  }
   out.reserve(max_points);
-  const double stride = static_cast<double>(acc.size()) / static_cast<double>(max_points);
-  for (size_t i = 0; i < max_points; ++i) {
-    const auto& a = acc[static_cast<size_t>(i * stride)];
-    out.push_back(a.sum / a.n);
-  }
+  const double stride = static_cast<double>(kept.size()) / static_cast<double>(max_points);
+  for (size_t i = 0; i < max_points; ++i) out.push_back(kept[static_cast<size_t>(i * stride)]);
   return out;
 }
 

@@ -35,7 +35,7 @@ std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L, double min_rang
 std::vector<Vec3> bodyBoxFilter(const std::vector<Vec3>& points_L, const Pose& T_B_L,
                                 const Vec3& box_min_B, const Vec3& box_max_B);
 
-// Voxel-grid downsampling: one centroid per occupied voxel of edge `voxel_size` [m], in order of
+// Voxel-grid downsampling: the first point of every occupied voxel of edge `voxel_size` [m], in order of
 // first occurrence (deterministic); then, if more than max_points remain, an even stride keeps
 // max_points of them.
 std::vector<Vec3> voxelDownsample(const std::vector<Vec3>& points, double voxel_size,

@@ -3,3 +3,7 @@ superodom_add_test(test_lidar_octree SOURCES test_dynamic_octree_map.cpp LIBS su
 superodom_add_test(test_lidar_pca SOURCES test_pca_features.cpp LIBS superodom_lidar_core)
 superodom_add_test(test_lidar_icp SOURCES test_multi_metric_icp.cpp LIBS superodom_lidar_core)
 superodom_add_test(test_lidar_degeneracy SOURCES test_degeneracy.cpp LIBS superodom_lidar_core)
+# Loads the built plugin module through the C ABI (dlopen) with a fake host written in the test.
+superodom_add_test(test_lidar_plugin SOURCES test_lidar_plugin.cpp LIBS superodom::sdk Eigen3::Eigen ${CMAKE_DL_LIBS})
+target_include_directories(test_lidar_plugin PRIVATE ${PROJECT_SOURCE_DIR}/plugins/lidar)
+add_dependencies(test_lidar_plugin superodom_plugin_lidar)

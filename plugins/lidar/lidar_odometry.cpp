@@ -1,0 +1,186 @@
+#include "lidar_odometry.h"
+
+#include "pca_features.h"
+#include "scan_preprocessing.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+
+#include <cmath>
+
+namespace superodom {
+namespace lidar {
+
+Mat6 extrinsicConjugationJacobian(const Pose& T_B_L, const Pose& T_in) {
+  // T_out = (R_e R_in R_e^T, R_e t_in + t_e - R_e R_in R_e^T t_e). Perturbing T_in:
+  //   dtheta_out = R_e dtheta_in
+  //   dp_out     = R_e dp_in + R_e R_in [R_e^T t_e]x dtheta_in
+  const Mat3& Re = T_B_L.R;
+  Mat6 J = Mat6::Zero();
+  J.topLeftCorner<3, 3>() = Re;
+  J.topRightCorner<3, 3>() = Re * T_in.R * skew(Re.transpose() * T_B_L.t);
+  J.bottomRightCorner<3, 3>() = Re;
+  return J;
+}
+
+LidarOdometry::LidarOdometry(const LidarParams& params, const Pose& T_B_L)
+    : params_(params), T_B_L_(T_B_L), T_L_B_(T_B_L.inverse()), map_(params.map) {}
+
+Mat6 LidarOdometry::relativePriorCovariance(const PredictedPose& prev,
+                                            const PredictedPose& cur) const {
+  // The host's covariances are absolute (they grow with drift); the prior constrains only the
+  // motion since the previous scan, so use their growth, projected onto the PSD cone, plus a
+  // floor. Without usable covariances fall back to the configured default.
+  Mat6 S = Mat6::Zero();
+  if (prev.covariance_valid && cur.covariance_valid) {
+    const Mat6 D =
+        0.5 * ((cur.covariance - prev.covariance) + (cur.covariance - prev.covariance).transpose());
+    const Eigen::SelfAdjointEigenSolver<Mat6> es(D);
+    S = es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).asDiagonal() *
+        es.eigenvectors().transpose();
+    S.diagonal().head<3>().array() +=
+        params_.prior_min_sigma_translation * params_.prior_min_sigma_translation;
+    S.diagonal().tail<3>().array() +=
+        params_.prior_min_sigma_rotation * params_.prior_min_sigma_rotation;
+  } else {
+    S.diagonal().head<3>().setConstant(params_.prior_default_sigma_translation *
+                                       params_.prior_default_sigma_translation);
+    S.diagonal().tail<3>().setConstant(params_.prior_default_sigma_rotation *
+                                       params_.prior_default_sigma_rotation);
+  }
+  return S;
+}
+
+ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& predict) {
+  ScanOutput out;
+  out.t1 = scan.t;
+  out.points_in = scan.points.size();
+  if (!scan.time_offset.empty() && scan.time_offset.size() != scan.points.size())
+    throw std::invalid_argument(
+        "LidarOdometry::process: " + std::to_string(scan.time_offset.size()) +
+        " time offsets for " + std::to_string(scan.points.size()) + " points");
+
+  // 1. Filters first (cheap), keeping each point's time for the deskew.
+  std::vector<size_t> keep;
+  std::vector<Vec3> pts = rangeFilter(scan.points, params_.min_range, params_.max_range, &keep);
+  std::vector<int64_t> offsets;
+  if (!scan.time_offset.empty()) {
+    offsets.reserve(keep.size());
+    for (size_t i : keep) offsets.push_back(scan.time_offset[i]);
+  }
+  // 2. Deskew into the LiDAR frame at the scan's reference time with the IMU prediction.
+  if (params_.deskew && !offsets.empty()) {
+    const BodyPoseAt at = [&](sod_time_ns t, Pose* T) {
+      PredictedPose p;
+      if (!predict(t, &p)) return false;
+      *T = p.T_W_B;
+      return true;
+    };
+    out.deskewed = deskewScan(pts, offsets, scan.t, T_B_L_, at,
+                              static_cast<int64_t>(params_.deskew_sample_interval * 1e9));
+  }
+  pts = bodyBoxFilter(pts, T_B_L_, params_.body_box_min, params_.body_box_max);
+  out.points_filtered = pts.size();
+  const std::vector<Vec3> ds = voxelDownsample(pts, params_.voxel_size, params_.max_points);
+  out.points_downsampled = ds.size();
+
+  PredictedPose pred_cur;
+  const bool have_pred_cur = predict(scan.t, &pred_cur);
+
+  auto insertScan = [&](const Pose& T_M_L) {
+    std::vector<Vec3> world(ds.size());
+    for (size_t i = 0; i < ds.size(); ++i) world[i] = T_M_L * ds[i];
+    map_.insert(world);
+    map_.removeFarVoxels(T_M_L.t, params_.map_radius);
+  };
+  auto remember = [&](const Pose& T_M_L) {
+    T_M_L_prev2_ = T_M_L_prev_;
+    have_prev2_ = initialized_;
+    T_M_L_prev_ = T_M_L;
+    t_prev_ = scan.t;
+    pred_prev_ = pred_cur;
+    have_pred_prev_ = have_pred_cur;
+    initialized_ = true;
+  };
+
+  if (!initialized_ || map_.empty()) {
+    // The map frame M is the IMU's world frame at the first scan (gravity-aligned).
+    const Pose T_M_L = (have_pred_cur ? pred_cur.T_W_B : Pose{}) * T_B_L_;
+    if (ds.empty()) {
+      out.problem = "empty scan after filtering";
+      return out;
+    }
+    insertScan(T_M_L);
+    out.first_scan = true;
+    out.T_M_B = T_M_L * T_L_B_;
+    remember(T_M_L);
+    return out;
+  }
+  out.t0 = t_prev_;
+  if (scan.t <= t_prev_) {
+    out.problem = "scan stamp not after the previous scan";
+    return out;
+  }
+
+  // 3. Initial guess and prior on T_M_L: the IMU-predicted motion since the previous scan,
+  //    T_M_L = T_M_Lprev * T_L_B * (T_W_Bprev^-1 T_W_B) * T_B_L; else constant velocity.
+  Pose T_init;
+  PosePrior prior;
+  const bool use_prior = have_pred_cur && have_pred_prev_;
+  if (use_prior) {
+    const Pose dT_B = pred_prev_.T_W_B.inverse() * pred_cur.T_W_B;
+    T_init = T_M_L_prev_ * T_L_B_ * dT_B * T_B_L_;
+    // Covariance over [dp_W, dtheta_B] of T_W_B -> over [dp_M, dtheta_L] of T_M_L:
+    //   dp_M = R_M_W dp_W - R_M_B [t_B_L]x dtheta_B,  dtheta_L = R_B_L^T dtheta_B.
+    const Mat3 R_M_W = (T_M_L_prev_ * T_L_B_).R * pred_prev_.T_W_B.R.transpose();
+    const Mat3 R_M_B = (T_init * T_L_B_).R;
+    Mat6 J = Mat6::Zero();
+    J.topLeftCorner<3, 3>() = R_M_W;
+    J.topRightCorner<3, 3>() = -R_M_B * skew(T_B_L_.t);
+    J.bottomRightCorner<3, 3>() = T_B_L_.R.transpose();
+    prior.T = T_init;
+    prior.covariance = J * relativePriorCovariance(pred_prev_, pred_cur) * J.transpose();
+    out.used_imu_prior = true;
+  } else if (have_prev2_) {
+    T_init = T_M_L_prev_ * (T_M_L_prev2_.inverse() * T_M_L_prev_);
+  } else {
+    T_init = T_M_L_prev_;
+  }
+
+  // 4. PCA features and multi-metric ICP against the map.
+  const auto features = extractPcaFeatures(ds, params_.features);
+  out.icp = registerScan(features, map_, T_init, use_prior ? &prior : nullptr, params_.icp);
+  if (!out.icp.valid) {
+    out.problem = "too few correspondences (" +
+                  std::to_string(out.icp.num_correspondences[0] + out.icp.num_correspondences[1] +
+                                 out.icp.num_correspondences[2]) +
+                  ") for scan matching; pose carried by the prediction";
+    out.T_M_B = T_init * T_L_B_;
+    remember(T_init);  // the next factor starts here; the map is not polluted by this scan
+    return out;
+  }
+  const Pose T_M_L = out.icp.T;
+
+  // 5. Relative pose and its covariance. Registration tangent [dp_M, dtheta_L1] ->
+  //    relative LiDAR pose T_L0_L1 tangent [dp_L0, dtheta_L1] -> body T_B0_B1 [dp_B0, dtheta].
+  const Pose T_L0_L1 = T_M_L_prev_.inverse() * T_M_L;
+  Mat6 G1 = Mat6::Identity();
+  G1.topLeftCorner<3, 3>() = T_M_L_prev_.R.transpose();
+  const Mat6 G = extrinsicConjugationJacobian(T_B_L_, T_L0_L1) * G1;
+  const Mat6 Ginv = G.inverse();
+  const Mat6 N_out = Ginv.transpose() * out.icp.normal_matrix * Ginv;
+  out.degeneracy = analyzeDegeneracy(N_out, out.icp.residual_dimension, out.icp.residual_variance,
+                                     params_.degeneracy);
+  out.covariance = out.degeneracy.covariance;
+  out.T_B0_B1 = T_B_L_ * T_L0_L1 * T_L_B_;
+  out.has_factor = true;
+  out.T_M_B = T_M_L * T_L_B_;
+
+  // 6. Map update (only the voxels this scan touches) and bounded memory.
+  insertScan(T_M_L);
+  remember(T_M_L);
+  return out;
+}
+
+}  // namespace lidar
+}  // namespace superodom

@@ -1,0 +1,45 @@
+// Parameters of the LiDAR odometry plugin (documented in README.md, defaults for a
+// VLP-16-class LiDAR at 10 Hz on a hand-held or ground robot).
+#pragma once
+
+#include "degeneracy.h"
+#include "dynamic_octree_map.h"
+#include "multi_metric_icp.h"
+#include "pca_features.h"
+#include "se3.h"
+
+#include <string>
+
+namespace superodom {
+namespace lidar {
+
+struct LidarParams {
+  std::string sensor;         // point-cloud sensor to use; "" = the first one seen
+  double min_range = 1.0;     // [m] drops the operator / robot close to the sensor
+  double max_range = 100.0;   // [m] VLP-16 nominal range
+  Vec3 body_box_min = Vec3::Zero();  // self-body box in B [m]; empty (min >= max) = off
+  Vec3 body_box_max = Vec3::Zero();
+  double voxel_size = 0.3;    // scan downsampling [m]
+  size_t max_points = 6000;   // bound after downsampling
+  bool deskew = true;
+  double deskew_sample_interval = 0.01;  // [s] between IMU pose samples across a sweep
+  PcaFeatureParams features;
+  IcpParams icp;
+  DynamicOctreeMapParams map;
+  double map_radius = 150.0;  // [m] voxels farther from the sensor are dropped
+  DegeneracyParams degeneracy;
+  // IMU prior: relative-motion covariance floors, and the fallback when the host's covariance
+  // is missing or not positive-definite.
+  double prior_min_sigma_translation = 0.02;      // [m]
+  double prior_min_sigma_rotation = 0.005;        // [rad]
+  double prior_default_sigma_translation = 0.2;   // [m]
+  double prior_default_sigma_rotation = 0.05;     // [rad]
+  std::string map_output_pcd;  // write the map here at stop ("" = do not)
+};
+
+// Parses the plugin's "params" JSON object. Every key is optional; unknown keys, wrong types
+// and out-of-range values throw std::invalid_argument("<json path>: <problem>").
+LidarParams parseLidarParams(const std::string& json_text);
+
+}  // namespace lidar
+}  // namespace superodom

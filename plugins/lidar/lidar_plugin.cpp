@@ -1,0 +1,164 @@
+// The LiDAR-inertial odometry plugin: adapts LidarOdometry to the superodom C ABI.
+// Consumes point clouds, emits RELATIVE_POSE factors between consecutive scans with
+// degeneracy-aware covariances, and reports health (DEGRADED naming the body-frame directions
+// the scan cannot observe, FAILED when scan matching fails, OK when it recovers).
+#include "lidar_odometry.h"
+#include "lidar_params.h"
+#include "point_cloud_io.h"
+
+#include <superodom/plugin.hpp>
+
+#include <Eigen/Cholesky>
+
+#include <cmath>
+#include <memory>
+#include <set>
+#include <sstream>
+
+namespace superodom {
+namespace lidar {
+namespace {
+
+Pose toPose(const sod_pose& p) {
+  Pose T;
+  T.t = Vec3(p.translation[0], p.translation[1], p.translation[2]);
+  const Eigen::Quaterniond q(p.rotation[3], p.rotation[0], p.rotation[1], p.rotation[2]);
+  if (!(std::abs(q.norm() - 1.0) < 1e-3) || !T.t.allFinite())
+    throw PluginError("extrinsic T_B_L is not a finite pose with a unit quaternion (x,y,z,w)",
+                      SOD_INVALID_ARGUMENT);
+  T.R = q.normalized().toRotationMatrix();
+  return T;
+}
+
+class LidarPlugin : public Plugin {
+ public:
+  LidarPlugin(const Host& host, const std::string& params_json) : host_(host) {
+    try {
+      params_ = parseLidarParams(params_json);
+    } catch (const std::exception& e) {
+      throw PluginError(std::string("lidar: ") + e.what(), SOD_INVALID_ARGUMENT);
+    }
+  }
+
+  void onPointCloud(const std::string& sensor, const sod_point_cloud& c) override {
+    if (stopped_) return;
+    if (sensor_.empty()) {
+      if (!params_.sensor.empty() && sensor != params_.sensor) return;  // another LiDAR
+      sensor_ = sensor;
+      odometry_ = std::make_unique<LidarOdometry>(params_, toPose(host_.extrinsic(sensor)));
+      host_.info("lidar: using sensor '" + sensor + "'");
+    } else if (sensor != sensor_) {
+      if (warned_other_.insert(sensor).second)
+        host_.warn("lidar: ignoring point clouds of sensor '" + sensor + "' (this instance uses '" +
+                   sensor_ + "'; set params.sensor or add a second instance)");
+      return;
+    }
+    if (c.num_points > 0 && !c.xyz)
+      throw PluginError("lidar: point cloud of '" + sensor + "' has num_points=" +
+                            std::to_string(c.num_points) + " but no xyz array",
+                        SOD_INVALID_ARGUMENT);
+    ScanInput scan;
+    scan.t = c.t;
+    scan.points.resize(c.num_points);
+    for (uint32_t i = 0; i < c.num_points; ++i)
+      scan.points[i] = Vec3(c.xyz[3 * i], c.xyz[3 * i + 1], c.xyz[3 * i + 2]);
+    if (c.time_offset) {
+      scan.time_offset.assign(c.time_offset, c.time_offset + c.num_points);
+    } else if (params_.deskew && !warned_no_time_) {
+      warned_no_time_ = true;
+      host_.warn("lidar: point clouds of '" + sensor +
+                 "' carry no per-point time (time_offset); processing them without deskew "
+                 "(this warning is shown once)");
+    }
+
+    const PosePredictor predict = [this](sod_time_ns t, PredictedPose* out) {
+      sod_imu_state s;
+      if (!host_.predictState(t, &s)) return false;
+      out->T_W_B.t = Vec3(s.p_W[0], s.p_W[1], s.p_W[2]);
+      const Eigen::Quaterniond q(s.q_WB[3], s.q_WB[0], s.q_WB[1], s.q_WB[2]);
+      if (!(q.norm() > 0.5) || !out->T_W_B.t.allFinite()) return false;
+      out->T_W_B.R = q.normalized().toRotationMatrix();
+      for (int r = 0; r < 6; ++r)
+        for (int k = 0; k < 6; ++k) out->covariance(r, k) = s.covariance[15 * r + k];
+      out->covariance_valid =
+          out->covariance.allFinite() && Eigen::LLT<Mat6>(out->covariance).info() == Eigen::Success;
+      return true;
+    };
+    const ScanOutput o = odometry_->process(scan, predict);
+    if (scan.time_offset.size() && params_.deskew && !o.deskewed)
+      host_.debug("lidar: no IMU prediction across the sweep at t=" + std::to_string(c.t) +
+                  " ns; scan used without deskew");
+    if (o.first_scan) return;
+    if (!o.has_factor) {
+      setHealth(SOD_HEALTH_FAILED, c.t, "scan matching failed: " + o.problem);
+      return;
+    }
+    sod_factor f = makeFactor(SOD_FACTOR_RELATIVE_POSE);
+    f.t0 = o.t0;
+    f.t1 = o.t1;
+    const Eigen::Quaterniond q(o.T_B0_B1.R);
+    for (int i = 0; i < 3; ++i) f.translation[i] = o.T_B0_B1.t(i);
+    f.rotation[0] = q.x();
+    f.rotation[1] = q.y();
+    f.rotation[2] = q.z();
+    f.rotation[3] = q.w();
+    for (int r = 0; r < 6; ++r)
+      for (int k = 0; k < 6; ++k) f.covariance[6 * r + k] = o.covariance(r, k);
+    const int32_t st = host_.submit(f);
+    if (st != SOD_OK)
+      host_.warn("lidar: host rejected the relative pose factor at t=" + std::to_string(c.t) +
+                 " ns (status " + std::to_string(st) + ")");
+    if (o.degeneracy.isDegenerate())
+      setHealth(SOD_HEALTH_DEGRADED, c.t,
+                "geometrically degenerate scan: " + o.degeneracy.summary() +
+                    " (body frame); covariance inflated along these directions");
+    else
+      setHealth(SOD_HEALTH_OK, c.t, "scan matching well constrained");
+  }
+
+  void stop() override {
+    if (stopped_) return;
+    stopped_ = true;
+    if (!params_.map_output_pcd.empty() && odometry_ && !odometry_->map().empty()) {
+      savePointCloudPcd(params_.map_output_pcd, odometry_->map().points());
+      host_.info("lidar: wrote map (" + std::to_string(odometry_->map().numPoints()) +
+                 " points) to " + params_.map_output_pcd);
+    }
+  }
+
+ private:
+  // Reports only changes of state or reason, as the host records every report.
+  void setHealth(sod_health_state s, sod_time_ns t, const std::string& reason) {
+    if (have_health_ && s == health_ && reason == health_reason_) return;
+    if (!have_health_ && s == SOD_HEALTH_OK) {  // OK is the initial state; nothing to say
+      have_health_ = true;
+      health_ = s;
+      health_reason_ = reason;
+      return;
+    }
+    have_health_ = true;
+    health_ = s;
+    health_reason_ = reason;
+    host_.reportHealth(s, t, reason);
+  }
+
+  Host host_;
+  LidarParams params_;
+  std::string sensor_;
+  std::unique_ptr<LidarOdometry> odometry_;
+  bool warned_no_time_ = false;
+  std::set<std::string> warned_other_;
+  bool stopped_ = false;
+  bool have_health_ = false;
+  sod_health_state health_ = SOD_HEALTH_OK;
+  std::string health_reason_;
+};
+
+}  // namespace
+}  // namespace lidar
+}  // namespace superodom
+
+SUPERODOM_REGISTER_PLUGIN(superodom::lidar::LidarPlugin, "lidar", "0.1.0",
+                          "LiDAR-inertial odometry: PCA features, multi-metric ICP on a dynamic "
+                          "octree map, degeneracy-aware relative pose factors",
+                          SOD_MEAS_POINT_CLOUD, SOD_FACTOR_RELATIVE_POSE)

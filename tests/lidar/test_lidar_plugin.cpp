@@ -1,0 +1,320 @@
+// End-to-end: the built plugin module (dlopen, C ABI only) fed synthetic 16-ring sweeps of a box
+// world seen from a moving body, through a fake sod_host_api whose predict_state answers from
+// the known motion (with a drifting error, like an IMU). The emitted relative poses must match
+// the true motion with SPD covariances; clouds without time_offset give exactly one warning;
+// bad params and unknown sensors fail with one clear message.
+#include "se3.h"
+
+#include <superodom/plugin_abi.h>
+
+#include <dlfcn.h>
+#include <gtest/gtest.h>
+
+#include <Eigen/Cholesky>
+
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <iostream>
+#include <string>
+#include <vector>
+
+namespace superodom {
+namespace lidar {
+namespace {
+
+constexpr int64_t kNsPerS = 1000000000;
+
+// ---- The world: a 30 x 20 x 6 m hall with pillars and a ramp-like box (non-degenerate). ----
+struct Box {
+  Vec3 lo, hi;
+};
+const Box kHall{{-15, -10, -1.0}, {15, 10, 5.0}};
+const std::vector<Box> kObstacles = {{{3, 2, -1}, {4, 3, 5}},      {{-6, -4, -1}, {-5, -3, 5}},
+                                     {{8, -7, -1}, {10, -5, 1.5}}, {{-10, 5, -1}, {-8, 8, 2.5}},
+                                     {{0, -9, -1}, {1, -8, 3}}};
+
+// Distance along unit ray (o, d) to the first surface [m], or -1.
+double castRay(const Vec3& o, const Vec3& d) {
+  double best = 1e9;
+  // Inside the hall: the exit distance.
+  for (int a = 0; a < 3; ++a) {
+    if (std::abs(d(a)) < 1e-12) continue;
+    const double t = ((d(a) > 0 ? kHall.hi(a) : kHall.lo(a)) - o(a)) / d(a);
+    if (t > 0) best = std::min(best, t);
+  }
+  for (const auto& b : kObstacles) {  // slab test, entering distance
+    double t0 = 0, t1 = 1e9;
+    bool hit = true;
+    for (int a = 0; a < 3 && hit; ++a) {
+      if (std::abs(d(a)) < 1e-12) {
+        hit = o(a) >= b.lo(a) && o(a) <= b.hi(a);
+        continue;
+      }
+      double ta = (b.lo(a) - o(a)) / d(a), tb = (b.hi(a) - o(a)) / d(a);
+      if (ta > tb) std::swap(ta, tb);
+      t0 = std::max(t0, ta);
+      t1 = std::min(t1, tb);
+      hit = t0 <= t1;
+    }
+    if (hit && t0 > 0) best = std::min(best, t0);
+  }
+  return best < 1e8 ? best : -1;
+}
+
+// ---- The true motion: planar arc with a gentle bump, T_W_B(t). ----
+Pose truePose(double t) {
+  const double yaw = 0.3 * t;  // [rad]
+  return Pose::fromXyzRpy(1.0 * t - 2.0, 0.4 * std::sin(0.8 * t), 0.05 * std::sin(2.0 * t),
+                          0.02 * std::sin(1.5 * t), 0.01 * t, yaw);
+}
+// The IMU-like prediction is off by a few cm / tenths of a degree, by an error that changes
+// from one sweep interval [0.1 k, 0.1 (k+1)) s to the next (so the relative prediction between
+// scans is wrong by up to ~7 cm, while the deskew within one sweep stays exact).
+Pose predictedPose(double t) {
+  const double k = std::floor(t * 10.0 + 1e-9);
+  const Pose e = Pose::fromXyzRpy(0.04 * std::sin(1.3 * k), 0.03 * std::cos(0.7 * k),
+                                  0.01 * std::sin(k), 0.0, 0.0, 0.005 * std::sin(0.9 * k));
+  return truePose(t) * e;
+}
+
+const Pose kT_B_L = Pose::fromXyzRpy(0.15, -0.05, 0.30, 0.0, 0.05, 0.4);
+
+// A 16-ring sweep over 100 ms starting at t_start; points in L at their own time.
+struct Sweep {
+  std::vector<float> xyz;
+  std::vector<int64_t> offset;
+  std::vector<uint16_t> ring;
+};
+Sweep makeSweep(int64_t t_ns, double az_step_deg) {
+  Sweep s;
+  const int cols = static_cast<int>(360.0 / az_step_deg);
+  for (int c = 0; c < cols; ++c) {
+    const double frac = static_cast<double>(c) / cols;
+    const int64_t off = static_cast<int64_t>(frac * 0.1 * kNsPerS);
+    const Pose T_W_L = truePose(static_cast<double>(t_ns + off) / kNsPerS) * kT_B_L;
+    const double az = frac * 2 * M_PI;
+    for (int r = 0; r < 16; ++r) {
+      const double el = (-15.0 + 2.0 * r) * M_PI / 180.0;
+      const Vec3 d_L(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
+      const double range = castRay(T_W_L.t, T_W_L.R * d_L);
+      if (range < 0 || range > 100) continue;
+      const Vec3 p = range * d_L;
+      s.xyz.insert(s.xyz.end(), {static_cast<float>(p.x()), static_cast<float>(p.y()),
+                                 static_cast<float>(p.z())});
+      s.offset.push_back(off);
+      s.ring.push_back(static_cast<uint16_t>(r));
+    }
+  }
+  return s;
+}
+
+// ---- The fake host. ----
+struct FakeHost {
+  std::vector<sod_factor> factors;
+  std::vector<std::pair<int, std::string>> logs;
+  std::vector<std::pair<int, std::string>> health;
+  bool predictions = true;
+
+  static FakeHost* self(void* ctx) { return static_cast<FakeHost*>(ctx); }
+  static void log(void* ctx, int32_t level, const char* m) { self(ctx)->logs.emplace_back(level, m); }
+  static int32_t predict(void* ctx, sod_time_ns t, sod_imu_state* out) {
+    if (!self(ctx)->predictions) return SOD_UNAVAILABLE;
+    const double ts = static_cast<double>(t) / kNsPerS;
+    const Pose T = predictedPose(ts);
+    const Eigen::Quaterniond q(T.R);
+    out->t = t;
+    for (int i = 0; i < 3; ++i) out->p_W[i] = T.t(i);
+    out->q_WB[0] = q.x(), out->q_WB[1] = q.y(), out->q_WB[2] = q.z(), out->q_WB[3] = q.w();
+    std::memset(out->covariance, 0, sizeof(out->covariance));
+    // Absolute uncertainty growing with time, like a propagated IMU state.
+    for (int i = 0; i < 15; ++i) out->covariance[16 * i] = 1e-4 + (i < 3 ? 0.01 : 0.001) * ts;
+    return SOD_OK;
+  }
+  static int32_t submit(void* ctx, const sod_factor* f) {
+    self(ctx)->factors.push_back(*f);
+    return SOD_OK;
+  }
+  static void reportHealth(void* ctx, int32_t state, sod_time_ns, const char* reason) {
+    self(ctx)->health.emplace_back(state, reason);
+  }
+  static int32_t extrinsic(void*, const char* sensor, sod_pose* T) {
+    if (std::string(sensor) != "velodyne") return SOD_INVALID_ARGUMENT;
+    const Eigen::Quaterniond q(kT_B_L.R);
+    for (int i = 0; i < 3; ++i) T->translation[i] = kT_B_L.t(i);
+    T->rotation[0] = q.x(), T->rotation[1] = q.y(), T->rotation[2] = q.z(), T->rotation[3] = q.w();
+    return SOD_OK;
+  }
+  sod_host_api api() {
+    sod_host_api a;
+    std::memset(&a, 0, sizeof(a));
+    a.struct_size = sizeof(a);
+    a.abi_major = SOD_ABI_VERSION_MAJOR;
+    a.abi_minor = SOD_ABI_VERSION_MINOR;
+    a.ctx = this;
+    a.log = &log;
+    a.predict_state = &predict;
+    a.submit_factor = &submit;
+    a.report_health = &reportHealth;
+    a.get_extrinsic = &extrinsic;
+    return a;
+  }
+  int countLogs(int level) const {
+    int n = 0;
+    for (const auto& l : logs) n += l.first == level;
+    return n;
+  }
+};
+
+class LidarPluginTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const std::string path = std::string(SUPERODOM_BINARY_DIR) +
+                             "/lib/superodom/plugins/libsuperodom_lidar.so";
+    handle_ = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
+    ASSERT_NE(handle_, nullptr) << dlerror();
+    auto entry = reinterpret_cast<sod_plugin_entry_fn>(dlsym(handle_, SOD_PLUGIN_ENTRY_SYMBOL));
+    ASSERT_NE(entry, nullptr);
+    desc_ = entry();
+    ASSERT_EQ(desc_->abi_major, SOD_ABI_VERSION_MAJOR);
+    ASSERT_STREQ(desc_->id, "lidar");
+  }
+  void TearDown() override {
+    if (handle_) dlclose(handle_);
+  }
+  void* create(FakeHost& host, const char* params) {
+    api_ = host.api();
+    void* inst = nullptr;
+    char err[512] = {0};
+    EXPECT_EQ(desc_->create(&api_, params, &inst, err, sizeof(err)), SOD_OK) << err;
+    EXPECT_EQ(desc_->start(inst, err, sizeof(err)), SOD_OK) << err;
+    return inst;
+  }
+  int32_t feed(void* inst, const std::string& sensor, int64_t t, const Sweep& s, bool with_time,
+               std::string* error = nullptr) {
+    sod_point_cloud c;
+    std::memset(&c, 0, sizeof(c));
+    c.struct_size = sizeof(c);
+    c.t = t;
+    c.num_points = static_cast<uint32_t>(s.offset.size());
+    c.xyz = s.xyz.data();
+    c.time_offset = with_time ? s.offset.data() : nullptr;
+    c.ring = s.ring.data();
+    sod_measurement m{sizeof(sod_measurement), SOD_MEAS_POINT_CLOUD, sensor.c_str(), &c};
+    char err[512] = {0};
+    const int32_t st = desc_->on_measurement(inst, &m, err, sizeof(err));
+    if (error) *error = err;
+    return st;
+  }
+  void* handle_ = nullptr;
+  const sod_plugin_descriptor* desc_ = nullptr;
+  sod_host_api api_;
+};
+
+TEST_F(LidarPluginTest, EmitsRelativePosesNearTruthWithSpdCovariance) {
+  FakeHost host;
+  void* inst = create(host, "{}");
+  const int n = 8;
+  for (int k = 0; k < n; ++k) {
+    const int64_t t = 100 * 1000000LL * k;  // 10 Hz, sweep stamped at its start
+    ASSERT_EQ(feed(inst, "velodyne", t, makeSweep(t, 0.4), true), SOD_OK);
+  }
+  char err[256];
+  EXPECT_EQ(desc_->stop(inst, err, sizeof(err)), SOD_OK);
+  desc_->destroy(inst);
+  ASSERT_EQ(host.factors.size(), static_cast<size_t>(n - 1));
+  double worst_t = 0, worst_r = 0, worst_pred_t = 0;
+  for (const auto& f : host.factors) {
+    EXPECT_EQ(f.kind, SOD_FACTOR_RELATIVE_POSE);
+    ASSERT_LT(f.t0, f.t1);
+    const double t0 = static_cast<double>(f.t0) / kNsPerS, t1 = static_cast<double>(f.t1) / kNsPerS;
+    const Pose truth = truePose(t0).inverse() * truePose(t1);
+    const Pose pred = predictedPose(t0).inverse() * predictedPose(t1);
+    Pose est;
+    est.t = Vec3(f.translation[0], f.translation[1], f.translation[2]);
+    est.R = Eigen::Quaterniond(f.rotation[3], f.rotation[0], f.rotation[1], f.rotation[2])
+                .toRotationMatrix();
+    if (std::getenv("LIDAR_TEST_VERBOSE"))
+      std::cout << "factor " << t0 << "->" << t1 << " err_t " << (est.t - truth.t).transpose()
+                << " err_r " << logSO3(truth.R.transpose() * est.R).transpose() << "\n";
+    worst_t = std::max(worst_t, (est.t - truth.t).norm());
+    worst_r = std::max(worst_r, logSO3(truth.R.transpose() * est.R).norm());
+    worst_pred_t = std::max(worst_pred_t, (pred.t - truth.t).norm());
+    Mat6 C;
+    for (int i = 0; i < 36; ++i) C(i / 6, i % 6) = f.covariance[i];
+    EXPECT_LT((C - C.transpose()).cwiseAbs().maxCoeff(), 1e-12);
+    EXPECT_EQ(Eigen::LLT<Mat6>(C).info(), Eigen::Success);
+    EXPECT_LT(C.diagonal().maxCoeff(), 1e-3);  // the hall is well constrained
+  }
+  std::cout << "plugin e2e: worst relative error " << worst_t * 100 << " cm, "
+            << worst_r * 180 / M_PI << " deg (IMU prediction alone: " << worst_pred_t * 100
+            << " cm)\n";
+  // Measured 1.2 cm / 0.12 deg per 10 cm step: the sparse 16-ring sampling biases the scan
+  // matching slightly toward the previous sweep's rings (see plugins/lidar/README.md).
+  EXPECT_LT(worst_t, 0.02);
+  EXPECT_LT(worst_r, 0.2 * M_PI / 180);
+  EXPECT_GT(worst_pred_t, 0.04);  // the scan matching corrected the IMU prediction
+  EXPECT_EQ(host.countLogs(SOD_LOG_WARN), 0);
+  for (const auto& h : host.health) EXPECT_EQ(h.first, SOD_HEALTH_OK) << h.second;
+}
+
+TEST_F(LidarPluginTest, CloudsWithoutTimeLogExactlyOneWarning) {
+  FakeHost host;
+  void* inst = create(host, "{}");
+  for (int k = 0; k < 3; ++k) {
+    const int64_t t = 100 * 1000000LL * k;
+    ASSERT_EQ(feed(inst, "velodyne", t, makeSweep(t, 1.0), false), SOD_OK);
+  }
+  desc_->destroy(inst);
+  ASSERT_EQ(host.countLogs(SOD_LOG_WARN), 1);
+  for (const auto& l : host.logs)
+    if (l.first == SOD_LOG_WARN) {
+      EXPECT_NE(l.second.find("without deskew"), std::string::npos);
+    }
+  EXPECT_EQ(host.factors.size(), 2u);  // still processed
+}
+
+TEST_F(LidarPluginTest, BadParamsAndUnknownSensorFailWithOneClearMessage) {
+  FakeHost host;
+  api_ = host.api();
+  void* inst = nullptr;
+  char err[512] = {0};
+  EXPECT_EQ(desc_->create(&api_, "{\"icp\": {\"max_iteratons\": 3}}", &inst, err, sizeof(err)),
+            SOD_INVALID_ARGUMENT);
+  EXPECT_NE(std::string(err).find("params/icp/max_iteratons: unknown key"), std::string::npos)
+      << err;
+  EXPECT_EQ(desc_->create(&api_, "{\"voxel_size\": -1}", &inst, err, sizeof(err)),
+            SOD_INVALID_ARGUMENT);
+  EXPECT_NE(std::string(err).find("params/voxel_size"), std::string::npos) << err;
+  EXPECT_EQ(desc_->create(&api_, "{not json", &inst, err, sizeof(err)), SOD_INVALID_ARGUMENT);
+
+  inst = create(host, "{}");
+  std::string error;
+  EXPECT_EQ(feed(inst, "unknown_lidar", 0, makeSweep(0, 2.0), true, &error), SOD_INVALID_ARGUMENT);
+  EXPECT_NE(error.find("unknown_lidar"), std::string::npos) << error;
+  desc_->destroy(inst);
+}
+
+TEST_F(LidarPluginTest, WritesTheMapAsPcdAtStop) {
+  FakeHost host;
+  const std::string path =
+      (std::filesystem::temp_directory_path() / "superodom_lidar_test_map.pcd").string();
+  std::filesystem::remove(path);
+  const std::string params = "{\"map_output_pcd\": \"" + path + "\"}";
+  void* inst = create(host, params.c_str());
+  for (int k = 0; k < 2; ++k)
+    ASSERT_EQ(feed(inst, "velodyne", 100000000LL * k, makeSweep(100000000LL * k, 1.0), true),
+              SOD_OK);
+  char err[256];
+  ASSERT_EQ(desc_->stop(inst, err, sizeof(err)), SOD_OK) << err;
+  desc_->destroy(inst);
+  EXPECT_TRUE(std::filesystem::exists(path));
+  EXPECT_FALSE(std::filesystem::exists(path + ".tmp"));
+  EXPECT_GT(std::filesystem::file_size(path), 1000u);
+  std::filesystem::remove(path);
+}
+
+}  // namespace
+}  // namespace lidar
+}  // namespace superodom
