@@ -87,7 +87,8 @@ void BagSink::onMeasurement(const Measurement& m, sod_time_ns arrival) {
       break;
     }
     case SOD_MEAS_POINT_CLOUD: {
-      // Velodyne layout: x, y, z, intensity float32, ring uint16, time float32 [s since stamp].
+      // The velodyne_pointcloud PointXYZIRT layout: x, y, z float32 (0/4/8, padded to 16),
+      // intensity float32 (16), ring uint16 (20), time float32 [s since the stamp] (24); 32 bytes.
       sensor_msgs::PointCloud2 msg;
       msg.header = header(m.t, "velodyne", impl_->seq[1]++);
       const uint32_t n = static_cast<uint32_t>(m.cloud.size());
@@ -96,21 +97,21 @@ void BagSink::onMeasurement(const Measurement& m, sod_time_ns arrival) {
       msg.fields = {field("x", 0, sensor_msgs::PointField::FLOAT32),
                     field("y", 4, sensor_msgs::PointField::FLOAT32),
                     field("z", 8, sensor_msgs::PointField::FLOAT32),
-                    field("intensity", 12, sensor_msgs::PointField::FLOAT32),
-                    field("ring", 16, sensor_msgs::PointField::UINT16),
-                    field("time", 18, sensor_msgs::PointField::FLOAT32)};
+                    field("intensity", 16, sensor_msgs::PointField::FLOAT32),
+                    field("ring", 20, sensor_msgs::PointField::UINT16),
+                    field("time", 24, sensor_msgs::PointField::FLOAT32)};
       msg.is_bigendian = false;
-      msg.point_step = 22;
+      msg.point_step = 32;
       msg.row_step = msg.point_step * n;
       msg.is_dense = true;
-      msg.data.resize(static_cast<size_t>(msg.row_step));
+      msg.data.assign(static_cast<size_t>(msg.row_step), 0);
       for (uint32_t i = 0; i < n; ++i) {
         uint8_t* p = msg.data.data() + static_cast<size_t>(i) * msg.point_step;
         std::memcpy(p, &m.cloud.xyz[3 * i], 12);
-        std::memcpy(p + 12, &m.cloud.intensity[i], 4);
-        std::memcpy(p + 16, &m.cloud.ring[i], 2);
+        std::memcpy(p + 16, &m.cloud.intensity[i], 4);
+        std::memcpy(p + 20, &m.cloud.ring[i], 2);
         const float t = static_cast<float>(m.cloud.time_offset[i] * 1e-9);
-        std::memcpy(p + 18, &t, 4);
+        std::memcpy(p + 24, &t, 4);
       }
       bag.write(topicFor("lidar"), rec, msg);
       break;

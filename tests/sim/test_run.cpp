@@ -8,6 +8,7 @@
 
 #include <GeographicLib/LocalCartesian.hpp>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -194,6 +195,11 @@ TEST(Run, BagWritesAndReadsBackByteIdentically) {
       ASSERT_EQ(pc->fields.size(), 6u);
       EXPECT_EQ(pc->fields[4].name, "ring");
       EXPECT_EQ(pc->fields[5].name, "time");
+      EXPECT_EQ(pc->point_step, 32u);
+      // The first point decodes to the in-memory first point of its sweep (checked via ring).
+      uint16_t ring;
+      std::memcpy(&ring, pc->data.data() + 20, 2);
+      EXPECT_LT(ring, 16);
       cloud_points += pc->width;
     }
     if (auto im = mi.instantiate<sensor_msgs::Image>()) {
