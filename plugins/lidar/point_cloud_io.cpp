@@ -1,5 +1,6 @@
 #include "point_cloud_io.h"
 
+#include <pcl/console/print.h>
 #include <pcl/io/pcd_io.h>
 #include <pcl/io/ply_io.h>
 #include <pcl/point_types.h>
@@ -21,13 +22,14 @@ std::vector<Vec3> loadPointCloud(const std::string& path) {
   for (auto& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   pcl::PointCloud<pcl::PointXYZ> cloud;
   int rc = -1;
-  if (ext == ".pcd")
-    rc = pcl::io::loadPCDFile(path, cloud);
-  else if (ext == ".ply")
-    rc = pcl::io::loadPLYFile(path, cloud);
-  else
+  if (ext != ".pcd" && ext != ".ply")
     throw std::runtime_error("cannot read point cloud '" + path +
                              "': unknown extension (expected .ply or .pcd)");
+  // PCL prints its own diagnostics to stderr; the caller gets one exception message instead.
+  const pcl::console::VERBOSITY_LEVEL level = pcl::console::getVerbosityLevel();
+  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
+  rc = ext == ".pcd" ? pcl::io::loadPCDFile(path, cloud) : pcl::io::loadPLYFile(path, cloud);
+  pcl::console::setVerbosityLevel(level);
   if (rc < 0) throw std::runtime_error("cannot read point cloud '" + path + "': parse error");
   std::vector<Vec3> out;
   out.reserve(cloud.size());

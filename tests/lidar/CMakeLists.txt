@@ -7,3 +7,5 @@ superodom_add_test(test_lidar_degeneracy SOURCES test_degeneracy.cpp LIBS supero
 superodom_add_test(test_lidar_plugin SOURCES test_lidar_plugin.cpp LIBS superodom::sdk Eigen3::Eigen ${CMAKE_DL_LIBS})
 target_include_directories(test_lidar_plugin PRIVATE ${PROJECT_SOURCE_DIR}/plugins/lidar)
 add_dependencies(test_lidar_plugin superodom_plugin_lidar)
+superodom_add_test(test_lidar_odometry SOURCES test_lidar_odometry.cpp LIBS superodom_lidar_core)
+add_dependencies(test_lidar_odometry superodom-lidar-align)

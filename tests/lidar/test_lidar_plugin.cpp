@@ -4,6 +4,7 @@
 // the true motion with SPD covariances; clouds without time_offset give exactly one warning;
 // bad params and unknown sensors fail with one clear message.
 #include "se3.h"
+#include "synthetic_world.h"
 
 #include <superodom/plugin_abi.h>
 
@@ -11,6 +12,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 
 #include <cmath>
 #include <cstdlib>
@@ -24,91 +26,7 @@ namespace superodom {
 namespace lidar {
 namespace {
 
-constexpr int64_t kNsPerS = 1000000000;
-
-// ---- The world: a 30 x 20 x 6 m hall with pillars and a ramp-like box (non-degenerate). ----
-struct Box {
-  Vec3 lo, hi;
-};
-const Box kHall{{-15, -10, -1.0}, {15, 10, 5.0}};
-const std::vector<Box> kObstacles = {{{3, 2, -1}, {4, 3, 5}},      {{-6, -4, -1}, {-5, -3, 5}},
-                                     {{8, -7, -1}, {10, -5, 1.5}}, {{-10, 5, -1}, {-8, 8, 2.5}},
-                                     {{0, -9, -1}, {1, -8, 3}}};
-
-// Distance along unit ray (o, d) to the first surface [m], or -1.
-double castRay(const Vec3& o, const Vec3& d) {
-  double best = 1e9;
-  // Inside the hall: the exit distance.
-  for (int a = 0; a < 3; ++a) {
-    if (std::abs(d(a)) < 1e-12) continue;
-    const double t = ((d(a) > 0 ? kHall.hi(a) : kHall.lo(a)) - o(a)) / d(a);
-    if (t > 0) best = std::min(best, t);
-  }
-  for (const auto& b : kObstacles) {  // slab test, entering distance
-    double t0 = 0, t1 = 1e9;
-    bool hit = true;
-    for (int a = 0; a < 3 && hit; ++a) {
-      if (std::abs(d(a)) < 1e-12) {
-        hit = o(a) >= b.lo(a) && o(a) <= b.hi(a);
-        continue;
-      }
-      double ta = (b.lo(a) - o(a)) / d(a), tb = (b.hi(a) - o(a)) / d(a);
-      if (ta > tb) std::swap(ta, tb);
-      t0 = std::max(t0, ta);
-      t1 = std::min(t1, tb);
-      hit = t0 <= t1;
-    }
-    if (hit && t0 > 0) best = std::min(best, t0);
-  }
-  return best < 1e8 ? best : -1;
-}
-
-// ---- The true motion: planar arc with a gentle bump, T_W_B(t). ----
-Pose truePose(double t) {
-  const double yaw = 0.3 * t;  // [rad]
-  return Pose::fromXyzRpy(1.0 * t - 2.0, 0.4 * std::sin(0.8 * t), 0.05 * std::sin(2.0 * t),
-                          0.02 * std::sin(1.5 * t), 0.01 * t, yaw);
-}
-// The IMU-like prediction is off by a few cm / tenths of a degree, by an error that changes
-// from one sweep interval [0.1 k, 0.1 (k+1)) s to the next (so the relative prediction between
-// scans is wrong by up to ~7 cm, while the deskew within one sweep stays exact).
-Pose predictedPose(double t) {
-  const double k = std::floor(t * 10.0 + 1e-9);
-  const Pose e = Pose::fromXyzRpy(0.04 * std::sin(1.3 * k), 0.03 * std::cos(0.7 * k),
-                                  0.01 * std::sin(k), 0.0, 0.0, 0.005 * std::sin(0.9 * k));
-  return truePose(t) * e;
-}
-
-const Pose kT_B_L = Pose::fromXyzRpy(0.15, -0.05, 0.30, 0.0, 0.05, 0.4);
-
-// A 16-ring sweep over 100 ms starting at t_start; points in L at their own time.
-struct Sweep {
-  std::vector<float> xyz;
-  std::vector<int64_t> offset;
-  std::vector<uint16_t> ring;
-};
-Sweep makeSweep(int64_t t_ns, double az_step_deg) {
-  Sweep s;
-  const int cols = static_cast<int>(360.0 / az_step_deg);
-  for (int c = 0; c < cols; ++c) {
-    const double frac = static_cast<double>(c) / cols;
-    const int64_t off = static_cast<int64_t>(frac * 0.1 * kNsPerS);
-    const Pose T_W_L = truePose(static_cast<double>(t_ns + off) / kNsPerS) * kT_B_L;
-    const double az = frac * 2 * M_PI;
-    for (int r = 0; r < 16; ++r) {
-      const double el = (-15.0 + 2.0 * r) * M_PI / 180.0;
-      const Vec3 d_L(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
-      const double range = castRay(T_W_L.t, T_W_L.R * d_L);
-      if (range < 0 || range > 100) continue;
-      const Vec3 p = range * d_L;
-      s.xyz.insert(s.xyz.end(), {static_cast<float>(p.x()), static_cast<float>(p.y()),
-                                 static_cast<float>(p.z())});
-      s.offset.push_back(off);
-      s.ring.push_back(static_cast<uint16_t>(r));
-    }
-  }
-  return s;
-}
+using namespace synthetic;  // NOLINT: the test's world
 
 // ---- The fake host. ----
 struct FakeHost {
@@ -257,6 +175,46 @@ TEST_F(LidarPluginTest, EmitsRelativePosesNearTruthWithSpdCovariance) {
   EXPECT_GT(worst_pred_t, 0.04);  // the scan matching corrected the IMU prediction
   EXPECT_EQ(host.countLogs(SOD_LOG_WARN), 0);
   for (const auto& h : host.health) EXPECT_EQ(h.first, SOD_HEALTH_OK) << h.second;
+}
+
+TEST_F(LidarPluginTest, CorridorReportsDegradedAlongXThenRecovers) {
+  FakeHost host;
+  void* inst = create(host, "{\"max_range\": 9.0}");
+  for (int k = 0; k < 14; ++k) {
+    const int64_t t = 100 * 1000000LL * k;
+    ASSERT_EQ(feed(inst, "velodyne", t, makeSweep(t, 0.5, kCorridorWorld), true), SOD_OK);
+  }
+  desc_->destroy(inst);
+  ASSERT_GE(host.health.size(), 2u);
+  EXPECT_EQ(host.health.front().first, SOD_HEALTH_DEGRADED);
+  EXPECT_NE(host.health.front().second.find("translation along x"), std::string::npos)
+      << host.health.front().second;
+  EXPECT_EQ(host.health.back().first, SOD_HEALTH_OK) << host.health.back().second;
+  ASSERT_EQ(host.factors.size(), 13u);
+  // While the end wall is out of range: the translation covariance is one large variance along
+  // the corridor axis (in B0: R_W_B0^T e_x) and small across it.
+  int degenerate_factors = 0;
+  for (const auto& f : host.factors) {
+    Mat6 C;
+    for (int i = 0; i < 36; ++i) C(i / 6, i % 6) = f.covariance[i];
+    EXPECT_EQ(Eigen::LLT<Mat6>(C).info(), Eigen::Success);
+    if (C.diagonal().maxCoeff() < 10.0) continue;
+    ++degenerate_factors;
+    const Eigen::SelfAdjointEigenSolver<Mat3> es(C.topLeftCorner<3, 3>());
+    const Vec3 axis_B0 =
+        truePose(static_cast<double>(f.t0) / kNsPerS).R.transpose() * Vec3::UnitX();
+    EXPECT_GT(es.eigenvalues()(2), 10.0);
+    EXPECT_GT(std::abs(es.eigenvectors().col(2).dot(axis_B0)), 0.95);
+    if (f.t0 > 0) {  // the first factor (a one-scan map) also lacks z
+      EXPECT_LT(es.eigenvalues()(1), 1e-2);
+    }
+  }
+  EXPECT_GE(degenerate_factors, 3);
+  Mat6 L;
+  for (int i = 0; i < 36; ++i) L(i / 6, i % 6) = host.factors.back().covariance[i];
+  EXPECT_LT(L.diagonal().maxCoeff(), 1e-3);  // the end wall is in range: x is observed again
+  for (const auto& h : host.health) std::cout << "health " << h.first << ": " << h.second << "\n";
+
 }
 
 TEST_F(LidarPluginTest, CloudsWithoutTimeLogExactlyOneWarning) {

@@ -1,0 +1,159 @@
+// Pipeline pieces of plugins/lidar: the extrinsic covariance map vs numerical differentiation,
+// deskew against ground truth, the filters, params validation, and the align tool's exit codes.
+#include "lidar_odometry.h"
+#include "lidar_params.h"
+#include "point_cloud_io.h"
+#include "scan_preprocessing.h"
+#include "synthetic_world.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+namespace superodom {
+namespace lidar {
+namespace {
+
+// xi = [dp, dtheta] with T (+) xi = (t + dp, R Exp(dtheta)); the inverse map.
+Vec6 boxminus(const Pose& a, const Pose& b) {  // a (-) b
+  Vec6 d;
+  d.head<3>() = a.t - b.t;
+  d.tail<3>() = logSO3(b.R.transpose() * a.R);
+  return d;
+}
+
+TEST(LidarOdometry, ExtrinsicConjugationJacobianMatchesNumericalDifferentiation) {
+  std::mt19937 rng(9);
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (int trial = 0; trial < 10; ++trial) {
+    const Pose T_B_L = Pose::fromXyzRpy(n(rng), n(rng), n(rng), n(rng), n(rng), n(rng));
+    const Pose T_in = Pose::fromXyzRpy(n(rng), n(rng), n(rng), 0.3 * n(rng), 0.3 * n(rng), n(rng));
+    const auto f = [&](const Pose& T) { return T_B_L * T * T_B_L.inverse(); };
+    const Mat6 J = extrinsicConjugationJacobian(T_B_L, T_in);
+    Mat6 Jn;
+    const double h = 1e-6;
+    for (int j = 0; j < 6; ++j) {
+      Vec6 e = Vec6::Zero();
+      e(j) = h;
+      Jn.col(j) = (boxminus(f(T_in.boxplus(e)), f(T_in)) - boxminus(f(T_in.boxplus(-e)), f(T_in))) /
+                  (2 * h);
+    }
+    EXPECT_LT((J - Jn).norm(), 1e-6) << J << "\n\n" << Jn;
+  }
+}
+
+TEST(LidarOdometry, DeskewRecoversTheSweepAtItsReferenceTime) {
+  using namespace synthetic;  // NOLINT
+  const int64_t t = 300000000;
+  const Sweep s = makeSweep(t, 1.0);
+  std::vector<Vec3> pts(s.offset.size()), truth(s.offset.size());
+  const Pose T_W_Lref = truePose(static_cast<double>(t) / kNsPerS) * kT_B_L;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    pts[i] = Vec3(s.xyz[3 * i], s.xyz[3 * i + 1], s.xyz[3 * i + 2]);
+    const Pose T_W_L = truePose(static_cast<double>(t + s.offset[i]) / kNsPerS) * kT_B_L;
+    truth[i] = T_W_Lref.inverse() * (T_W_L * pts[i]);
+  }
+  double before = 0, after = 0;
+  for (size_t i = 0; i < pts.size(); ++i) before = std::max(before, (pts[i] - truth[i]).norm());
+  const BodyPoseAt at = [](sod_time_ns tt, Pose* T) {
+    *T = truePose(static_cast<double>(tt) / kNsPerS);
+    return true;
+  };
+  ASSERT_TRUE(deskewScan(pts, s.offset, t, kT_B_L, at, 10000000));
+  for (size_t i = 0; i < pts.size(); ++i) after = std::max(after, (pts[i] - truth[i]).norm());
+  EXPECT_GT(before, 0.05);  // 1 m/s and 0.3 rad/s over 100 ms skew the sweep by centimetres
+  EXPECT_LT(after, 5e-4);   // interpolating 10 ms samples leaves sub-millimetre error
+  const BodyPoseAt none = [](sod_time_ns, Pose*) { return false; };
+  auto copy = pts;
+  EXPECT_FALSE(deskewScan(copy, s.offset, t, kT_B_L, none, 10000000));
+  EXPECT_EQ(copy, pts);
+  EXPECT_THROW(deskewScan(copy, {}, t, kT_B_L, at, 10000000), std::invalid_argument);
+}
+
+TEST(LidarOdometry, FiltersAndDownsamplingBounds) {
+  std::vector<Vec3> pts = {{0.5, 0, 0}, {5, 0, 0}, {200, 0, 0}, {0.1, 0.1, 0.2},
+                           {std::nan(""), 0, 0}};
+  EXPECT_EQ(rangeFilter(pts, 1.0, 100.0).size(), 1u);
+  const auto kept = bodyBoxFilter(pts, Pose{}, Vec3(-1, -1, -1), Vec3(1, 1, 1));
+  EXPECT_EQ(kept.size(), 3u);  // the two points inside the body box are gone (NaN is not inside)
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(-10, 10);
+  std::vector<Vec3> cloud(200000);
+  for (auto& p : cloud) p = Vec3(u(rng), u(rng), u(rng));
+  const auto ds = voxelDownsample(cloud, 1.0, 0);
+  EXPECT_EQ(ds.size(), 8000u);  // every 1 m voxel of the 20 m cube is occupied
+  EXPECT_EQ(voxelDownsample(cloud, 1.0, 3000).size(), 3000u);
+  EXPECT_THROW(voxelDownsample(cloud, 0.0, 10), std::invalid_argument);
+}
+
+TEST(LidarOdometry, ParamsAreValidatedWithTheirJsonPath) {
+  const LidarParams d = parseLidarParams("{}");
+  EXPECT_DOUBLE_EQ(d.voxel_size, 0.3);
+  const LidarParams p =
+      parseLidarParams(R"({"voxel_size": 0.5, "icp": {"max_iterations": 4}, "map": {"voxel_size": 3}})");
+  EXPECT_DOUBLE_EQ(p.voxel_size, 0.5);
+  EXPECT_EQ(p.icp.max_iterations, 4);
+  EXPECT_DOUBLE_EQ(p.map.voxel_size, 3.0);
+  auto message = [](const char* json) {
+    try {
+      parseLidarParams(json);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_EQ(message(R"({"voxl_size": 1})"), "params/voxl_size: unknown key");
+  EXPECT_EQ(message(R"({"degeneracy": {"foo": 1}})"), "params/degeneracy/foo: unknown key");
+  EXPECT_NE(message(R"({"icp": {"max_iterations": "3"}})").find("params/icp/max_iterations: expected an integer"),
+            std::string::npos);
+  EXPECT_NE(message(R"({"min_range": 5, "max_range": 2})").find("params/min_range"),
+            std::string::npos);
+  EXPECT_NE(message("[1]").find("params: expected an object"), std::string::npos);
+}
+
+// Runs the align tool and returns its exit code; stdout+stderr into *output.
+int runAlign(const std::string& args, std::string* output) {
+  const std::string out = (std::filesystem::temp_directory_path() / "superodom_align_out.txt").string();
+  const std::string cmd = std::string(SUPERODOM_BINARY_DIR) + "/bin/superodom-lidar-align " + args +
+                          " > " + out + " 2>&1";
+  const int rc = std::system(cmd.c_str());
+  std::ifstream in(out);
+  output->assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  std::filesystem::remove(out);
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+TEST(LidarAlignTool, RegistersTheRealPairAndFailsCleanlyOnBadInput) {
+  const std::string data = std::string(SUPERODOM_SOURCE_DIR) + "/../shared/data/small_gicp_scan_pair/";
+  std::string out;
+  ASSERT_EQ(runAlign(data + "source.ply " + data + "target.ply --init \"0.4 0.1 0 0 0 0.01\"", &out), 0)
+      << out;
+  std::istringstream in(out.substr(out.find('\n') + 1));
+  Eigen::Matrix4d M;
+  for (int i = 0; i < 16; ++i) in >> M(i / 4, i % 4);
+  EXPECT_NEAR(M(0, 3), 0.4889, 0.05) << out;
+  EXPECT_NEAR(M(1, 3), 0.1212, 0.05) << out;
+  EXPECT_NE(out.find("# degenerate directions: none"), std::string::npos) << out;
+
+  EXPECT_EQ(runAlign(data + "missing.ply " + data + "target.ply", &out), 1);
+  EXPECT_NE(out.find("no such file"), std::string::npos) << out;
+  const std::string empty = (std::filesystem::temp_directory_path() / "superodom_empty.pcd").string();
+  {
+    std::ofstream e(empty);
+    e << "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 0\nHEIGHT 1\n"
+         "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA ascii\n";
+  }
+  EXPECT_EQ(runAlign(empty + " " + data + "target.ply", &out), 1);
+  EXPECT_NE(out.find("superodom-lidar-align:"), std::string::npos) << out;
+  EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;  // one clear message
+  std::filesystem::remove(empty);
+  EXPECT_EQ(runAlign(data + "source.ply " + data + "target.ply --init \"1 2\"", &out), 1);
+  EXPECT_NE(out.find("--init"), std::string::npos) << out;
+}
+
+}  // namespace
+}  // namespace lidar
+}  // namespace superodom
