@@ -446,7 +446,7 @@ class Reader {
   T require(const std::string& key, const std::optional<Range>& range = std::nullopt) {
     known(key);
     const auto it = j_->find(key);
-    if (it == j_->end()) throw ParamError(pathOf(key), "required field is missing");
+    if (it == j_->end()) missing(key, "required field is missing");
     return convert<T>(*it, key, range);
   }
 
@@ -481,8 +481,8 @@ class Reader {
     const auto it = j_->find(key);
     if (it == j_->end()) {
       if (default_value) return *default_value;
-      throw ParamError(pathOf(key), "required field is missing (expected one of " +
-                                        detail::quotedList(choices) + ")");
+      missing(key, "required field is missing (expected one of " + detail::quotedList(choices) +
+                       ")");
     }
     const std::string v = convert<std::string>(*it, key, std::nullopt);
     if (std::find(choices.begin(), choices.end(), v) != choices.end()) return v;
@@ -505,7 +505,7 @@ class Reader {
   Reader requireObject(const std::string& key) {
     known(key);
     const auto it = j_->find(key);
-    if (it == j_->end()) throw ParamError(pathOf(key), "required field is missing");
+    if (it == j_->end()) missing(key, "required field is missing");
     return Reader(*it, pathOf(key));
   }
 
@@ -570,6 +570,27 @@ class Reader {
   }
 
  private:
+  // A required key is absent. When a present key not read so far looks like a misspelling of
+  // it, say so: the typo is usually the real error.
+  [[noreturn]] void missing(const std::string& key, const std::string& problem) const {
+    // Strict: at most two edits, so a sibling key that merely shares a suffix is not blamed.
+    std::string typo;
+    size_t best = 3;
+    for (auto it = j_->begin(); it != j_->end(); ++it) {
+      const std::string& k = it.key();
+      if (isComment(k) || asked_.count(k)) continue;
+      const size_t d = detail::editDistance(k, key);
+      if (d < best) {
+        best = d;
+        typo = k;
+      }
+    }
+    if (!typo.empty())
+      throw ParamError(pathOf(key),
+                       problem + "; is '" + pathOf(typo) + "' (unknown key) a misspelling of it?");
+    throw ParamError(pathOf(key), problem);
+  }
+
   static const nlohmann::json& emptyObject() {
     static const nlohmann::json empty = nlohmann::json::object();
     return empty;
