@@ -23,11 +23,11 @@ struct RegistrationParams {
 };
 
 struct RegistrationResult {
-  IcpResult icp;                  // icp.T = T_target_source
-  DegeneracyResult degeneracy;    // over [dp_target, dtheta_source]
+  IcpResult icp;                   // icp.T = T_target_source
+  DegeneracyResult degeneracy;     // over [dp_target, dtheta_source]
   Mat6 covariance = Mat6::Zero();  // inflated registration covariance, same tangent
-  size_t source_points = 0;       // after downsampling
-  size_t target_points = 0;       // stored in the map
+  size_t source_points = 0;        // after downsampling
+  size_t target_points = 0;        // stored in the map
 };
 
 // Throws std::invalid_argument on empty clouds; result.icp.valid is false when too few

@@ -27,7 +27,7 @@ struct DegeneracyParams {
 struct DegeneracyResult {
   Vec6 eigenvalues = Vec6::Zero();  // of N / m, ascending
   Mat6 eigenvectors = Mat6::Identity();
-  std::vector<int> degenerate;  // columns of eigenvectors that are degenerate
+  std::vector<int> degenerate;          // columns of eigenvectors that are degenerate
   std::vector<std::string> directions;  // e.g. "translation along x", one per degenerate column
   Mat6 covariance = Mat6::Identity();   // inflated covariance over [dp, dtheta]
   bool isDegenerate() const { return !degenerate.empty(); }

@@ -43,7 +43,7 @@ struct ScanOutput {
   Mat6 covariance = Mat6::Zero();  // over [dp_B0, dtheta] (ABI RELATIVE_POSE convention)
   DegeneracyResult degeneracy;     // in the same tangent (body-frame words)
   IcpResult icp;
-  Pose T_M_B;                      // this scan's body pose in the map frame
+  Pose T_M_B;  // this scan's body pose in the map frame
   bool deskewed = false;
   bool first_scan = false;
   bool used_imu_prior = false;

@@ -14,13 +14,13 @@ namespace superodom {
 namespace lidar {
 
 struct LidarParams {
-  std::string sensor;         // point-cloud sensor to use; "" = the first one seen
-  double min_range = 1.0;     // [m] drops the operator / robot close to the sensor
-  double max_range = 100.0;   // [m] VLP-16 nominal range
+  std::string sensor;                // point-cloud sensor to use; "" = the first one seen
+  double min_range = 1.0;            // [m] drops the operator / robot close to the sensor
+  double max_range = 100.0;          // [m] VLP-16 nominal range
   Vec3 body_box_min = Vec3::Zero();  // self-body box in B [m]; empty (min >= max) = off
   Vec3 body_box_max = Vec3::Zero();
-  double voxel_size = 0.3;    // scan downsampling [m]
-  size_t max_points = 6000;   // bound after downsampling
+  double voxel_size = 0.3;   // scan downsampling [m]
+  size_t max_points = 6000;  // bound after downsampling
   bool deskew = true;
   double deskew_sample_interval = 0.01;  // [s] between IMU pose samples across a sweep
   PcaFeatureParams features;
@@ -30,11 +30,11 @@ struct LidarParams {
   DegeneracyParams degeneracy;
   // IMU prior: relative-motion covariance floors, and the fallback when the host's covariance
   // is missing or not positive-definite.
-  double prior_min_sigma_translation = 0.02;      // [m]
-  double prior_min_sigma_rotation = 0.005;        // [rad]
-  double prior_default_sigma_translation = 0.2;   // [m]
-  double prior_default_sigma_rotation = 0.05;     // [rad]
-  std::string map_output_pcd;  // write the map here at stop ("" = do not)
+  double prior_min_sigma_translation = 0.02;     // [m]
+  double prior_min_sigma_rotation = 0.005;       // [rad]
+  double prior_default_sigma_translation = 0.2;  // [m]
+  double prior_default_sigma_rotation = 0.05;    // [rad]
+  std::string map_output_pcd;                    // write the map here at stop ("" = do not)
 };
 
 // Parses the plugin's "params" JSON object. Every key is optional; unknown keys, wrong types

@@ -36,9 +36,9 @@ struct IcpParams {
   int map_neighbors = 8;                     // k of the map k-NN per feature
   double point_sigma = 0.05;                 // residual whitening in the solve [m]
   double robust_scale = 0.1;                 // Cauchy scale [m]
-  double d_max = 0.2;          // eq. w2: max RMS distance of map neighbours to line/plane [m]
-  double sigma_3d_max = 1.0;   // eq. w1: sigma_3Dmax; w = min(1, sigma_3D / sigma_3Dmax)
-  double min_weight = 0.05;    // correspondences with w below this are dropped
+  double d_max = 0.2;         // eq. w2: max RMS distance of map neighbours to line/plane [m]
+  double sigma_3d_max = 1.0;  // eq. w1: sigma_3Dmax; w = min(1, sigma_3D / sigma_3Dmax)
+  double min_weight = 0.05;   // correspondences with w below this are dropped
   double convergence_translation = 1e-4;  // [m]
   double convergence_rotation = 1e-4;     // [rad]
   int min_correspondences = 30;           // fewer -> result.valid = false
@@ -64,7 +64,7 @@ struct IcpResult {
   bool valid = false;  // enough correspondences for a 6-DoF solution
   bool converged = false;
   int iterations = 0;
-  Pose T;  // T_M_S
+  Pose T;                                             // T_M_S
   std::array<int, 3> num_correspondences{{0, 0, 0}};  // point, line, plane
   // Normal matrix sum(rho' J^T J) of the geometric terms only (no prior), tangent [dp_M,
   // dtheta_S], J of the unwhitened weighted residuals [m]; its inverse times residual_variance

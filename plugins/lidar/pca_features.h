@@ -38,9 +38,9 @@ struct PcaResult {
 PcaResult computePca(const std::vector<Eigen::Vector3d>& points);
 
 struct PcaFeatureParams {
-  int k = 10;                   // neighbours per point
-  double radius = 1.0;          // neighbourhood sphere [m]
-  int min_neighbors = 5;        // fewer -> kInvalid
+  int k = 10;             // neighbours per point
+  double radius = 1.0;    // neighbourhood sphere [m]
+  int min_neighbors = 5;  // fewer -> kInvalid
 };
 
 struct Feature {

@@ -27,17 +27,17 @@ bool deskewScan(std::vector<Vec3>& points_L, const std::vector<int64_t>& time_of
 
 // Keeps points with min_range <= |p_L| <= max_range [m] (and drops non-finite points); `keep`
 // receives the surviving input indices when not null.
-std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L, double min_range,
-                              double max_range, std::vector<size_t>* keep = nullptr);
+std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L, double min_range, double max_range,
+                              std::vector<size_t>* keep = nullptr);
 
 // Drops points inside the axis-aligned box [box_min, box_max] of the body frame B (the robot or
 // the operator carrying the sensor). An empty box (any min >= max) keeps everything.
 std::vector<Vec3> bodyBoxFilter(const std::vector<Vec3>& points_L, const Pose& T_B_L,
                                 const Vec3& box_min_B, const Vec3& box_max_B);
 
-// Voxel-grid downsampling: the first point of every occupied voxel of edge `voxel_size` [m], in order of
-// first occurrence (deterministic); then, if more than max_points remain, an even stride keeps
-// max_points of them.
+// Voxel-grid downsampling: the first point of every occupied voxel of edge `voxel_size` [m], in
+// order of first occurrence (deterministic); then, if more than max_points remain, an even stride
+// keeps max_points of them.
 std::vector<Vec3> voxelDownsample(const std::vector<Vec3>& points, double voxel_size,
                                   size_t max_points);
 

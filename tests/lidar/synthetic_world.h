@@ -20,13 +20,15 @@ struct Box {
   Vec3 lo, hi;
 };
 struct World {
-  Box hall;                 // the robot is inside this box
+  Box hall;  // the robot is inside this box
   std::vector<Box> obstacles;
 };
 inline const World kHallWorld{{{-15, -10, -1.0}, {15, 10, 5.0}},
-                              {{{3, 2, -1}, {4, 3, 5}},      {{-6, -4, -1}, {-5, -3, 5}},
-                                     {{8, -7, -1}, {10, -5, 1.5}}, {{-10, 5, -1}, {-8, 8, 2.5}},
-                                     {{0, -9, -1}, {1, -8, 3}}}};
+                              {{{3, 2, -1}, {4, 3, 5}},
+                               {{-6, -4, -1}, {-5, -3, 5}},
+                               {{8, -7, -1}, {10, -5, 1.5}},
+                               {{-10, 5, -1}, {-8, 8, 2.5}},
+                               {{0, -9, -1}, {1, -8, 3}}}};
 // A 3 m wide, 3.5 m high corridor along x whose only end wall is at x = 7.5 m: with a 9 m range
 // limit it is invisible (degenerate along x) until the body is within reach of it.
 inline const World kCorridorWorld{{{-60, -1.5, -1.0}, {7.5, 1.5, 2.5}}, {}};

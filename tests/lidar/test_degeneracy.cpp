@@ -23,12 +23,24 @@ std::vector<Vec3> corridor(std::mt19937& rng, double half_length, bool closed, s
   std::vector<Vec3> pts;
   for (size_t i = 0; i < n; ++i) {
     switch (face(rng)) {
-      case 0: pts.emplace_back(ux(rng), -1.5 + noise(rng), uz(rng)); break;
-      case 1: pts.emplace_back(ux(rng), 1.5 + noise(rng), uz(rng)); break;
-      case 2: pts.emplace_back(ux(rng), uy(rng), -1.2 + noise(rng)); break;
-      case 3: pts.emplace_back(ux(rng), uy(rng), 1.3 + noise(rng)); break;
-      case 4: pts.emplace_back(-half_length + noise(rng), uy(rng), uz(rng)); break;
-      default: pts.emplace_back(half_length + noise(rng), uy(rng), uz(rng)); break;
+      case 0:
+        pts.emplace_back(ux(rng), -1.5 + noise(rng), uz(rng));
+        break;
+      case 1:
+        pts.emplace_back(ux(rng), 1.5 + noise(rng), uz(rng));
+        break;
+      case 2:
+        pts.emplace_back(ux(rng), uy(rng), -1.2 + noise(rng));
+        break;
+      case 3:
+        pts.emplace_back(ux(rng), uy(rng), 1.3 + noise(rng));
+        break;
+      case 4:
+        pts.emplace_back(-half_length + noise(rng), uy(rng), uz(rng));
+        break;
+      default:
+        pts.emplace_back(half_length + noise(rng), uy(rng), uz(rng));
+        break;
     }
   }
   return pts;
@@ -55,9 +67,9 @@ TEST(Degeneracy, CorridorIsDegenerateAlongItsAxis) {
   const RegistrationResult r = registerCorridor(false);
   ASSERT_TRUE(r.icp.valid);
   std::cout << "corridor: eigenvalues/m " << r.degeneracy.eigenvalues.transpose()
-            << "; degenerate: " << r.degeneracy.summary() << "; var x "
-            << r.covariance(0, 0) << " m^2, var y " << r.covariance(1, 1) << " m^2, var z "
-            << r.covariance(2, 2) << " m^2\n";
+            << "; degenerate: " << r.degeneracy.summary() << "; var x " << r.covariance(0, 0)
+            << " m^2, var y " << r.covariance(1, 1) << " m^2, var z " << r.covariance(2, 2)
+            << " m^2\n";
   ASSERT_EQ(r.degeneracy.degenerate.size(), 1u) << r.degeneracy.summary();
   EXPECT_EQ(r.degeneracy.directions[0], "translation along x");
   const Vec6 v = r.degeneracy.eigenvectors.col(r.degeneracy.degenerate[0]);

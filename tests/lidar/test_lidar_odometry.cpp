@@ -74,8 +74,8 @@ TEST(LidarOdometry, DeskewRecoversTheSweepAtItsReferenceTime) {
 }
 
 TEST(LidarOdometry, FiltersAndDownsamplingBounds) {
-  std::vector<Vec3> pts = {{0.5, 0, 0}, {5, 0, 0}, {200, 0, 0}, {0.1, 0.1, 0.2},
-                           {std::nan(""), 0, 0}};
+  std::vector<Vec3> pts = {
+      {0.5, 0, 0}, {5, 0, 0}, {200, 0, 0}, {0.1, 0.1, 0.2}, {std::nan(""), 0, 0}};
   EXPECT_EQ(rangeFilter(pts, 1.0, 100.0).size(), 1u);
   const auto kept = bodyBoxFilter(pts, Pose{}, Vec3(-1, -1, -1), Vec3(1, 1, 1));
   EXPECT_EQ(kept.size(), 3u);  // the two points inside the body box are gone (NaN is not inside)
@@ -92,8 +92,8 @@ TEST(LidarOdometry, FiltersAndDownsamplingBounds) {
 TEST(LidarOdometry, ParamsAreValidatedWithTheirJsonPath) {
   const LidarParams d = parseLidarParams("{}");
   EXPECT_DOUBLE_EQ(d.voxel_size, 0.3);
-  const LidarParams p =
-      parseLidarParams(R"({"voxel_size": 0.5, "icp": {"max_iterations": 4}, "map": {"voxel_size": 3}})");
+  const LidarParams p = parseLidarParams(
+      R"({"voxel_size": 0.5, "icp": {"max_iterations": 4}, "map": {"voxel_size": 3}})");
   EXPECT_DOUBLE_EQ(p.voxel_size, 0.5);
   EXPECT_EQ(p.icp.max_iterations, 4);
   EXPECT_DOUBLE_EQ(p.map.voxel_size, 3.0);
@@ -107,7 +107,8 @@ TEST(LidarOdometry, ParamsAreValidatedWithTheirJsonPath) {
   };
   EXPECT_EQ(message(R"({"voxl_size": 1})"), "params/voxl_size: unknown key");
   EXPECT_EQ(message(R"({"degeneracy": {"foo": 1}})"), "params/degeneracy/foo: unknown key");
-  EXPECT_NE(message(R"({"icp": {"max_iterations": "3"}})").find("params/icp/max_iterations: expected an integer"),
+  EXPECT_NE(message(R"({"icp": {"max_iterations": "3"}})")
+                .find("params/icp/max_iterations: expected an integer"),
             std::string::npos);
   EXPECT_NE(message(R"({"min_range": 5, "max_range": 2})").find("params/min_range"),
             std::string::npos);
@@ -116,7 +117,8 @@ TEST(LidarOdometry, ParamsAreValidatedWithTheirJsonPath) {
 
 // Runs the align tool and returns its exit code; stdout+stderr into *output.
 int runAlign(const std::string& args, std::string* output) {
-  const std::string out = (std::filesystem::temp_directory_path() / "superodom_align_out.txt").string();
+  const std::string out =
+      (std::filesystem::temp_directory_path() / "superodom_align_out.txt").string();
   const std::string cmd = std::string(SUPERODOM_BINARY_DIR) + "/bin/superodom-lidar-align " + args +
                           " > " + out + " 2>&1";
   const int rc = std::system(cmd.c_str());
@@ -127,9 +129,11 @@ int runAlign(const std::string& args, std::string* output) {
 }
 
 TEST(LidarAlignTool, RegistersTheRealPairAndFailsCleanlyOnBadInput) {
-  const std::string data = std::string(SUPERODOM_SOURCE_DIR) + "/../shared/data/small_gicp_scan_pair/";
+  const std::string data =
+      std::string(SUPERODOM_SOURCE_DIR) + "/../shared/data/small_gicp_scan_pair/";
   std::string out;
-  ASSERT_EQ(runAlign(data + "source.ply " + data + "target.ply --init \"0.4 0.1 0 0 0 0.01\"", &out), 0)
+  ASSERT_EQ(
+      runAlign(data + "source.ply " + data + "target.ply --init \"0.4 0.1 0 0 0 0.01\"", &out), 0)
       << out;
   std::istringstream in(out.substr(out.find('\n') + 1));
   Eigen::Matrix4d M;
@@ -140,7 +144,8 @@ TEST(LidarAlignTool, RegistersTheRealPairAndFailsCleanlyOnBadInput) {
 
   EXPECT_EQ(runAlign(data + "missing.ply " + data + "target.ply", &out), 1);
   EXPECT_NE(out.find("no such file"), std::string::npos) << out;
-  const std::string empty = (std::filesystem::temp_directory_path() / "superodom_empty.pcd").string();
+  const std::string empty =
+      (std::filesystem::temp_directory_path() / "superodom_empty.pcd").string();
   {
     std::ofstream e(empty);
     e << "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 0\nHEIGHT 1\n"

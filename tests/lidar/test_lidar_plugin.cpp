@@ -36,7 +36,9 @@ struct FakeHost {
   bool predictions = true;
 
   static FakeHost* self(void* ctx) { return static_cast<FakeHost*>(ctx); }
-  static void log(void* ctx, int32_t level, const char* m) { self(ctx)->logs.emplace_back(level, m); }
+  static void log(void* ctx, int32_t level, const char* m) {
+    self(ctx)->logs.emplace_back(level, m);
+  }
   static int32_t predict(void* ctx, sod_time_ns t, sod_imu_state* out) {
     if (!self(ctx)->predictions) return SOD_UNAVAILABLE;
     const double ts = static_cast<double>(t) / kNsPerS;
@@ -88,8 +90,8 @@ struct FakeHost {
 class LidarPluginTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    const std::string path = std::string(SUPERODOM_BINARY_DIR) +
-                             "/lib/superodom/plugins/libsuperodom_lidar.so";
+    const std::string path =
+        std::string(SUPERODOM_BINARY_DIR) + "/lib/superodom/plugins/libsuperodom_lidar.so";
     handle_ = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
     ASSERT_NE(handle_, nullptr) << dlerror();
     auto entry = reinterpret_cast<sod_plugin_entry_fn>(dlsym(handle_, SOD_PLUGIN_ENTRY_SYMBOL));
@@ -214,7 +216,6 @@ TEST_F(LidarPluginTest, CorridorReportsDegradedAlongXThenRecovers) {
   for (int i = 0; i < 36; ++i) L(i / 6, i % 6) = host.factors.back().covariance[i];
   EXPECT_LT(L.diagonal().maxCoeff(), 1e-3);  // the end wall is in range: x is observed again
   for (const auto& h : host.health) std::cout << "health " << h.first << ": " << h.second << "\n";
-
 }
 
 TEST_F(LidarPluginTest, CloudsWithoutTimeLogExactlyOneWarning) {

@@ -14,7 +14,8 @@ namespace superodom {
 namespace lidar {
 namespace {
 
-const std::string kData = std::string(SUPERODOM_SOURCE_DIR) + "/../shared/data/small_gicp_scan_pair";
+const std::string kData =
+    std::string(SUPERODOM_SOURCE_DIR) + "/../shared/data/small_gicp_scan_pair";
 
 // Central-difference Jacobian of a 6-parameter cost function.
 template <int N>
@@ -113,7 +114,8 @@ TEST(MultiMetricIcp, RealScanPairMatchesReference) {
             << trans_m * 100 << " cm, iterations " << r.icp.iterations << ", correspondences "
             << r.icp.num_correspondences[0] << "/" << r.icp.num_correspondences[1] << "/"
             << r.icp.num_correspondences[2] << " (point/line/plane), rmse " << r.icp.rmse
-            << " m, eigenvalues/m " << r.degeneracy.eigenvalues.transpose() << ", sigma_t " << std::sqrt(r.covariance.topLeftCorner<3, 3>().trace()) * 100
+            << " m, eigenvalues/m " << r.degeneracy.eigenvalues.transpose() << ", sigma_t "
+            << std::sqrt(r.covariance.topLeftCorner<3, 3>().trace()) * 100
             << " cm, degenerate: " << r.degeneracy.summary() << "\n";
   RecordProperty("rotation_error_deg", std::to_string(rot_deg));
   RecordProperty("translation_error_m", std::to_string(trans_m));

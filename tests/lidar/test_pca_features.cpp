@@ -2,8 +2,8 @@
 // point features with the right direction, and the sigma_1D/2D/3D equations hold.
 #include "pca_features.h"
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include <random>
 
@@ -14,8 +14,8 @@ namespace {
 TEST(PcaFeatures, SigmaEquationsOnKnownEigenvalues) {
   // Points at +-a, +-b, +-c along the axes: covariance diag(2a^2, 2b^2, 2c^2)/6.
   const double a = 3.0, b = 2.0, c = 0.5;
-  std::vector<Eigen::Vector3d> pts = {{a, 0, 0}, {-a, 0, 0}, {0, b, 0},
-                                      {0, -b, 0}, {0, 0, c}, {0, 0, -c}};
+  std::vector<Eigen::Vector3d> pts = {{a, 0, 0},  {-a, 0, 0}, {0, b, 0},
+                                      {0, -b, 0}, {0, 0, c},  {0, 0, -c}};
   const PcaResult r = computePca(pts);
   ASSERT_TRUE(r.valid);
   const double s1 = std::sqrt(2 * a * a / 6), s2 = std::sqrt(2 * b * b / 6),
