@@ -1,0 +1,152 @@
+// Sliding-window visual-inertial back end (paper sec. IV-C): keyframe states (pose, velocity,
+// biases), landmarks with inverse depth anchored in their first keyframe, reprojection + stereo
+// + depth-prior residuals, IMU preintegration residuals, the IMU odometry's pose prior, and a
+// Schur-complement marginalisation prior of the oldest keyframe (as in VINS-Mono). After each
+// solve it returns the relative pose of the two newest keyframes with its marginal covariance
+// (landmarks eliminated by Schur complement, window information inverted).
+#pragma once
+
+#include <ceres/ceres.h>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <deque>
+#include <map>
+#include <memory>
+#include <optional>
+#include <unordered_map>
+#include <vector>
+
+#include "vio_factors.h"
+
+namespace superodom::visual {
+
+struct BackEndParams {
+  int window_size = 8;               // keyframes kept; the oldest is marginalised beyond this
+  double pixel_sigma = 1.0;          // reprojection noise [px]
+  double huber_px = 2.0;             // Huber threshold of the reprojection residual [px]
+  int max_iterations = 6;            // Levenberg-Marquardt iterations per keyframe
+  double acc_random_walk = 3.0e-3;   // [m/s^3/sqrt(Hz)]
+  double gyro_random_walk = 1.9e-5;  // [rad/s^2/sqrt(Hz)]
+  double outlier_px = 4.0;           // landmarks with a larger reprojection error are dropped
+  double min_depth = 0.1, max_depth = 60.0;  // [m]
+  double min_triangulation_deg = 1.0;        // parallax needed to triangulate a mono landmark
+  double default_depth = 4.0;                // initial depth of an untriangulated landmark [m]
+  // Used when the host's predicted covariance is not positive definite.
+  double fallback_position_sigma = 0.1;   // [m]
+  double fallback_rotation_sigma = 0.05;  // [rad]
+  double fallback_velocity_sigma = 0.5;   // [m/s]
+  double fallback_acc_bias_sigma = 0.1, fallback_gyro_bias_sigma = 0.01;
+};
+
+struct FeatureObservation {
+  uint64_t id = 0;
+  Eigen::Vector2d m;  // undistorted normalised coordinates in camera 0
+  bool has_stereo = false;
+  Eigen::Vector2d m_right = Eigen::Vector2d::Zero();
+  bool has_depth_prior = false;       // e.g. from the LiDAR depth map
+  double depth = 0, depth_sigma = 0;  // [m]
+};
+
+struct KeyframeInput {
+  int64_t t = 0;  // [ns]
+  // IMU-predicted state: initial value and E_imuodom^prior.
+  Eigen::Vector3d p_W = Eigen::Vector3d::Zero();
+  Eigen::Quaterniond q_WB = Eigen::Quaterniond::Identity();
+  Eigen::Vector3d v_W = Eigen::Vector3d::Zero(), b_a = Eigen::Vector3d::Zero(),
+                  b_g = Eigen::Vector3d::Zero();
+  Eigen::Matrix<double, 15, 15> covariance = Eigen::Matrix<double, 15, 15>::Zero();
+  std::optional<ImuDelta> imu_from_previous;  // preintegration from the previous keyframe
+  std::vector<FeatureObservation> features;
+};
+
+struct WindowResult {
+  bool has_relative_pose = false;
+  int64_t t0 = 0, t1 = 0;
+  Eigen::Isometry3d T_B0_B1 = Eigen::Isometry3d::Identity();
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Identity();  // [dp, dth]
+  double reprojection_rms_px = 0;
+  int num_landmarks = 0;  // landmarks in the solve
+  int num_visual_residuals = 0;
+  std::vector<uint64_t> outliers;                 // landmark ids removed after the solve
+  Eigen::Vector3d p_W = Eigen::Vector3d::Zero();  // newest keyframe estimate
+  Eigen::Quaterniond q_WB = Eigen::Quaterniond::Identity();
+};
+
+class SlidingWindow {
+ public:
+  SlidingWindow(const BackEndParams& params, const Eigen::Isometry3d& T_B_C0, double focal_px);
+  void setStereo(const Eigen::Isometry3d& T_B_C1) { T_B_C1_ = T_B_C1; }
+
+  WindowResult addKeyframe(const KeyframeInput& kf);
+  void reset();
+  size_t size() const { return kfs_.size(); }
+
+ private:
+  struct Keyframe {
+    uint64_t uid;
+    int64_t t;
+    double pose[7];
+    double vb[9];
+    std::optional<ImuDelta> imu;  // from the previous keyframe
+    Eigen::Vector3d prior_p;
+    Eigen::Quaterniond prior_q;
+    Eigen::Matrix<double, 6, 6> prior_cov;
+    bool vb_prior = false;
+    Eigen::Matrix<double, 9, 1> vb0;
+    Eigen::Matrix<double, 9, 9> vb_cov;
+  };
+  struct Landmark {
+    uint64_t id;
+    uint64_t anchor;  // keyframe uid
+    Eigen::Vector2d m_anchor;
+    double rho = 0.25;
+    bool initialised = false;
+    bool stereo = false;
+    Eigen::Vector2d m_right;
+    bool depth_prior = false;
+    double prior_rho = 0, prior_sigma = 0;
+    std::map<uint64_t, Eigen::Vector2d> obs;  // keyframe uid -> m (excluding the anchor)
+  };
+  struct MarginalPrior {
+    std::vector<uint64_t> kfs;  // each contributes pose (6) + vb (9) tangent dims
+    std::vector<double> x0;     // 16 per keyframe: pose[7], vb[9]
+    Eigen::MatrixXd J;
+    Eigen::VectorXd r0;
+  };
+  struct Term {
+    std::shared_ptr<ceres::CostFunction> cost;
+    std::shared_ptr<ceres::LossFunction> loss;
+    std::vector<double*> blocks;
+    uint64_t landmark = 0;  // reprojection terms: the landmark id (0 otherwise)
+    bool visual = false;
+  };
+
+  Keyframe* find(uint64_t uid);
+  void triangulatePending();
+  std::vector<Term> buildTerms(bool with_marginal_prior);
+  void marginaliseOldest();
+  Eigen::Matrix<double, 6, 6> relativeCovariance(const std::vector<Term>& terms);
+
+  BackEndParams p_;
+  Eigen::Isometry3d T_B_C0_;
+  std::optional<Eigen::Isometry3d> T_B_C1_;
+  double focal_;
+  std::deque<Keyframe> kfs_;
+  std::unordered_map<uint64_t, Landmark> lms_;
+  std::optional<MarginalPrior> prior_;
+  uint64_t next_uid_ = 1;
+  std::shared_ptr<ceres::Manifold> pose_manifold_ = std::make_shared<PoseManifold>();
+};
+
+// Linearises terms at the current values: H = J^T J and g = J^T r over the tangent spaces of the
+// indexed blocks (offset, tangent size; 7-parameter blocks use PoseManifold). Blocks not in the
+// index are held fixed. Robust losses reweight as in Ceres' first-order correction.
+void linearise(const std::vector<std::shared_ptr<ceres::CostFunction>>& costs,
+               const std::vector<std::shared_ptr<ceres::LossFunction>>& losses,
+               const std::vector<std::vector<double*>>& blocks,
+               const std::unordered_map<const double*, std::pair<int, int>>& index, int dim,
+               Eigen::MatrixXd* H, Eigen::VectorXd* g);
+
+}  // namespace superodom::visual

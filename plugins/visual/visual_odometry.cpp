@@ -1,0 +1,359 @@
+#include "visual_odometry.h"
+
+#include <superodom/json_params.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+namespace superodom::visual {
+namespace jp = superodom::json_params;
+
+namespace {
+
+CameraParams readCamera(jp::Reader r) {
+  CameraParams c;
+  c.model =
+      cameraModelFromName(r.oneOf("model", {"pinhole-radtan", "equidistant"}, "pinhole-radtan"));
+  const auto res = r.require<std::array<double, 2>>("resolution");
+  c.width = static_cast<int>(res[0]);
+  c.height = static_cast<int>(res[1]);
+  if (c.width <= 0 || c.height <= 0)
+    throw jp::ParamError(r.pathOf("resolution"), "width and height must be positive");
+  const auto k = r.require<std::array<double, 4>>("intrinsics");
+  if (!(k[0] > 0) || !(k[1] > 0))
+    throw jp::ParamError(r.pathOf("intrinsics"), "fx and fy must be positive");
+  c.fx = k[0];
+  c.fy = k[1];
+  c.cx = k[2];
+  c.cy = k[3];
+  const auto d = r.get<std::array<double, 4>>("distortion", std::array<double, 4>{0, 0, 0, 0});
+  for (int i = 0; i < 4; ++i) c.distortion[i] = d[i];
+  r.finish();
+  return c;
+}
+
+Eigen::Isometry3d toIsometry(const sod_pose& p) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = quatFromXyzw(p.rotation).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(p.translation[0], p.translation[1], p.translation[2]);
+  return T;
+}
+
+}  // namespace
+
+VisualOdometryParams parseVisualParams(const std::string& params_json) {
+  const nlohmann::json j = jp::parse(params_json, "params");
+  jp::Reader r(j, "");
+  VisualOdometryParams p;
+  p.camera = readCamera(r.requireObject("camera"));
+  if (r.has("camera_right")) p.camera_right = readCamera(r.requireObject("camera_right"));
+  const auto pos = jp::Range::greaterThan(0);
+  {
+    auto f = r.object("front_end");
+    auto& q = p.front_end;
+    q.max_features = f.get<int>("max_features", q.max_features, jp::Range::atLeast(8));
+    q.grid_cols = f.get<int>("grid_cols", q.grid_cols, jp::Range::atLeast(1));
+    q.grid_rows = f.get<int>("grid_rows", q.grid_rows, jp::Range::atLeast(1));
+    q.min_distance_px = f.get<int>("min_distance_px", q.min_distance_px, jp::Range::atLeast(1));
+    q.quality_level = f.get<double>("quality_level", q.quality_level, jp::Range{0, 1});
+    q.min_corner_response =
+        f.get<double>("min_corner_response", q.min_corner_response, jp::Range::atLeast(0));
+    q.klt_window_px = f.get<int>("klt_window_px", q.klt_window_px, jp::Range::atLeast(5));
+    q.klt_pyramid_levels = f.get<int>("klt_pyramid_levels", q.klt_pyramid_levels, jp::Range{0, 6});
+    q.ransac_threshold_px = f.get<double>("ransac_threshold_px", q.ransac_threshold_px, pos);
+    q.stereo_max_epipolar = f.get<double>("stereo_max_epipolar_px", q.stereo_max_epipolar, pos);
+    f.finish();
+  }
+  {
+    auto b = r.object("back_end");
+    auto& q = p.back_end;
+    q.window_size = b.get<int>("window_size", q.window_size, jp::Range{2, 30});
+    q.pixel_sigma = b.get<double>("pixel_sigma", q.pixel_sigma, pos);
+    q.max_iterations = b.get<int>("max_iterations", q.max_iterations, jp::Range{1, 100});
+    q.acc_random_walk = b.get<double>("acc_random_walk", q.acc_random_walk, pos);
+    q.gyro_random_walk = b.get<double>("gyro_random_walk", q.gyro_random_walk, pos);
+    q.outlier_px = b.get<double>("outlier_px", q.outlier_px, pos);
+    b.finish();
+  }
+  {
+    auto d = r.object("degradation");
+    auto& q = p.degradation;
+    q.min_brightness = d.get<double>("min_brightness", q.min_brightness, jp::Range{0, 255});
+    q.max_brightness = d.get<double>("max_brightness", q.max_brightness, jp::Range{0, 255});
+    q.min_contrast = d.get<double>("min_contrast", q.min_contrast, jp::Range::atLeast(0));
+    q.good_contrast = d.get<double>("good_contrast", q.good_contrast, jp::Range::atLeast(0));
+    q.min_features = d.get<int>("min_features", q.min_features, jp::Range::atLeast(8));
+    q.good_features = d.get<int>("good_features", q.good_features, jp::Range::atLeast(8));
+    q.good_reprojection_px = d.get<double>("good_reprojection_px", q.good_reprojection_px, pos);
+    q.max_reprojection_px = d.get<double>("max_reprojection_px", q.max_reprojection_px, pos);
+    q.recovery_frames = d.get<int>("recovery_frames", q.recovery_frames, jp::Range::atLeast(1));
+    d.finish();
+  }
+  {
+    auto k = r.object("keyframes");
+    auto& q = p.keyframes;
+    q.min_parallax_px = k.get<double>("min_parallax_px", q.min_parallax_px, pos);
+    q.min_tracked_ratio = k.get<double>("min_tracked_ratio", q.min_tracked_ratio, jp::Range{0, 1});
+    q.max_interval_s = k.get<double>("max_interval_s", q.max_interval_s, pos);
+    q.min_interval_s = k.get<double>("min_interval_s", q.min_interval_s, jp::Range::atLeast(0));
+    k.finish();
+  }
+  r.finish();
+  return p;
+}
+
+ImageQuality measureImageQuality(const cv::Mat& gray) {
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(gray, mean, stddev);
+  return {mean[0], stddev[0]};
+}
+
+cv::Mat toGray(const sod_image_view& v) {
+  if (!v.data || v.width == 0 || v.height == 0)
+    throw PluginError("image view is empty", SOD_INVALID_ARGUMENT);
+  const int w = static_cast<int>(v.width), h = static_cast<int>(v.height);
+  uint8_t* data = const_cast<uint8_t*>(v.data);
+  cv::Mat out;
+  switch (v.encoding) {
+    case SOD_IMAGE_MONO8:
+      if (v.stride < v.width) throw PluginError("MONO8 stride < width", SOD_INVALID_ARGUMENT);
+      cv::Mat(h, w, CV_8UC1, data, v.stride).copyTo(out);
+      break;
+    case SOD_IMAGE_BGR8:
+    case SOD_IMAGE_RGB8:
+      if (v.stride < 3 * v.width)
+        throw PluginError("BGR8/RGB8 stride < 3*width", SOD_INVALID_ARGUMENT);
+      cv::cvtColor(cv::Mat(h, w, CV_8UC3, data, v.stride), out,
+                   v.encoding == SOD_IMAGE_BGR8 ? cv::COLOR_BGR2GRAY : cv::COLOR_RGB2GRAY);
+      break;
+    case SOD_IMAGE_MONO16:
+      if (v.stride < 2 * v.width)
+        throw PluginError("MONO16 stride < 2*width", SOD_INVALID_ARGUMENT);
+      cv::Mat(h, w, CV_16UC1, data, v.stride).convertTo(out, CV_8U, 1.0 / 256.0);
+      break;
+    default:
+      throw PluginError("unsupported image encoding " + std::to_string(v.encoding),
+                        SOD_INVALID_ARGUMENT);
+  }
+  return out;
+}
+
+VisualOdometry::VisualOdometry(const Host& host, const VisualOdometryParams& params)
+    : host_(host), p_(params), cam0_(params.camera) {
+  if (p_.camera_right) cam1_.emplace(*p_.camera_right);
+  tracker_ = std::make_unique<FeatureTracker>(p_.front_end, cam0_);
+}
+
+void VisualOdometry::lazyInit(const std::string& sensor) {
+  if (window_) {
+    if (sensor != sensor_)
+      throw PluginError("images from '" + sensor + "' but this instance tracks '" + sensor_ + "'",
+                        SOD_INVALID_ARGUMENT);
+    return;
+  }
+  sensor_ = sensor;
+  T_B_C0_ = toIsometry(host_.extrinsic(sensor));
+  window_ = std::make_unique<SlidingWindow>(p_.back_end, T_B_C0_, cam0_.focal());
+  if (cam1_) {
+    T_B_C1_ = toIsometry(host_.extrinsic(sensor + "/1"));
+    window_->setStereo(*T_B_C1_);
+  }
+}
+
+void VisualOdometry::setHealth(sod_health_state s, sod_time_ns t, const std::string& reason) {
+  if (health_reported_ && s == health_ && reason == health_reason_) return;
+  // Only state changes (and the first report) go to the host; other reasons of an unchanged
+  // state are logged at debug level to keep the health history readable.
+  // A new kind of failure (the text before ':') is a change worth recording too.
+  const auto kind = [](const std::string& r) { return r.substr(0, r.find(':')); };
+  if (health_reported_ && s == health_ &&
+      (s != SOD_HEALTH_FAILED || kind(reason) == kind(health_reason_))) {
+    health_reason_ = reason;
+    host_.debug("visual: " + reason);
+    return;
+  }
+  health_ = s;
+  health_reason_ = reason;
+  health_reported_ = true;
+  host_.reportHealth(s, t, reason);
+}
+
+void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& frame) {
+  if (frame.num_views < 1 || frame.num_views > 2)
+    throw PluginError("image frame has " + std::to_string(frame.num_views) + " views (1 or 2)",
+                      SOD_INVALID_ARGUMENT);
+  lazyInit(sensor);
+  ++counters_.frames;
+  cv::Mat gray = toGray(frame.views[0]);
+  if (gray.cols != cam0_.width() || gray.rows != cam0_.height())
+    throw PluginError("image is " + std::to_string(gray.cols) + "x" + std::to_string(gray.rows) +
+                          " but camera.resolution is " + std::to_string(cam0_.width()) + "x" +
+                          std::to_string(cam0_.height()),
+                      SOD_INVALID_ARGUMENT);
+  const sod_time_ns t = frame.t;
+  const ImageQuality iq = measureImageQuality(gray);
+  const auto& d = p_.degradation;
+  char buf[160];
+  std::string fail;
+  if (iq.brightness < d.min_brightness) {
+    std::snprintf(buf, sizeof(buf), "too dark: mean intensity %.0f/255 (floor %.0f)", iq.brightness,
+                  d.min_brightness);
+    fail = buf;
+  } else if (iq.brightness > d.max_brightness) {
+    std::snprintf(buf, sizeof(buf), "overexposed: mean intensity %.0f/255 (ceiling %.0f)",
+                  iq.brightness, d.max_brightness);
+    fail = buf;
+  } else if (iq.contrast < d.min_contrast) {
+    std::snprintf(buf, sizeof(buf), "textureless: intensity std %.1f (floor %.1f)", iq.contrast,
+                  d.min_contrast);
+    fail = buf;
+  }
+  const auto& feats = fail.empty() ? tracker_->track(gray) : tracker_->features();
+  if (fail.empty() && static_cast<int>(feats.size()) < d.min_features) {
+    std::snprintf(buf, sizeof(buf), "too few features: %zu tracked (floor %d)", feats.size(),
+                  d.min_features);
+    fail = buf;
+  }
+  if (!fail.empty()) {
+    // Unusable frame: no factor, drop the window so that nothing spans the outage.
+    ++counters_.failed_frames;
+    good_streak_ = 0;
+    tracker_->reset();
+    window_->reset();
+    last_kf_t_.reset();
+    last_kf_px_.clear();
+    setHealth(SOD_HEALTH_FAILED, t, fail);
+    return;
+  }
+  ++good_streak_;
+
+  // Keyframe selection: parallax, track count and maximum interval.
+  bool is_kf = !last_kf_t_.has_value();
+  if (!is_kf) {
+    const double dt = (t - *last_kf_t_) * 1e-9;
+    double sum = 0;
+    int n = 0;
+    for (const auto& f : feats) {
+      auto it = last_kf_px_.find(f.id);
+      if (it == last_kf_px_.end()) continue;
+      sum += (f.px - it->second).norm();
+      ++n;
+    }
+    const double parallax = n ? sum / n : 0.0;
+    const double ratio = last_kf_px_.empty() ? 0.0 : static_cast<double>(n) / last_kf_px_.size();
+    is_kf = dt >= p_.keyframes.min_interval_s &&
+            (parallax >= p_.keyframes.min_parallax_px || ratio < p_.keyframes.min_tracked_ratio ||
+             dt >= p_.keyframes.max_interval_s);
+  }
+  if (!is_kf) return;
+
+  sod_imu_state st;
+  if (!host_.predictState(t, &st)) {
+    host_.debug("visual: no IMU prediction at keyframe time yet");
+    return;
+  }
+  KeyframeInput kf;
+  kf.t = t;
+  kf.p_W = Eigen::Vector3d(st.p_W[0], st.p_W[1], st.p_W[2]);
+  kf.q_WB = quatFromXyzw(st.q_WB);
+  kf.v_W = Eigen::Vector3d(st.v_W[0], st.v_W[1], st.v_W[2]);
+  kf.b_a = Eigen::Vector3d(st.b_a[0], st.b_a[1], st.b_a[2]);
+  kf.b_g = Eigen::Vector3d(st.b_g[0], st.b_g[1], st.b_g[2]);
+  kf.covariance = Eigen::Map<const Eigen::Matrix<double, 15, 15, Eigen::RowMajor>>(st.covariance);
+  if (last_kf_t_ && window_->size() > 0) {
+    sod_imu_delta dl;
+    if (host_.preintegrate(*last_kf_t_, t, &dl)) {
+      ImuDelta m;
+      m.dt = (dl.t1 - dl.t0) * 1e-9;
+      m.alpha = Eigen::Vector3d(dl.alpha);
+      m.beta = Eigen::Vector3d(dl.beta);
+      m.gamma = quatFromXyzw(dl.gamma);
+      m.gravity_W = Eigen::Vector3d(dl.gravity_W);
+      m.bias_a = Eigen::Vector3d(dl.bias_a);
+      m.bias_g = Eigen::Vector3d(dl.bias_g);
+      m.covariance = Eigen::Map<const Eigen::Matrix<double, 9, 9, Eigen::RowMajor>>(dl.covariance);
+      using M3 = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>;
+      m.dalpha_dba = M3(dl.d_alpha_d_ba);
+      m.dalpha_dbg = M3(dl.d_alpha_d_bg);
+      m.dbeta_dba = M3(dl.d_beta_d_ba);
+      m.dbeta_dbg = M3(dl.d_beta_d_bg);
+      m.dgamma_dbg = M3(dl.d_gamma_d_bg);
+      if (m.dt > 0 && m.covariance.allFinite()) kf.imu_from_previous = m;
+    }
+  }
+  if (cam1_ && frame.num_views == 2) {
+    cv::Mat right = toGray(frame.views[1]);
+    tracker_->matchStereo(right, *cam1_, T_B_C0_.inverse() * *T_B_C1_);
+  }
+  for (const auto& f : tracker_->features()) {
+    FeatureObservation o;
+    o.id = f.id;
+    o.m = f.m;
+    o.has_stereo = f.has_stereo;
+    o.m_right = f.m_right;
+    kf.features.push_back(o);
+  }
+  WindowResult res = window_->addKeyframe(kf);
+  ++counters_.keyframes;
+  tracker_->removeFeatures(res.outliers);
+  last_kf_t_ = t;
+  last_kf_px_.clear();
+  for (const auto& f : tracker_->features()) last_kf_px_[f.id] = f.px;
+  counters_.last_reprojection_rms_px = res.reprojection_rms_px;
+
+  // Degradation: inflate the covariance for few features, low contrast, large residuals.
+  double inflation = 1.0;
+  std::ostringstream why;
+  const int n = static_cast<int>(tracker_->features().size());
+  if (n < d.good_features) {
+    inflation *= std::pow(static_cast<double>(d.good_features) / n, 2);
+    why << "few features (" << n << ") ";
+  }
+  if (iq.contrast < d.good_contrast) {
+    inflation *= std::pow(d.good_contrast / iq.contrast, 2);
+    why << "low contrast (std " << static_cast<int>(iq.contrast) << ") ";
+  }
+  if (res.reprojection_rms_px > d.max_reprojection_px) {
+    std::snprintf(buf, sizeof(buf), "reprojection rms %.2f px (ceiling %.2f)",
+                  res.reprojection_rms_px, d.max_reprojection_px);
+    setHealth(SOD_HEALTH_FAILED, t, buf);
+    good_streak_ = 0;
+    return;
+  }
+  if (res.reprojection_rms_px > d.good_reprojection_px) {
+    inflation *= std::pow(res.reprojection_rms_px / d.good_reprojection_px, 2);
+    why << "reprojection rms " << res.reprojection_rms_px << " px ";
+  }
+  counters_.last_inflation = inflation;
+  if (health_ == SOD_HEALTH_FAILED && health_reported_ && good_streak_ < d.recovery_frames) return;
+  if (inflation > 1.0)
+    setHealth(SOD_HEALTH_DEGRADED, t,
+              "covariance x" + std::to_string(inflation).substr(0, 6) + ": " + why.str());
+  else
+    setHealth(SOD_HEALTH_OK, t, "tracking " + std::to_string(n) + " features");
+  if (!res.has_relative_pose) return;
+
+  sod_factor f = makeFactor(SOD_FACTOR_RELATIVE_POSE);
+  f.t0 = res.t0;
+  f.t1 = res.t1;
+  const Eigen::Quaterniond q(res.T_B0_B1.linear());
+  for (int i = 0; i < 3; ++i) f.translation[i] = res.T_B0_B1.translation()[i];
+  f.rotation[0] = q.x();
+  f.rotation[1] = q.y();
+  f.rotation[2] = q.z();
+  f.rotation[3] = q.w();
+  Eigen::Matrix<double, 6, 6> C = res.covariance * inflation;
+  C = 0.5 * (C + C.transpose()).eval();
+  Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(C);
+  if (!C.allFinite() || llt.info() != Eigen::Success) {
+    host_.warn("visual: relative-pose covariance not positive definite; factor withheld");
+    return;
+  }
+  Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>(f.covariance) = C;
+  if (host_.submit(f) == SOD_OK) ++counters_.factors;
+}
+
+}  // namespace superodom::visual

@@ -1,0 +1,99 @@
+// The visual-inertial odometry pipeline of the plugin (paper sec. IV-C): image -> front end ->
+// degradation check -> keyframe selection (parallax, track count, max interval) -> sliding
+// window with the host's IMU preintegration and predicted pose -> RELATIVE_POSE factor T_B0_B1
+// with the window's marginal covariance, inflated when the image is poor, withheld when it is
+// unusable (health FAILED with the reason), resumed when the image recovers.
+#pragma once
+
+#include <superodom/plugin.hpp>
+
+#include <memory>
+#include <opencv2/core.hpp>
+#include <optional>
+#include <string>
+
+#include "camera_model.h"
+#include "feature_tracker.h"
+#include "sliding_window.h"
+
+namespace superodom::visual {
+
+struct DegradationParams {
+  double min_brightness = 25;         // mean intensity floor [0..255]: below -> FAILED "too dark"
+  double max_brightness = 235;        // above -> FAILED "overexposed"
+  double min_contrast = 6;            // intensity standard deviation floor: below -> "textureless"
+  int min_features = 20;              // tracked corners floor -> FAILED
+  int good_features = 80;             // below -> DEGRADED, covariance x (good / n)^2
+  double good_contrast = 20;          // below -> DEGRADED, covariance x (good / contrast)^2
+  double good_reprojection_px = 1.0;  // above -> DEGRADED, covariance x (rms / good)^2
+  double max_reprojection_px = 3.0;   // above -> FAILED
+  int recovery_frames = 3;            // consecutive usable frames before emitting again
+};
+
+struct KeyframePolicy {
+  double min_parallax_px = 15;     // mean corner displacement since the last keyframe
+  double min_tracked_ratio = 0.6;  // fraction of the last keyframe's corners still tracked
+  double max_interval_s = 0.25;    // a keyframe at least this often while tracking [s]
+  double min_interval_s = 0.04;
+};
+
+struct VisualOdometryParams {
+  CameraParams camera;                       // view 0
+  std::optional<CameraParams> camera_right;  // view 1 of a stereo pair
+  FrontEndParams front_end;
+  BackEndParams back_end;
+  DegradationParams degradation;
+  KeyframePolicy keyframes;
+};
+
+// Parses the plugin's params JSON (validated: JSON path + problem, unknown keys are errors).
+VisualOdometryParams parseVisualParams(const std::string& params_json);
+
+// Image quality of a frame (mean and standard deviation of the intensity, 0..255).
+struct ImageQuality {
+  double brightness = 0, contrast = 0;
+};
+ImageQuality measureImageQuality(const cv::Mat& gray);
+
+class VisualOdometry {
+ public:
+  VisualOdometry(const Host& host, const VisualOdometryParams& params);
+
+  // Processes one camera frame from `sensor` (views in the sensor's frame). Throws PluginError
+  // on a malformed frame.
+  void onImage(const std::string& sensor, const sod_image_frame& frame);
+
+  struct Counters {
+    int frames = 0, keyframes = 0, factors = 0, failed_frames = 0;
+    double last_reprojection_rms_px = 0;
+    double last_inflation = 1;
+  };
+  const Counters& counters() const { return counters_; }
+  sod_health_state health() const { return health_; }
+
+ private:
+  void setHealth(sod_health_state s, sod_time_ns t, const std::string& reason);
+  void lazyInit(const std::string& sensor);
+
+  Host host_;
+  VisualOdometryParams p_;
+  CameraModel cam0_;
+  std::optional<CameraModel> cam1_;
+  std::unique_ptr<FeatureTracker> tracker_;
+  std::unique_ptr<SlidingWindow> window_;
+  std::string sensor_;
+  Eigen::Isometry3d T_B_C0_ = Eigen::Isometry3d::Identity();
+  std::optional<Eigen::Isometry3d> T_B_C1_;
+  sod_health_state health_ = SOD_HEALTH_OK;
+  std::string health_reason_ = "init";
+  bool health_reported_ = false;
+  int good_streak_ = 0;
+  // Keyframe bookkeeping.
+  std::optional<sod_time_ns> last_kf_t_;
+  std::map<uint64_t, Eigen::Vector2d> last_kf_px_;
+  Counters counters_;
+};
+
+cv::Mat toGray(const sod_image_view& v);  // throws PluginError on a malformed view
+
+}  // namespace superodom::visual
