@@ -107,12 +107,24 @@ void ImuPreintegration::propagateStep(double dt, const Eigen::Vector3d& acc,
   dbeta_dbg_ += dt * At_Jg;
   dgamma_dbg_ = D * dgamma_dbg_ - Jr_dt;
 
-  // Covariance: P' = F P F^T + G Q G^T over [alpha, theta, beta], F = I + (sparse blocks).
-  Matrix9d F = Matrix9d::Identity();
-  F.block<3, 3>(0, 3) = half_dt2 * A_t;
-  F.block<3, 3>(0, 6).diagonal().setConstant(dt);
-  F.block<3, 3>(3, 3) = D;
-  F.block<3, 3>(6, 3) = dt * A_t;
+  // Covariance: P' = F P F^T + G Q G^T over [alpha, theta, beta] with the block-sparse
+  //   F = [I  C1  dt I; 0  D  0; 0  C2  I],  C1 = dt^2/2 A_t,  C2 = dt A_t,
+  // applied block-wise (about a third of the dense 9x9 products; this runs per IMU sample).
+  const Eigen::Matrix3d C1 = half_dt2 * A_t;
+  const Eigen::Matrix3d C2 = dt * A_t;
+  Eigen::Matrix<double, 9, 9> M;  // F P
+  M.middleRows<3>(0) = cov_.middleRows<3>(0) + dt * cov_.middleRows<3>(6);
+  M.middleRows<3>(0).noalias() += C1 * cov_.middleRows<3>(3);
+  M.middleRows<3>(3).noalias() = D * cov_.middleRows<3>(3);
+  M.middleRows<3>(6) = cov_.middleRows<3>(6);
+  M.middleRows<3>(6).noalias() += C2 * cov_.middleRows<3>(3);
+  Matrix9d cov_new;  // M F^T
+  cov_new.middleCols<3>(0) = M.middleCols<3>(0) + dt * M.middleCols<3>(6);
+  cov_new.middleCols<3>(0).noalias() += M.middleCols<3>(3) * C1.transpose();
+  cov_new.middleCols<3>(3).noalias() = M.middleCols<3>(3) * D.transpose();
+  cov_new.middleCols<3>(6) = M.middleCols<3>(6);
+  cov_new.middleCols<3>(6).noalias() += M.middleCols<3>(3) * C2.transpose();
+  // Noise input G (rows alpha, theta, beta; columns n_a, n_g).
   Eigen::Matrix<double, 9, 6> G;
   G.block<3, 3>(0, 0) = half_dt2 * B_a;
   G.block<3, 3>(0, 3) = half_dt2 * B_g;
@@ -127,7 +139,6 @@ void ImuPreintegration::propagateStep(double dt, const Eigen::Vector3d& acc,
   Eigen::Matrix<double, 9, 6> GQ = G;
   GQ.leftCols<3>() *= var_a;
   GQ.rightCols<3>() *= var_g;
-  Matrix9d cov_new = F * cov_ * F.transpose();
   cov_new.noalias() += GQ * G.transpose();
   cov_ = 0.5 * (cov_new + cov_new.transpose());
 
