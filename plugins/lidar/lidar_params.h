@@ -37,8 +37,9 @@ struct LidarParams {
   std::string map_output_pcd;                    // write the map here at stop ("" = do not)
 };
 
-// Parses the plugin's "params" JSON object. Every key is optional; unknown keys, wrong types
-// and out-of-range values throw std::invalid_argument("<json path>: <problem>").
+// Parses the plugin's "params" JSON object with sdk's json_params reader. Every key is optional;
+// unknown keys, wrong types and out-of-range values throw json_params::ParamError
+// ("params/<key>: <problem>", a std::runtime_error).
 LidarParams parseLidarParams(const std::string& json_text);
 
 }  // namespace lidar

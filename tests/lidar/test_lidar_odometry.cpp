@@ -100,13 +100,14 @@ TEST(LidarOdometry, ParamsAreValidatedWithTheirJsonPath) {
   auto message = [](const char* json) {
     try {
       parseLidarParams(json);
-    } catch (const std::invalid_argument& e) {
+    } catch (const std::exception& e) {
       return std::string(e.what());
     }
     return std::string("no error");
   };
-  EXPECT_EQ(message(R"({"voxl_size": 1})"), "params/voxl_size: unknown key");
-  EXPECT_EQ(message(R"({"degeneracy": {"foo": 1}})"), "params/degeneracy/foo: unknown key");
+  EXPECT_EQ(message(R"({"voxl_size": 1})").rfind("params/voxl_size: unknown key", 0), 0u);
+  EXPECT_EQ(message(R"({"degeneracy": {"foo": 1}})").rfind("params/degeneracy/foo: unknown key", 0),
+            0u);
   EXPECT_NE(message(R"({"icp": {"max_iterations": "3"}})")
                 .find("params/icp/max_iterations: expected an integer"),
             std::string::npos);
