@@ -1,0 +1,217 @@
+#include "core/app/commands.h"
+
+#include "core/config/deployment.h"
+#include "core/config/deployment_io.h"
+#include "core/estimator/run.h"
+#include "core/eval/eval_command.h"
+#include "core/sim/simulator.h"
+#include "core/host/plugin_check.h"
+#include "core/host/plugin_host.h"
+
+#include <CLI/CLI.hpp>
+
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+
+namespace superodom::app {
+namespace {
+
+int g_exit_code = 0;
+
+// Runs a subcommand body; any exception becomes one line on stderr and exit status 1.
+template <class F>
+void guarded(const char* command, F&& body) {
+  try {
+    g_exit_code = body();
+  } catch (const std::exception& e) {
+    std::cerr << "superodom " << command << ": error: " << e.what() << "\n";
+    g_exit_code = 1;
+  }
+}
+
+std::string readParamsArgument(const std::string& arg) {
+  if (arg.empty() || arg[0] != '@') return arg;
+  std::ifstream in(arg.substr(1));
+  if (!in) throw std::runtime_error("cannot read params file '" + arg.substr(1) + "'");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+void registerPlugins(CLI::App& app) {
+  auto* cmd = app.add_subcommand("plugins", "List every plugin found in the search path");
+  static std::vector<std::string> extra;
+  cmd->add_option("--plugin-path", extra, "Extra directories to search (before the defaults)");
+  cmd->callback([] {
+    guarded("plugins", [] {
+      const auto files = discoverPlugins(extra);
+      std::cout << std::left << std::setw(18) << "ID" << std::setw(10) << "VERSION"
+                << std::setw(6) << "ABI" << std::setw(28) << "INPUTS" << std::setw(40)
+                << "OUTPUTS"
+                << "PATH\n";
+      int bad = 0;
+      for (const auto& f : files) {
+        try {
+          auto lib = PluginLibrary::load(f);
+          const auto& d = lib->descriptor();
+          std::cout << std::left << std::setw(18) << d.id << std::setw(10)
+                    << (d.version ? d.version : "?") << std::setw(6) << lib->abiVersion()
+                    << std::setw(28) << measurementKindNames(d.consumes) << std::setw(40)
+                    << factorKindNames(d.emits) << f.string() << "\n";
+        } catch (const std::exception& e) {
+          ++bad;
+          std::cerr << "skipped: " << e.what() << "\n";
+        }
+      }
+      std::cerr << files.size() - bad << " plugin(s) found; search path:";
+      for (const auto& d : pluginSearchPath(extra)) std::cerr << " " << d.string();
+      std::cerr << "\n";
+      return 0;
+    });
+  });
+}
+
+void registerValidate(CLI::App& app) {
+  auto* cmd = app.add_subcommand("validate", "Validate a deployment file and its plugins");
+  static std::string config;
+  static bool print = false;
+  cmd->add_option("CONFIG", config, "Deployment JSON file")->required();
+  cmd->add_flag("--print", print, "Print the resolved deployment (defaults filled, ${VAR} substituted)");
+  cmd->callback([] {
+    guarded("validate", [] {
+      const Deployment d = loadDeployment(config);
+      if (print) std::cout << deploymentToJson(d) << "\n";
+      checkSourceExists(d);
+      for (const auto& p : d.plugins) {
+        if (!p.enabled) continue;
+        auto lib = PluginLibrary::load(resolvePlugin(p.library, d.plugin_paths));
+        const auto& desc = lib->descriptor();
+        std::cout << "plugin " << p.name << ": " << desc.id << " " << desc.version << " (ABI "
+                  << lib->abiVersion() << ") " << lib->path().string() << "\n";
+      }
+      std::cout << config << ": valid (" << d.plugins.size() << " plugin(s), source "
+                << d.source.type << " " << d.source.path << ")\n";
+      return 0;
+    });
+  });
+}
+
+void registerPluginCheck(CLI::App& app) {
+  auto* cmd = app.add_subcommand(
+      "plugin-check", "Check a plugin's conformance to the ABI (handshake, lifecycle, factors)");
+  static PluginCheckOptions opt;
+  static std::string params;
+  cmd->add_option("LIB", opt.library, "Plugin id, file name or path")->required();
+  cmd->add_option("--params", params, "Params JSON text, or @file")->default_val("{}");
+  cmd->add_option("--duration", opt.duration_s, "Synthetic input duration [s]")
+      ->default_val(4.0)
+      ->check(CLI::Range(0.5, 600.0));
+  cmd->add_option("--plugin-path", opt.plugin_paths, "Extra plugin directories");
+  cmd->callback([] {
+    guarded("plugin-check", [] {
+      opt.params = readParamsArgument(params);
+      const PluginCheckResult r = runPluginCheck(opt);
+      printPluginCheck(r, std::cout);
+      return r.passed() ? 0 : 1;
+    });
+  });
+}
+
+void registerRun(CLI::App& app) {
+  auto* cmd = app.add_subcommand("run", "Run a deployment over its input and write the outputs");
+  static RunOptions opt;
+  cmd->add_option("CONFIG", opt.config, "Deployment JSON file")->required();
+  cmd->add_option("--input", opt.input, "Override the deployment's source path");
+  cmd->add_option("--out", opt.out_dir, "Output directory (overrides output.directory)");
+  cmd->add_option("--mode", opt.mode, "replay (deterministic) or realtime")
+      ->check(CLI::IsMember({"replay", "realtime"}));
+  cmd->add_flag("--quiet", opt.quiet, "No progress line");
+  cmd->callback([] { guarded("run", [] { return runDeployment(opt, std::cout, std::cerr); }); });
+}
+
+void registerEval(CLI::App& app) {
+  auto* cmd = app.add_subcommand("eval", "Evaluate an estimated trajectory against ground truth (ATE, RPE)");
+  static EvalOptions opt;
+  cmd->add_option("--est", opt.est, "Estimated trajectory")->required();
+  cmd->add_option("--gt", opt.gt, "Ground-truth trajectory")->required();
+  cmd->add_option("--format", opt.format, "tum | kitti | euroc")
+      ->check(CLI::IsMember({"tum", "kitti", "euroc"}));
+  cmd->add_option("--align", opt.align, "se3 | sim3 | posyaw | none")
+      ->check(CLI::IsMember({"se3", "sim3", "posyaw", "none"}));
+  cmd->add_option("--rpe-delta", opt.rpe_delta, "RPE step")->check(CLI::PositiveNumber);
+  cmd->add_option("--rpe-unit", opt.rpe_unit, "m | frames")->check(CLI::IsMember({"m", "frames"}));
+  cmd->add_option("--max-time-diff", opt.max_time_diff, "Association tolerance [s]");
+  cmd->add_option("--gt-times", opt.gt_times, "KITTI times file");
+  cmd->add_flag("--json", opt.json, "JSON output");
+  cmd->add_option("--plot", opt.plot, "Write a plot (FILE.png or FILE.svg)");
+  cmd->callback([] { guarded("eval", [] { return runEval(opt, std::cout, std::cerr); }); });
+}
+
+void registerGnssTrack(CLI::App& app) {
+  auto* cmd = app.add_subcommand("gnss-track", "Convert a bag's NavSatFix topic into a TUM track in local ENU");
+  static std::string bag, topic = "/fix", out;
+  cmd->add_option("BAG", bag, "ROS1 bag")->required();
+  cmd->add_option("--topic", topic, "sensor_msgs/NavSatFix topic")->default_val("/fix");
+  cmd->add_option("--out", out, "Output TUM file")->required();
+  cmd->callback([] { guarded("gnss-track", [] { return runGnssTrack(bag, topic, out, std::cerr); }); });
+}
+
+void registerSimulate(CLI::App& app) {
+  auto* cmd = app.add_subcommand(
+      "simulate", "Simulate a scenario of the paper's degraded environments into a ROS1 bag");
+  static sim::SimulateOptions opt;
+  static bool list = false, no_lidar = false, no_camera = false, no_wheel = false,
+              no_gnss = false;
+  cmd->add_option("--scenario", opt.scenario, "corridor | dark_room | white_wall | stairwell | dust | courtyard");
+  cmd->add_option("--seed", opt.seed, "Random seed (same seed, same bag)")->default_val(1);
+  cmd->add_option("--duration", opt.duration_s, "Seconds (0 = the scenario's default)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--motion", opt.motion, "walk | uav (default: the scenario's)");
+  cmd->add_option("--out", opt.out_bag, "Output bag");
+  cmd->add_option("--gt", opt.gt_tum, "Ground truth as TUM");
+  cmd->add_option("--camera-model", opt.camera_model, "pinhole | fisheye");
+  cmd->add_option("--camera-size", opt.camera_width, "Image width (height scales 5:4)");
+  cmd->add_flag("--no-lidar", no_lidar, "Leave the LiDAR out");
+  cmd->add_flag("--no-camera", no_camera, "Leave the camera out");
+  cmd->add_flag("--no-wheel", no_wheel, "Leave the wheel encoders out");
+  cmd->add_flag("--no-gnss", no_gnss, "Leave the GNSS out");
+  cmd->add_flag("--list", list, "List the scenarios and their sensors");
+  cmd->callback([] {
+    guarded("simulate", [] {
+      if (list) {
+        for (const auto& n : sim::scenarioNames()) std::cout << sim::describeScenario(n) << "\n";
+        return 0;
+      }
+      if (opt.scenario.empty() || opt.out_bag.empty())
+        throw std::runtime_error("--scenario and --out are required (see --list)");
+      if (opt.camera_width > 0) opt.camera_height = opt.camera_width * 4 / 5;
+      opt.enable_lidar = !no_lidar;
+      opt.enable_camera = !no_camera;
+      opt.enable_wheel = !no_wheel;
+      opt.enable_gnss = !no_gnss;
+      return sim::runSimulate(opt, std::cout, std::cerr);
+    });
+  });
+}
+
+}  // namespace
+
+std::string abiVersionString() {
+  return std::to_string(SOD_ABI_VERSION_MAJOR) + "." + std::to_string(SOD_ABI_VERSION_MINOR);
+}
+
+int exitCode() { return g_exit_code; }
+
+void registerCommands(CLI::App& app) {
+  registerPlugins(app);
+  registerValidate(app);
+  registerRun(app);
+  registerPluginCheck(app);
+  registerEval(app);
+  registerGnssTrack(app);
+  registerSimulate(app);
+}
+
+}  // namespace superodom::app

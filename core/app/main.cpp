@@ -1,0 +1,22 @@
+// superodom: the command-line front end. Every subcommand prints one clear line on error and
+// exits non-zero.
+#include "core/app/commands.h"
+
+#include <CLI/CLI.hpp>
+
+#include <iostream>
+
+int main(int argc, char** argv) {
+  CLI::App app{"superodom " SUPERODOM_VERSION
+               " - IMU-centric multi-sensor odometry (Super Odometry) with run-time plugins"};
+  app.set_version_flag("--version", std::string("superodom ") + SUPERODOM_VERSION +
+                                        " (plugin ABI " + superodom::app::abiVersionString() + ")");
+  app.require_subcommand(1);
+  superodom::app::registerCommands(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  return superodom::app::exitCode();
+}

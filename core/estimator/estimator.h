@@ -1,0 +1,166 @@
+// The IMU-centric estimator at run time (paper section IV-A): IMU odometry at IMU rate, the
+// host services plugins call, covariance weighting and Mahalanobis gating of their factors,
+// keyframe nodes, the sliding-window solve, initialisation and the fail-safe bookkeeping.
+//
+// Node policy ("factors whose timestamps do not coincide with a node are handled exactly"):
+// every accepted factor's timestamps (t1, and t0 of a relative pose) become graph nodes at
+// exactly those times, unless a node already exists within `node_snap_ns`. Nodes are only
+// appended in time order, so factors are staged for `commit_lag_ns` of IMU time before their
+// nodes are created; a factor that arrives after its time has been committed and does not
+// coincide with a node is rejected and counted as "late". The density of nodes is therefore set
+// by the plugins' emission rates: the slowest odometry emits least often and so sets how far
+// apart its constraints' nodes are; the faster ones fill in between.
+#pragma once
+
+#include "core/config/deployment.h"
+#include "core/host/plugin_host.h"
+#include "core/imu/imu_propagator.h"
+#include "core/imu/nav_state.h"
+#include "core/imu/preintegration.h"
+
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace superodom {
+
+class SlidingWindowGraph;
+
+struct HealthEvent {
+  sod_time_ns t = 0;
+  std::string module;
+  std::string state;  // "ok" | "degraded" | "failed"
+  std::string reason;
+};
+
+struct FactorCounts {
+  uint64_t submitted = 0, accepted = 0;
+  std::map<std::string, uint64_t> rejected;  // by reason: invalid, gate, late, before_init, ...
+  uint64_t rejectedTotal() const;
+};
+
+// A keyframe as it left the window (its final, smoothed estimate) with its marginal covariance.
+struct KeyframeRecord {
+  NavState state;
+  Matrix15d covariance;
+};
+
+// Wall-clock durations of one module [ms].
+struct TimingSeries {
+  std::vector<double> samples_ms;
+  void add(double ms) { samples_ms.push_back(ms); }
+};
+
+class Estimator : public HostServices {
+ public:
+  explicit Estimator(const Deployment& deployment);
+  ~Estimator() override;
+
+  // --- input (the runner's thread) -----------------------------------------------------------
+  // One IMU sample. Out-of-order or non-finite samples are dropped and recorded as events.
+  // Returns true when the sample advanced the IMU odometry (after initialisation).
+  bool addImu(sod_time_ns t, const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro);
+  // Stages submitted factors whose nodes can be committed, solves, slides the window.
+  void update();
+  // End of input: commits every staged factor, solves, and flushes the window into keyframes().
+  void finish();
+
+  // --- state and outputs -----------------------------------------------------------------------
+  bool initialized() const { return initialized_; }
+  sod_time_ns imuTime() const { return last_imu_t_; }
+  NavState imuState() const;           // newest IMU-rate state
+  Matrix15d imuCovariance() const;     // its covariance
+  const std::vector<KeyframeRecord>& keyframes() const { return keyframes_; }
+  std::optional<std::pair<double, Eigen::Vector3d>> enuAlignment() const;  // yaw, t of T_E_W
+  const std::vector<HealthEvent>& healthEvents() const { return events_; }
+  const std::map<std::string, FactorCounts>& factorCounts() const { return counts_; }
+  const std::map<std::string, TimingSeries>& timing() const { return timing_; }
+  void addTiming(const std::string& module, double ms);
+  void addEvent(sod_time_ns t, const std::string& module, const std::string& state,
+                const std::string& reason);
+  uint64_t imuSamplesUsed() const { return imu_used_; }
+
+  // --- HostServices (any thread) --------------------------------------------------------------
+  void log(const std::string& plugin, sod_log_level level, const std::string& message) override;
+  sod_status predictState(const std::string& plugin, sod_time_ns t, sod_imu_state* out) override;
+  sod_status preintegrate(const std::string& plugin, sod_time_ns t0, sod_time_ns t1,
+                          sod_imu_delta* out) override;
+  sod_status submitFactor(const std::string& plugin, const sod_factor& factor) override;
+  void factorRejected(const std::string& plugin, const sod_factor& factor,
+                      const std::string& reason) override;
+  void reportHealth(const std::string& plugin, sod_health_state state, sod_time_ns t,
+                    const std::string& reason) override;
+  sod_status getExtrinsic(const std::string& plugin, const std::string& sensor,
+                          sod_pose* T_B_S) override;
+
+  // Registers a plugin instance name with its weighting (before any factor arrives).
+  void registerPlugin(const std::string& name, const Weighting& weighting);
+
+ private:
+  struct Staged {
+    std::string plugin;
+    sod_factor factor;
+    uint64_t sequence;
+  };
+  struct HistoryEntry {
+    NavState state;
+    Matrix15d covariance;
+  };
+
+  void tryInitialize();
+  void initializeAt(const NavState& x0, const Matrix15d& prior, const std::string& how);
+  bool predictLocked(sod_time_ns t, NavState* x, Matrix15d* P) const;
+  std::vector<ImuSample> samplesCovering(sod_time_ns t0, sod_time_ns t1) const;
+  // Applies scale and floor; returns the weighted covariance (dim x dim).
+  Eigen::MatrixXd weightedCovariance(const std::string& plugin, const sod_factor& f) const;
+  // Mahalanobis test against the IMU prediction. Returns false with the distance when gated.
+  bool passesGate(const std::string& plugin, const sod_factor& f, const Eigen::MatrixXd& cov,
+                  double* d2, double* bound);
+  void commitStaged(sod_time_ns horizon);
+  sod_time_ns nodeFor(sod_time_ns t, bool* created);
+  void addToGraph(const std::string& plugin, const sod_factor& f, const Eigen::MatrixXd& cov);
+  void solveAndSlide();
+  void repropagateFromNewestNode();
+  void rejectLocked(const std::string& plugin, const std::string& reason, sod_time_ns t,
+                    const std::string& detail);
+
+  Deployment deployment_;
+  ImuNoise noise_;
+  double gravity_;
+  mutable std::recursive_mutex mu_;
+
+  // IMU buffer (for preintegration between arbitrary times) and IMU-odometry history.
+  std::deque<ImuSample> imu_;
+  std::deque<HistoryEntry> history_;
+  std::unique_ptr<ImuPropagator> propagator_;
+  sod_time_ns last_imu_t_ = 0;
+  bool have_imu_ = false;
+  uint64_t imu_used_ = 0;
+
+  bool initialized_ = false;
+  sod_time_ns first_imu_t_ = 0;
+  std::unique_ptr<SlidingWindowGraph> graph_;
+  sod_time_ns newest_node_t_ = 0;
+  std::map<std::string, sod_time_ns> last_node_by_plugin_;
+
+  std::vector<Staged> staged_;
+  uint64_t sequence_ = 0;
+  std::map<std::string, Weighting> weighting_;
+  std::map<std::string, FactorCounts> counts_;
+  std::vector<HealthEvent> events_;
+  std::map<std::string, int> health_state_;
+  std::map<std::string, TimingSeries> timing_;
+  std::vector<KeyframeRecord> keyframes_;
+
+  sod_time_ns last_accepted_t_ = 0;
+  bool imu_only_ = false;
+  sod_time_ns commit_lag_ns_;
+  sod_time_ns node_snap_ns_;
+  sod_time_ns history_span_ns_;
+};
+
+}  // namespace superodom

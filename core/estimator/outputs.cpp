@@ -1,0 +1,184 @@
+#include "core/estimator/outputs.h"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cinttypes>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+
+namespace superodom {
+
+std::string tumLine(sod_time_ns t, const Eigen::Vector3d& p, const Eigen::Quaterniond& q) {
+  char buf[256];
+  const long long sec = static_cast<long long>(t / 1000000000);
+  const long long ns = static_cast<long long>(t % 1000000000);
+  std::snprintf(buf, sizeof(buf), "%lld.%09lld %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", sec, ns,
+                p.x(), p.y(), p.z(), q.x(), q.y(), q.z(), q.w());
+  return buf;
+}
+
+TimingStats timingStats(std::vector<double> s) {
+  TimingStats st;
+  st.count = s.size();
+  if (s.empty()) return st;
+  std::sort(s.begin(), s.end());
+  auto rank = [&](double q) {
+    const size_t k = static_cast<size_t>(std::ceil(q * static_cast<double>(s.size())));
+    return s[std::min(s.size() - 1, k == 0 ? 0 : k - 1)];
+  };
+  st.median = rank(0.5);
+  st.p95 = rank(0.95);
+  st.max = s.back();
+  return st;
+}
+
+OutputWriter::OutputWriter(const std::string& directory, bool imu_rate_trajectory)
+    : dir_(directory) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir_, ec);
+  if (ec) throw FileWriteError("cannot create output directory '" + dir_ + "': " + ec.message());
+  if (imu_rate_trajectory)
+    trajectory_ = std::make_unique<AtomicFileWriter>(dir_ + "/trajectory.tum");
+}
+
+void OutputWriter::imuState(const NavState& x) {
+  if (!trajectory_) return;
+  buffer_ += tumLine(x.t, x.p_W, x.q_WB);
+  if (buffer_.size() > (1u << 16)) {
+    trajectory_->write(buffer_);
+    buffer_.clear();
+  }
+}
+
+std::string OutputWriter::fileList() const {
+  std::string s;
+  for (const auto& f : written_) s += (s.empty() ? "" : ",") + f;
+  return s;
+}
+
+void OutputWriter::finish(const Estimator& est, const RunSummary& sum) {
+  using nlohmann::json;
+  // Prepare every file's content first, then commit them all.
+  std::string kf_tum = "# keyframes: t[s] x y z qx qy qz qw (T_W_B, final smoothed estimate)\n";
+  std::string kf_csv =
+      "# superodom keyframes v1. Frames: W world (z up), B body (IMU). Units: s, m, rad, m/s, "
+      "m/s^2, rad/s.\n"
+      "# sd_* are marginal standard deviations of the error state [dp_W, dtheta_B, dv_W, db_a, "
+      "db_g]; cov_pose_ij is the 6x6 pose covariance (upper triangle, row-major) over "
+      "[dp_W, dtheta_B].\n";
+  kf_csv +=
+      "t,px,py,pz,qx,qy,qz,qw,vx,vy,vz,bax,bay,baz,bgx,bgy,bgz,"
+      "sd_px,sd_py,sd_pz,sd_rx,sd_ry,sd_rz,sd_vx,sd_vy,sd_vz,sd_bax,sd_bay,sd_baz,sd_bgx,sd_bgy,"
+      "sd_bgz";
+  for (int r = 0; r < 6; ++r)
+    for (int c = r; c < 6; ++c) kf_csv += ",cov_pose_" + std::to_string(r) + std::to_string(c);
+  kf_csv += "\n";
+  char buf[64];
+  for (const auto& k : est.keyframes()) {
+    const NavState& x = k.state;
+    kf_tum += tumLine(x.t, x.p_W, x.q_WB);
+    std::string line = tumLine(x.t, x.p_W, x.q_WB);
+    line.pop_back();
+    std::replace(line.begin(), line.end(), ' ', ',');
+    kf_csv += line;
+    auto add = [&](double v) {
+      std::snprintf(buf, sizeof(buf), ",%.9g", v);
+      kf_csv += buf;
+    };
+    for (int i = 0; i < 3; ++i) add(x.v_W[i]);
+    for (int i = 0; i < 3; ++i) add(x.b_a[i]);
+    for (int i = 0; i < 3; ++i) add(x.b_g[i]);
+    for (int i = 0; i < 15; ++i) add(std::sqrt(std::max(0.0, k.covariance(i, i))));
+    for (int r = 0; r < 6; ++r)
+      for (int c = r; c < 6; ++c) add(k.covariance(r, c));
+    kf_csv += "\n";
+  }
+  std::string enu;
+  const auto align = est.enuAlignment();
+  if (align) {
+    enu = "# keyframes in the GNSS ENU frame E: T_E_B = T_E_W * T_W_B (yaw " +
+          std::to_string(align->first) + " rad)\n";
+    const Eigen::AngleAxisd yaw(align->first, Eigen::Vector3d::UnitZ());
+    for (const auto& k : est.keyframes()) {
+      const Eigen::Vector3d p = yaw * k.state.p_W + align->second;
+      const Eigen::Quaterniond q = Eigen::Quaterniond(yaw) * k.state.q_WB;
+      enu += tumLine(k.state.t, p, q);
+    }
+  }
+
+  json report;
+  report["superodom_report_version"] = 1;
+  report["deployment"] = sum.deployment;
+  report["config"] = sum.config;
+  report["mode"] = sum.mode;
+  report["input"] = sum.input;
+  report["input_duration_s"] = sum.input_duration_s;
+  report["wall_time_s"] = sum.wall_time_s;
+  report["real_time_factor"] = sum.wall_time_s > 0 ? sum.input_duration_s / sum.wall_time_s : 0.0;
+  report["measurements"] = sum.measurements;
+  report["imu_samples"] = sum.imu_samples;
+  report["initialized"] = est.initialized();
+  report["keyframes"] = est.keyframes().size();
+  json timing = json::object();
+  for (const auto& [module, series] : est.timing()) {
+    const TimingStats st = timingStats(series.samples_ms);
+    timing[module] = {{"median", st.median}, {"p95", st.p95}, {"max", st.max}, {"count", st.count}};
+  }
+  report["timing_ms"] = timing;
+  json factors = json::object();
+  for (const auto& [name, c] : est.factorCounts()) {
+    json rej = json::object();
+    for (const auto& [reason, n] : c.rejected) rej[reason] = n;
+    factors[name] = {{"submitted", c.submitted},
+                     {"accepted", c.accepted},
+                     {"rejected", c.rejectedTotal()},
+                     {"rejected_by_reason", rej}};
+  }
+  report["factors"] = factors;
+  json events = json::array();
+  for (const auto& e : est.healthEvents())
+    events.push_back({{"t", static_cast<double>(e.t) * 1e-9},
+                      {"module", e.module},
+                      {"state", e.state},
+                      {"reason", e.reason}});
+  report["health_events"] = events;
+  report["source"] = {{"delivered", sum.source_stats.delivered},
+                      {"reordered", sum.source_stats.reordered},
+                      {"dropped_out_of_order", sum.source_stats.dropped_out_of_order},
+                      {"malformed", sum.source_stats.malformed},
+                      {"events", sum.source_stats.events}};
+  if (!est.keyframes().empty()) {
+    const NavState& x = est.keyframes().back().state;
+    report["final_state"] = {{"t", static_cast<double>(x.t) * 1e-9},
+                             {"p_W", {x.p_W.x(), x.p_W.y(), x.p_W.z()}},
+                             {"q_WB_xyzw", {x.q_WB.x(), x.q_WB.y(), x.q_WB.z(), x.q_WB.w()}},
+                             {"v_W", {x.v_W.x(), x.v_W.y(), x.v_W.z()}},
+                             {"b_a", {x.b_a.x(), x.b_a.y(), x.b_a.z()}},
+                             {"b_g", {x.b_g.x(), x.b_g.y(), x.b_g.z()}}};
+  }
+  if (align)
+    report["enu_alignment"] = {{"yaw_rad", align->first},
+                               {"t_E_W", {align->second.x(), align->second.y(), align->second.z()}}};
+
+  // Commit: the IMU-rate trajectory first (largest), then the small files.
+  if (trajectory_) {
+    trajectory_->write(buffer_);
+    buffer_.clear();
+    trajectory_->commit();
+    written_.push_back("trajectory.tum");
+  }
+  writeFileAtomically(dir_ + "/keyframes.tum", kf_tum);
+  written_.push_back("keyframes.tum");
+  writeFileAtomically(dir_ + "/keyframes.csv", kf_csv);
+  written_.push_back("keyframes.csv");
+  if (align) {
+    writeFileAtomically(dir_ + "/trajectory_enu.tum", enu);
+    written_.push_back("trajectory_enu.tum");
+  }
+  writeFileAtomically(dir_ + "/report.json", report.dump(2) + "\n");
+  written_.push_back("report.json");
+}
+
+}  // namespace superodom

@@ -1,0 +1,53 @@
+// The files a run writes into its output directory (docs/outputs.md describes each format):
+//   trajectory.tum      IMU-rate state of the IMU odometry (TUM: t x y z qx qy qz qw)
+//   keyframes.tum       every keyframe's final (smoothed) pose as it left the window
+//   keyframes.csv       keyframe states, biases and marginal covariances (documented columns)
+//   trajectory_enu.tum  keyframes in the GNSS ENU frame, when a W-to-ENU alignment exists
+//   report.json         timing, factor counts, health events, summary
+// Every file is written to a temporary name and renamed into place at the end of the run; a run
+// that fails leaves no partial file and does not touch the previous run's outputs.
+#pragma once
+
+#include "core/estimator/estimator.h"
+#include "core/io/atomic_file.h"
+#include "core/io/source.h"
+
+#include <memory>
+#include <string>
+
+namespace superodom {
+
+struct RunSummary {
+  std::string deployment, config, mode, input;
+  double input_duration_s = 0, wall_time_s = 0;
+  uint64_t measurements = 0, imu_samples = 0;
+  SourceStats source_stats;
+};
+
+class OutputWriter {
+ public:
+  OutputWriter(const std::string& directory, bool imu_rate_trajectory);
+  // One IMU-rate state (appended to trajectory.tum).
+  void imuState(const NavState& x);
+  // Writes the remaining files and commits all of them.
+  void finish(const Estimator& estimator, const RunSummary& summary);
+  std::string fileList() const;
+
+ private:
+  std::string dir_;
+  std::unique_ptr<AtomicFileWriter> trajectory_;
+  std::vector<std::string> written_;
+  std::string buffer_;
+};
+
+// One TUM line "t x y z qx qy qz qw" (seconds with nanosecond digits).
+std::string tumLine(sod_time_ns t, const Eigen::Vector3d& p, const Eigen::Quaterniond& q);
+
+// Median, 95th percentile, max of a series [ms] (nearest-rank).
+struct TimingStats {
+  double median = 0, p95 = 0, max = 0;
+  size_t count = 0;
+};
+TimingStats timingStats(std::vector<double> samples);
+
+}  // namespace superodom

@@ -1,0 +1,3 @@
+superodom_add_test(test_cli SOURCES test_cli.cpp LABELS integration)
+add_dependencies(test_cli superodom superodom_plugin_zupt superodom_plugin_wrong_abi
+  superodom_plugin_bad_factor)

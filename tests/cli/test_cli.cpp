@@ -1,0 +1,199 @@
+// The superodom CLI as a user meets it: exit codes, one-line errors naming the JSON path, plugin
+// errors, and runs that leave no partial output behind.
+#include <gtest/gtest.h>
+
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::string kBin = std::string(SUPERODOM_BINARY_DIR) + "/bin/superodom";
+const std::string kTestPlugins = std::string(SUPERODOM_BINARY_DIR) + "/lib/superodom/test_plugins";
+const std::string kData = std::string(SUPERODOM_SOURCE_DIR) + "/../shared/data";
+
+struct Result {
+  int status;
+  std::string output;
+};
+
+Result run(const std::string& args) {
+  const std::string cmd = "SUPERODOM_DATA='" + kData + "' " + kBin + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  const int st = pclose(p);
+  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+}
+
+std::string tempDir(const std::string& name) {
+  const fs::path d = fs::path(::testing::TempDir()) / ("superodom_cli_" + name);
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d.string();
+}
+
+std::string writeFile(const std::string& dir, const std::string& name, const std::string& text) {
+  const std::string path = dir + "/" + name;
+  std::ofstream(path) << text;
+  return path;
+}
+
+// A small, valid deployment: 12 s of the real EuRoC IMU with the example ZUPT plugin.
+std::string eurocZupt(const std::string& extra_plugin_fields = "",
+                      const std::string& noise_key = "gyro_noise_density") {
+  return R"({
+  "name": "cli-test",
+  "source": {"type": "euroc", "path": "${SUPERODOM_DATA}/euroc_v1_01_micro_kimera",
+             "topics": {"imu0": "imu"}, "duration_s": 12},
+  "imu": {"sensor": "imu",
+          "noise": {")" + noise_key + R"(": 1.6968e-4, "acc_noise_density": 2.0e-3,
+                    "gyro_random_walk": 1.9393e-5, "acc_random_walk": 3.0e-3}},
+  "plugins": [{"name": "zupt", "library": ")" + kTestPlugins + R"(/libsuperodom_zupt.so",
+               "inputs": ["imu"], "params": {}, "weighting": {"gate_sigmas": 5})" +
+         extra_plugin_fields + R"(}]
+})";
+}
+
+TEST(Cli, VersionAndHelp) {
+  Result r = run("--version");
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("plugin ABI 1."), std::string::npos) << r.output;
+  r = run("--help");
+  EXPECT_EQ(r.status, 0);
+  for (const char* sub : {"plugins", "validate", "run", "plugin-check"})
+    EXPECT_NE(r.output.find(sub), std::string::npos) << sub;
+  r = run("no-such-command");
+  EXPECT_NE(r.status, 0);
+}
+
+TEST(Cli, PluginsListsInTreePluginsWithAbi) {
+  const Result r = run("plugins");
+  EXPECT_EQ(r.status, 0) << r.output;
+  for (const char* id : {"lidar", "wheel", "gps"}) {
+    const std::string lib = std::string(SUPERODOM_BINARY_DIR) +
+                            "/lib/superodom/plugins/libsuperodom_" + id + ".so";
+    if (!fs::exists(lib)) continue;  // a plugin not built in this tree
+    EXPECT_NE(r.output.find(std::string("\n") + id + " "), std::string::npos) << r.output;
+  }
+  EXPECT_NE(r.output.find(" 1.0 "), std::string::npos) << r.output;
+}
+
+TEST(Cli, MisspeltKeyNamesTheJsonPath) {
+  const std::string dir = tempDir("typo");
+  const Result r = run("validate " + writeFile(dir, "d.json", eurocZupt("", "gyro_noise_densty")));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("/imu/noise/gyro_noise_densty"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("(unknown key) a misspelling"), std::string::npos) << r.output;
+}
+
+TEST(Cli, WrongTypeNamesTheJsonPath) {
+  const std::string dir = tempDir("type");
+  std::string text = eurocZupt();
+  text.replace(text.find("\"duration_s\": 12"), 16, "\"duration_s\": \"twelve\"");
+  const Result r = run("validate " + writeFile(dir, "d.json", text));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("/source/duration_s"), std::string::npos) << r.output;
+}
+
+TEST(Cli, MissingRequiredFieldNamesTheJsonPath) {
+  const std::string dir = tempDir("missing");
+  std::string text = eurocZupt();
+  text.replace(text.find("\"inputs\": [\"imu\"], "), 19, "");
+  const Result r = run("validate " + writeFile(dir, "d.json", text));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("/plugins/0/inputs"), std::string::npos) << r.output;
+}
+
+TEST(Cli, MissingLibraryListsTheSearchedPaths) {
+  const std::string dir = tempDir("nolib");
+  std::string text = eurocZupt();
+  const std::string lib = kTestPlugins + "/libsuperodom_zupt.so";
+  text.replace(text.find(lib), lib.size(), "no_such_sensor_plugin");
+  const Result r = run("validate " + writeFile(dir, "d.json", text));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("plugin 'no_such_sensor_plugin' not found; searched:"),
+            std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("lib/superodom/plugins/libsuperodom_no_such_sensor_plugin.so"),
+            std::string::npos)
+      << r.output;
+}
+
+TEST(Cli, WrongAbiPluginNamesBothVersions) {
+  const std::string dir = tempDir("abi");
+  std::string text = eurocZupt();
+  const std::string lib = kTestPlugins + "/libsuperodom_zupt.so";
+  text.replace(text.find(lib), lib.size(), kTestPlugins + "/libsuperodom_wrong_abi.so");
+  const Result r = run("validate " + writeFile(dir, "d.json", text));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("ABI major mismatch"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("99.7"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("host implements ABI 1."), std::string::npos) << r.output;
+}
+
+TEST(Cli, PluginCheckPassesAndFails) {
+  Result r = run("plugin-check " + kTestPlugins + "/libsuperodom_zupt.so --params '{\"threshold\": 1e9}'");
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("plugin-check passed"), std::string::npos) << r.output;
+  r = run("plugin-check " + kTestPlugins + "/libsuperodom_bad_factor.so");
+  EXPECT_NE(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("FAIL  factors valid"), std::string::npos) << r.output;
+}
+
+TEST(Cli, RunWritesEveryOutputAndIsDeterministic) {
+  const std::string dir = tempDir("run");
+  const std::string cfg = writeFile(dir, "d.json", eurocZupt());
+  Result a = run("run " + cfg + " --out " + dir + "/a --quiet");
+  ASSERT_EQ(a.status, 0) << a.output;
+  EXPECT_NE(a.output.find("factors zupt:"), std::string::npos) << a.output;
+  for (const char* f : {"trajectory.tum", "keyframes.tum", "keyframes.csv", "report.json"})
+    EXPECT_TRUE(fs::exists(dir + "/a/" + f)) << f;
+  Result b = run("run " + cfg + " --out " + dir + "/b --quiet");
+  ASSERT_EQ(b.status, 0) << b.output;
+  for (const char* f : {"trajectory.tum", "keyframes.tum", "keyframes.csv"}) {
+    std::ifstream fa(dir + "/a/" + f), fb(dir + "/b/" + f);
+    std::stringstream sa, sb;
+    sa << fa.rdbuf();
+    sb << fb.rdbuf();
+    EXPECT_GT(sa.str().size(), 100u) << f;
+    EXPECT_EQ(sa.str(), sb.str()) << f << " differs between two replays";
+  }
+  // No temporary file is left behind.
+  for (const auto& e : fs::directory_iterator(dir + "/a"))
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+}
+
+TEST(Cli, FailedRunLeavesNoPartialOutputAndKeepsThePreviousOne) {
+  const std::string dir = tempDir("fail");
+  const std::string out = dir + "/out";
+  fs::create_directories(out);
+  writeFile(out, "report.json", "previous");
+  // A bag that is not a bag.
+  const std::string bag = writeFile(dir, "corrupt.bag", "#ROSBAG V2.0\nthis is not a bag at all");
+  const std::string cfg = writeFile(dir, "d.json", R"({
+    "source": {"type": "rosbag", "path": ")" + bag + R"(", "topics": {"/imu": "imu"}},
+    "imu": {"sensor": "imu"}})");
+  const Result r = run("run " + cfg + " --out " + out + " --quiet");
+  EXPECT_NE(r.status, 0) << r.output;
+  EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+  std::ifstream in(out + "/report.json");
+  std::string content((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(content, "previous");
+  size_t files = 0;
+  for (const auto& e : fs::directory_iterator(out)) {
+    (void)e;
+    ++files;
+  }
+  EXPECT_EQ(files, 1u);
+}
+
+}  // namespace

@@ -1,0 +1,1 @@
+superodom_add_test(test_estimator SOURCES test_estimator.cpp LIBS superodom_estimator)

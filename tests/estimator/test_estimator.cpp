@@ -1,0 +1,228 @@
+// The estimator's run-time behaviour on a simulated IMU with relative-pose factors: accuracy,
+// Mahalanobis gating of a wrong factor, IMU-only stretches with growing covariance and recovery,
+// static and tilted initialisation, and rejection of bad IMU input.
+#include "core/estimator/estimator.h"
+#include "core/imu/so3.h"
+
+#include <gtest/gtest.h>
+#include <superodom/plugin.hpp>
+
+#include <random>
+
+namespace superodom {
+namespace {
+
+constexpr sod_time_ns kT0 = 1'000'000'000'000;  // 1000 s
+constexpr double kStatic = 2.0;                // s at rest before moving
+
+// Smooth motion after a static start (velocity continuous; acceleration steps at the start).
+struct Truth {
+  Eigen::Quaterniond q_tilt = Eigen::Quaterniond::Identity();
+  Eigen::Vector3d p(double t) const {
+    const double s = std::max(0.0, t - kStatic);
+    return {3 * (1 - std::cos(0.4 * s)), 2 * (1 - std::cos(0.3 * s)), 0.3 * (1 - std::cos(0.5 * s))};
+  }
+  Eigen::Vector3d a(double t) const {
+    const double s = t - kStatic;
+    if (s < 0) return Eigen::Vector3d::Zero();
+    return {3 * 0.16 * std::cos(0.4 * s), 2 * 0.09 * std::cos(0.3 * s), 0.3 * 0.25 * std::cos(0.5 * s)};
+  }
+  double yaw(double t) const {
+    const double s = std::max(0.0, t - kStatic);
+    return 0.8 * (1 - std::cos(0.35 * s));
+  }
+  double yawRate(double t) const {
+    const double s = t - kStatic;
+    return s < 0 ? 0.0 : 0.8 * 0.35 * std::sin(0.35 * s);
+  }
+  Eigen::Quaterniond q(double t) const {
+    return Eigen::Quaterniond(Eigen::AngleAxisd(yaw(t), Eigen::Vector3d::UnitZ())) * q_tilt;
+  }
+};
+
+double sec(sod_time_ns t) { return static_cast<double>(t - kT0) * 1e-9; }
+
+Deployment makeDeployment() {
+  Deployment d;
+  d.imu.sensor = "imu";
+  d.imu.noise.gyro_noise_density = 2e-4;
+  d.imu.noise.acc_noise_density = 2e-3;
+  d.imu.noise.gyro_random_walk = 2e-5;
+  d.imu.noise.acc_random_walk = 3e-4;
+  d.estimator.window_size = 10;
+  return d;
+}
+
+struct Sim {
+  Truth truth;
+  std::mt19937 rng{42};
+  Eigen::Vector3d b_a{0.05, -0.03, 0.02}, b_g{0.002, -0.001, 0.003};
+  double gyro_sigma = 2e-4 * std::sqrt(200.0), acc_sigma = 2e-3 * std::sqrt(200.0);
+
+  void imu(Estimator& est, sod_time_ns t) {
+    std::normal_distribution<double> n(0.0, 1.0);
+    const double s = sec(t);
+    const Eigen::Quaterniond q = truth.q(s);
+    const Eigen::Vector3d w_B = truth.q_tilt.inverse() * Eigen::Vector3d(0, 0, truth.yawRate(s));
+    const Eigen::Vector3d f_B = q.inverse() * (truth.a(s) + Eigen::Vector3d(0, 0, 9.81));
+    const Eigen::Vector3d gyro = w_B + b_g + gyro_sigma * Eigen::Vector3d(n(rng), n(rng), n(rng));
+    const Eigen::Vector3d acc = f_B + b_a + acc_sigma * Eigen::Vector3d(n(rng), n(rng), n(rng));
+    est.addImu(t, acc, gyro);
+  }
+
+  sod_factor relative(sod_time_ns t0, sod_time_ns t1, double offset_m = 0.0) {
+    const Eigen::Quaterniond q0 = truth.q(sec(t0)), q1 = truth.q(sec(t1));
+    const Eigen::Vector3d t = q0.inverse() * (truth.p(sec(t1)) - truth.p(sec(t0)));
+    const Eigen::Quaterniond dq = q0.inverse() * q1;
+    sod_factor f = makeFactor(SOD_FACTOR_RELATIVE_POSE);
+    f.t0 = t0;
+    f.t1 = t1;
+    for (int i = 0; i < 3; ++i) f.translation[i] = t[i] + (i == 0 ? offset_m : 0.0);
+    f.rotation[0] = dq.x();
+    f.rotation[1] = dq.y();
+    f.rotation[2] = dq.z();
+    f.rotation[3] = dq.w();
+    for (int i = 0; i < 3; ++i) f.covariance[i * 6 + i] = 0.01 * 0.01;
+    for (int i = 3; i < 6; ++i) f.covariance[i * 6 + i] = 0.002 * 0.002;
+    return f;
+  }
+};
+
+struct Scenario {
+  double duration_s = 20.0;
+  double silent_from = -1, silent_to = -1;  // no factors in this span [s]
+  double wrong_at = -1;                     // one factor 1 m off at this time [s]
+};
+
+struct Outcome {
+  std::unique_ptr<Estimator> est;
+  double max_error_after_init = 0;
+  double cov_trace_at_silence_start = 0, cov_trace_at_silence_end = 0;
+};
+
+Outcome simulate(const Scenario& sc, Sim sim = Sim{}) {
+  Outcome o;
+  Deployment d = makeDeployment();
+  o.est = std::make_unique<Estimator>(d);
+  Weighting w;
+  w.gate_sigmas = 5.0;
+  o.est->registerPlugin("odom", w);
+  sod_time_ns last_factor = 0;
+  const sod_time_ns end = kT0 + static_cast<sod_time_ns>(sc.duration_s * 1e9);
+  for (sod_time_ns t = kT0; t <= end; t += 5'000'000) {
+    sim.imu(*o.est, t);
+    const double s = sec(t);
+    if (o.est->initialized() && (t - kT0) % 100'000'000 == 0) {
+      const bool silent = s >= sc.silent_from && s < sc.silent_to;
+      if (!silent) {
+        if (last_factor != 0) {
+          const bool wrong = sc.wrong_at > 0 && std::abs(s - sc.wrong_at) < 1e-6;
+          o.est->submitFactor("odom", sim.relative(last_factor, t, wrong ? 1.0 : 0.0));
+        }
+        last_factor = t;
+      } else {
+        last_factor = 0;  // the plugin lost track: it restarts without a link across the gap
+      }
+      const double trace = o.est->imuCovariance().topLeftCorner<3, 3>().trace();
+      if (sc.silent_from > 0 && std::abs(s - (sc.silent_from + 1.0)) < 1e-6)
+        o.cov_trace_at_silence_start = trace;
+      if (sc.silent_from > 0 && std::abs(s - (sc.silent_to - 0.1)) < 1e-6)
+        o.cov_trace_at_silence_end = trace;
+    }
+    o.est->update();
+  }
+  o.est->finish();
+  // Error of the keyframes (the estimator's W has yaw 0 at start, as the truth does).
+  for (const auto& k : o.est->keyframes()) {
+    const double e = (k.state.p_W - sim.truth.p(sec(k.state.t))).norm();
+    o.max_error_after_init = std::max(o.max_error_after_init, e);
+  }
+  return o;
+}
+
+TEST(Estimator, TracksSimulatedMotionAndEstimatesBiases) {
+  Outcome o = simulate(Scenario{});
+  ASSERT_TRUE(o.est->initialized());
+  const auto& c = o.est->factorCounts().at("odom");
+  EXPECT_GT(c.accepted, 150u);
+  EXPECT_EQ(c.rejectedTotal(), 0u);
+  EXPECT_LT(o.max_error_after_init, 0.05) << "keyframe position error [m]";
+  const NavState& x = o.est->keyframes().back().state;
+  EXPECT_LT((x.b_g - Sim{}.b_g).norm(), 1e-3) << x.b_g.transpose();
+}
+
+TEST(Estimator, GateRejectsAFactorOneMetreOff) {
+  Scenario sc;
+  sc.wrong_at = 8.0;
+  Outcome o = simulate(sc);
+  const auto& c = o.est->factorCounts().at("odom");
+  ASSERT_EQ(c.rejected.count("gate"), 1u);
+  EXPECT_EQ(c.rejected.at("gate"), 1u);
+  EXPECT_LT(o.max_error_after_init, 0.05);
+  bool logged = false;
+  for (const auto& e : o.est->healthEvents())
+    if (e.module == "odom" && e.reason.find("gate") != std::string::npos) logged = true;
+  EXPECT_TRUE(logged);
+}
+
+TEST(Estimator, SilentPluginGivesImuOnlyStretchWithGrowingCovarianceAndRecovers) {
+  Scenario sc;
+  sc.duration_s = 28.0;
+  sc.silent_from = 8.0;
+  sc.silent_to = 18.0;
+  Outcome o = simulate(sc);
+  EXPECT_GT(o.cov_trace_at_silence_end, 10.0 * o.cov_trace_at_silence_start)
+      << o.cov_trace_at_silence_start << " -> " << o.cov_trace_at_silence_end;
+  bool imu_only = false, resumed = false;
+  for (const auto& e : o.est->healthEvents()) {
+    if (e.module == "core" && e.reason.find("no factor accepted") != std::string::npos) {
+      imu_only = true;
+      EXPECT_NEAR(sec(e.t), 9.0, 0.2);
+    }
+    if (e.module == "core" && e.reason.find("resumed") != std::string::npos) resumed = true;
+  }
+  EXPECT_TRUE(imu_only);
+  EXPECT_TRUE(resumed);
+  // After the return, relative poses fix the drift's rate again; the position error stays
+  // bounded by the IMU-only drift (about 0.5 m over 10 s here).
+  const auto& last = o.est->keyframes().back().state;
+  Sim s;
+  EXPECT_LT((last.p_W - s.truth.p(sec(last.t))).norm(), 1.0);
+}
+
+TEST(Estimator, TiltedStaticStartInitialisesRollAndPitch) {
+  Sim sim;
+  // Gravity along the sensor's +y axis (as on the Husky's IMU): a 90 deg roll.
+  sim.truth.q_tilt = Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX()));
+  Scenario sc;
+  sc.duration_s = 6.0;
+  Outcome o = simulate(sc, sim);
+  ASSERT_TRUE(o.est->initialized());
+  const auto& k = o.est->keyframes().front().state;
+  const Eigen::Vector3d up_est = k.q_WB.inverse() * Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d up_true = sim.truth.q_tilt.inverse() * Eigen::Vector3d::UnitZ();
+  EXPECT_LT(std::acos(std::min(1.0, up_est.dot(up_true))), 0.01);
+  EXPECT_LT(o.max_error_after_init, 0.05);
+}
+
+TEST(Estimator, DropsImuSamplesThatGoBackwardsOrAreNotFinite) {
+  Estimator est(makeDeployment());
+  EXPECT_FALSE(est.addImu(kT0, Eigen::Vector3d(0, 0, 9.81), Eigen::Vector3d::Zero()));
+  est.addImu(kT0 + 5'000'000, Eigen::Vector3d(0, 0, 9.81), Eigen::Vector3d::Zero());
+  est.addImu(kT0 + 1'000'000, Eigen::Vector3d(0, 0, 9.81), Eigen::Vector3d::Zero());
+  est.addImu(kT0 + 10'000'000, Eigen::Vector3d(NAN, 0, 9.81), Eigen::Vector3d::Zero());
+  ASSERT_EQ(est.healthEvents().size(), 2u);
+  EXPECT_NE(est.healthEvents()[0].reason.find("backwards"), std::string::npos);
+  EXPECT_NE(est.healthEvents()[1].reason.find("non-finite"), std::string::npos);
+}
+
+TEST(Estimator, FactorsBeforeInitialisationAreCountedNotUsed) {
+  Estimator est(makeDeployment());
+  est.registerPlugin("odom", Weighting{});
+  Sim sim;
+  est.submitFactor("odom", sim.relative(kT0, kT0 + 100'000'000));
+  EXPECT_EQ(est.factorCounts().at("odom").rejected.at("before_init"), 1u);
+}
+
+}  // namespace
+}  // namespace superodom
