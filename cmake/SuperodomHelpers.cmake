@@ -1,4 +1,4 @@
-# superodom_add_plugin(NAME SOURCES ... [LIBS ...])
+# superodom_add_plugin(<name> SOURCES ... [LIBS ...] [TEST_ONLY])
 #   A run-time loaded plugin: a MODULE library named superodom_<NAME>.so placed in the plugin
 #   directory of the build tree and installed beside the CLI. Hidden visibility: only the entry
 #   symbol (SOD_EXPORT) is exported. Plugins link the SDK only, never core.
@@ -22,7 +22,7 @@ function(superodom_add_plugin NAME)
   endif()
 endfunction()
 
-# superodom_add_test(NAME SOURCES ... [LIBS ...] [LABELS ...] [TIMEOUT s])
+# superodom_add_test(<name> SOURCES ... [LIBS ...] [LABELS ...] [TIMEOUT s])
 #   A GoogleTest executable registered with ctest. Tests run from the source tree root so that
 #   ../shared/data and configs/ resolve the same way as for a user; SUPERODOM_SOURCE_DIR and
 #   SUPERODOM_BINARY_DIR are set in their environment.

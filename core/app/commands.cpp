@@ -127,7 +127,11 @@ void registerRun(CLI::App& app) {
   cmd->add_option("--out", opt.out_dir, "Output directory (overrides output.directory)");
   cmd->add_option("--mode", opt.mode, "replay (deterministic) or realtime")
       ->check(CLI::IsMember({"replay", "realtime"}));
+  cmd->add_option("--rate", opt.rate,
+                  "realtime mode: input seconds per wall second (0 = as fast as possible)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--quiet", opt.quiet, "No progress line");
+  cmd->add_flag("--verbose", opt.verbose, "Also print the plugins' info and debug logs");
   cmd->callback([] { guarded("run", [] { return runDeployment(opt, std::cout, std::cerr); }); });
 }
 

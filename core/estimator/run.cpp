@@ -243,9 +243,14 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
         pending.pop();
       }
       if (!realtime) {
-        const auto t0 = Clock::now();
         est.update();
-        (void)t0;
+      } else if (opt.rate <= 0) {
+        // As fast as possible: the input waits for the slowest plugin (backpressure), so no
+        // plugin falls further behind the IMU than its own processing time.
+        // The core then updates per IMU sample, as wall time no longer paces anything.
+        for (auto& w : workers)
+          while (w->backlog() > 0) std::this_thread::sleep_for(std::chrono::microseconds(20));
+        est.update();
       } else if (msSince(last_solve) >= 20.0) {
         // Real-time: the core solves small batches at its own rate, whatever the plugins do.
         est.update();

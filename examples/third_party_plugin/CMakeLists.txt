@@ -9,7 +9,7 @@ find_package(superodom_sdk 0.1 REQUIRED)
 
 # superodom_add_plugin comes with the SDK package: a MODULE library libsuperodom_<name>.so with
 # hidden visibility (only the entry symbol is exported).
-superodom_add_plugin(NAME zupt SOURCES zupt_plugin.cpp)
+superodom_add_plugin(zupt SOURCES zupt_plugin.cpp)
 target_compile_options(superodom_plugin_zupt PRIVATE -Wall -Wextra)
 
 install(TARGETS superodom_plugin_zupt LIBRARY DESTINATION lib/superodom/plugins)

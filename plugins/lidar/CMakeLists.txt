@@ -30,13 +30,3 @@ add_executable(superodom-lidar-align lidar_align_main.cpp)
 target_link_libraries(superodom-lidar-align PRIVATE superodom_lidar_core CLI11::CLI11)
 set_target_properties(superodom-lidar-align PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 install(TARGETS superodom-lidar-align RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
-
-# bench/bm_lidar.cpp is compiled into superodom_bench (bench/CMakeLists.txt links superodom_core
-# only, and is configured after this folder): link the algorithms into it once the whole tree
-# has been read.
-function(_superodom_lidar_link_bench)
-  if(TARGET superodom_bench)
-    target_link_libraries(superodom_bench PRIVATE superodom_lidar_core)
-  endif()
-endfunction()
-cmake_language(DEFER DIRECTORY ${PROJECT_SOURCE_DIR} CALL _superodom_lidar_link_bench)

@@ -14,15 +14,4 @@ target_link_libraries(superodom_visual_core PUBLIC superodom::sdk Eigen3::Eigen 
 target_include_directories(superodom_visual_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 set_target_properties(superodom_visual_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/visual_plugin.cpp)
-  superodom_add_plugin(visual SOURCES visual_plugin.cpp LIBS superodom_visual_core)
-endif()
-
-# bench/CMakeLists.txt links only superodom_core; bench/bm_visual.cpp needs this library. The
-# bench target is defined after plugins/, so link it once the whole project is configured.
-function(_superodom_visual_link_bench)
-  if(TARGET superodom_bench)
-    target_link_libraries(superodom_bench PRIVATE superodom_visual_core)
-  endif()
-endfunction()
-cmake_language(DEFER DIRECTORY ${PROJECT_SOURCE_DIR} CALL _superodom_visual_link_bench)
+superodom_add_plugin(visual SOURCES visual_plugin.cpp LIBS superodom_visual_core)

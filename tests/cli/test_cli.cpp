@@ -63,6 +63,35 @@ std::string eurocZupt(const std::string& extra_plugin_fields = "",
 })";
 }
 
+// A simulated ground-robot drive (IMU + wheel), written once through `superodom simulate`.
+const std::string& simulatedWheelDeployment() {
+  static std::string cfg;
+  if (!cfg.empty()) return cfg;
+  const std::string dir = tempDir("sim");
+  const Result sim = run("simulate --scenario courtyard --duration 12 --seed 3 --no-camera "
+                         "--no-lidar --no-gnss --out " + dir + "/sim.bag --gt " + dir + "/gt.tum");
+  if (sim.status != 0) throw std::runtime_error("simulate failed: " + sim.output);
+  cfg = writeFile(dir, "sim_wheel.json", R"({
+  "name": "sim-wheel",
+  "source": {"type": "rosbag", "path": "sim.bag",
+             "topics": {"/imu/data": "imu", "/wheel/odom": "wheel"}},
+  "imu": {"sensor": "imu",
+          "noise": {"gyro_noise_density": 1.75e-4, "acc_noise_density": 5.9e-4,
+                    "gyro_random_walk": 2e-5, "acc_random_walk": 1e-4}},
+  "sensors": {"wheel": {"T_B_S": {"translation": [-0.1, 0, -0.3], "rotation_xyzw": [0, 0, 0, 1]}}},
+  "plugins": [{"name": "wheel", "library": "wheel", "inputs": ["wheel"],
+               "weighting": {"gate_sigmas": 6}}]
+})");
+  return cfg;
+}
+
+int acceptedIn(const std::string& report_path) {
+  std::ifstream in(report_path);
+  std::string report((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t at = report.find("\"accepted\": ");
+  return at == std::string::npos ? -1 : std::stoi(report.substr(at + 12));
+}
+
 TEST(Cli, VersionAndHelp) {
   Result r = run("--version");
   EXPECT_EQ(r.status, 0) << r.output;
@@ -150,13 +179,14 @@ TEST(Cli, PluginCheckPassesAndFails) {
 }
 
 TEST(Cli, RunWritesEveryOutputAndIsDeterministic) {
-  const std::string dir = tempDir("run");
-  const std::string cfg = writeFile(dir, "d.json", eurocZupt());
+  const std::string cfg = simulatedWheelDeployment();
+  const std::string dir = fs::path(cfg).parent_path().string();
   Result a = run("run " + cfg + " --out " + dir + "/a --quiet");
   ASSERT_EQ(a.status, 0) << a.output;
-  EXPECT_NE(a.output.find("factors zupt:"), std::string::npos) << a.output;
+  EXPECT_NE(a.output.find("factors wheel:"), std::string::npos) << a.output;
   for (const char* f : {"trajectory.tum", "keyframes.tum", "keyframes.csv", "report.json"})
     EXPECT_TRUE(fs::exists(dir + "/a/" + f)) << f;
+  EXPECT_GT(acceptedIn(dir + "/a/report.json"), 80);
   Result b = run("run " + cfg + " --out " + dir + "/b --quiet");
   ASSERT_EQ(b.status, 0) << b.output;
   for (const char* f : {"trajectory.tum", "keyframes.tum", "keyframes.csv"}) {
@@ -170,6 +200,28 @@ TEST(Cli, RunWritesEveryOutputAndIsDeterministic) {
   // No temporary file is left behind.
   for (const auto& e : fs::directory_iterator(dir + "/a"))
     EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+  // The estimate follows the simulator's ground truth (IMU + wheel, 12 s, about 13 m).
+  const Result ev = run("eval --est " + dir + "/a/keyframes.tum --gt " + dir +
+                        "/gt.tum --align se3 --json");
+  ASSERT_EQ(ev.status, 0) << ev.output;
+  const size_t trans = ev.output.find("\"translation_m\"");
+  ASSERT_NE(trans, std::string::npos) << ev.output;
+  const size_t at = ev.output.find("\"rmse\":", trans);
+  ASSERT_NE(at, std::string::npos) << ev.output;
+  EXPECT_LT(std::stod(ev.output.substr(at + 7)), 0.5) << ev.output;
+}
+
+TEST(Cli, RealtimeModeRunsEachPluginOnItsOwnThread) {
+  const std::string cfg = simulatedWheelDeployment();
+  const std::string dir = fs::path(cfg).parent_path().string() + "/rt";
+  const Result r = run("run " + cfg + " --out " + dir + " --mode realtime --rate 0 --quiet");
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("realtime)"), std::string::npos) << r.output;
+  std::ifstream in(dir + "/report.json");
+  std::string report((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(report.find("\"mode\": \"realtime\""), std::string::npos);
+  EXPECT_NE(report.find("\"plugin/wheel\""), std::string::npos);
+  EXPECT_GT(acceptedIn(dir + "/report.json"), 80) << report;
 }
 
 TEST(Cli, FailedRunLeavesNoPartialOutputAndKeepsThePreviousOne) {

@@ -1,0 +1,8 @@
+# The SDK as a third party sees it: install superodom into a temporary prefix, build
+# examples/third_party_plugin against the installed SDK with find_package(superodom_sdk), and
+# have the installed CLI list, check and run the plugin.
+add_test(NAME third_party_plugin_against_installed_sdk
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/third_party_plugin.sh
+          ${CMAKE_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+set_tests_properties(third_party_plugin_against_installed_sdk PROPERTIES
+  LABELS integration TIMEOUT 600 RUN_SERIAL TRUE)
