@@ -8,3 +8,9 @@ if(TARGET superodom_sim)
   superodom_add_test(test_sim_run SOURCES test_run.cpp
     LIBS superodom_sim RosbagStorage::RosbagStorage)
 endif()
+
+# The same bags through an independent reader: Debian's python3-rosbag.
+add_test(NAME simulated_bags_open_in_python_rosbag
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_bag_with_python_rosbag.py
+          $<TARGET_FILE:superodom> ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(simulated_bags_open_in_python_rosbag PROPERTIES LABELS integration TIMEOUT 600)
