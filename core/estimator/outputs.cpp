@@ -39,16 +39,33 @@ OutputWriter::OutputWriter(const std::string& directory, bool imu_rate_trajector
   std::error_code ec;
   std::filesystem::create_directories(dir_, ec);
   if (ec) throw FileWriteError("cannot create output directory '" + dir_ + "': " + ec.message());
-  if (imu_rate_trajectory)
+  if (imu_rate_trajectory) {
     trajectory_ = std::make_unique<AtomicFileWriter>(dir_ + "/trajectory.tum");
+    trajectory_sd_ = std::make_unique<AtomicFileWriter>(dir_ + "/trajectory_sd.csv");
+    sd_buffer_ =
+        "# standard deviations of the IMU-rate state in trajectory.tum: position in W [m], "
+        "rotation (right perturbation, in B) [rad], velocity in W [m/s]\n"
+        "t,sd_px,sd_py,sd_pz,sd_rx,sd_ry,sd_rz,sd_vx,sd_vy,sd_vz\n";
+  }
 }
 
-void OutputWriter::imuState(const NavState& x) {
+void OutputWriter::imuState(const NavState& x, const Matrix15d& covariance) {
   if (!trajectory_) return;
   buffer_ += tumLine(x.t, x.p_W, x.q_WB);
+  char buf[48];
+  std::snprintf(buf, sizeof(buf), "%lld.%09lld", static_cast<long long>(x.t / 1000000000),
+                static_cast<long long>(x.t % 1000000000));
+  sd_buffer_ += buf;
+  for (int i = 0; i < 9; ++i) {
+    std::snprintf(buf, sizeof(buf), ",%.6g", std::sqrt(std::max(0.0, covariance(i, i))));
+    sd_buffer_ += buf;
+  }
+  sd_buffer_ += "\n";
   if (buffer_.size() > (1u << 16)) {
     trajectory_->write(buffer_);
+    trajectory_sd_->write(sd_buffer_);
     buffer_.clear();
+    sd_buffer_.clear();
   }
 }
 
@@ -168,6 +185,10 @@ void OutputWriter::finish(const Estimator& est, const RunSummary& sum) {
     buffer_.clear();
     trajectory_->commit();
     written_.push_back("trajectory.tum");
+    trajectory_sd_->write(sd_buffer_);
+    sd_buffer_.clear();
+    trajectory_sd_->commit();
+    written_.push_back("trajectory_sd.csv");
   }
   writeFileAtomically(dir_ + "/keyframes.tum", kf_tum);
   written_.push_back("keyframes.tum");

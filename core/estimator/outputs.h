@@ -1,5 +1,6 @@
 // The files a run writes into its output directory (docs/outputs.md describes each format):
 //   trajectory.tum      IMU-rate state of the IMU odometry (TUM: t x y z qx qy qz qw)
+//   trajectory_sd.csv   its standard deviations at IMU rate (position, rotation, velocity)
 //   keyframes.tum       every keyframe's final (smoothed) pose as it left the window
 //   keyframes.csv       keyframe states, biases and marginal covariances (documented columns)
 //   trajectory_enu.tum  keyframes in the GNSS ENU frame, when a W-to-ENU alignment exists
@@ -27,17 +28,17 @@ struct RunSummary {
 class OutputWriter {
  public:
   OutputWriter(const std::string& directory, bool imu_rate_trajectory);
-  // One IMU-rate state (appended to trajectory.tum).
-  void imuState(const NavState& x);
+  // One IMU-rate state with its covariance (appended to trajectory.tum / trajectory_sd.csv).
+  void imuState(const NavState& x, const Matrix15d& covariance);
   // Writes the remaining files and commits all of them.
   void finish(const Estimator& estimator, const RunSummary& summary);
   std::string fileList() const;
 
  private:
   std::string dir_;
-  std::unique_ptr<AtomicFileWriter> trajectory_;
+  std::unique_ptr<AtomicFileWriter> trajectory_, trajectory_sd_;
   std::vector<std::string> written_;
-  std::string buffer_;
+  std::string buffer_, sd_buffer_;
 };
 
 // One TUM line "t x y z qx qy qz qw" (seconds with nanosecond digits).

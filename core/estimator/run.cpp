@@ -235,7 +235,7 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
       ++imu_count;
       const Eigen::Vector3d acc(m.imu.acc[0], m.imu.acc[1], m.imu.acc[2]);
       const Eigen::Vector3d gyro(m.imu.gyro[0], m.imu.gyro[1], m.imu.gyro[2]);
-      if (est.addImu(m.t, acc, gyro)) outputs.imuState(est.imuState());
+      if (est.addImu(m.t, acc, gyro)) outputs.imuState(est.imuState(), est.imuCovariance());
       auto shared = std::make_shared<const Measurement>(m);
       if (routes.count(m.sensor)) deliver(shared);
       while (!pending.empty() && pending.top().release <= m.t) {

@@ -184,7 +184,8 @@ TEST(Cli, RunWritesEveryOutputAndIsDeterministic) {
   Result a = run("run " + cfg + " --out " + dir + "/a --quiet");
   ASSERT_EQ(a.status, 0) << a.output;
   EXPECT_NE(a.output.find("factors wheel:"), std::string::npos) << a.output;
-  for (const char* f : {"trajectory.tum", "keyframes.tum", "keyframes.csv", "report.json"})
+  for (const char* f :
+       {"trajectory.tum", "trajectory_sd.csv", "keyframes.tum", "keyframes.csv", "report.json"})
     EXPECT_TRUE(fs::exists(dir + "/a/" + f)) << f;
   EXPECT_GT(acceptedIn(dir + "/a/report.json"), 80);
   Result b = run("run " + cfg + " --out " + dir + "/b --quiet");
