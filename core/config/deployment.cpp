@@ -330,7 +330,6 @@ EstimatorConfig readEstimator(Reader r) {
   const Range non_negative = Range::atLeast(0.0);
   e.mode = r.oneOf("mode", {"replay", "realtime"}, e.mode);
   e.window_size = r.get<int>("window_size", e.window_size, Range{2, 1000});
-  e.keyframe_interval_s = r.get<double>("keyframe_interval_s", e.keyframe_interval_s, non_negative);
   e.imu_only_warning_s = r.get<double>("imu_only_warning_s", e.imu_only_warning_s, positive);
   e.static_init_duration_s =
       r.get<double>("static_init_duration_s", e.static_init_duration_s, non_negative);

@@ -86,7 +86,6 @@ struct SourceConfig {
 struct EstimatorConfig {
   std::string mode = "replay";       // "replay" (deterministic, single thread) | "realtime"
   int window_size = 10;              // keyframes in the sliding window
-  double keyframe_interval_s = 0.1;  // minimum spacing of nodes [s]
   double imu_only_warning_s = 1.0;   // warn when no factor arrived for this long
   double static_init_duration_s = 1.0;
   double static_init_max_gyro = 0.05;    // [rad/s] std-dev threshold for a static start

@@ -86,7 +86,6 @@ std::string deploymentToJson(const Deployment& d) {
   const EstimatorConfig& e = d.estimator;
   j["estimator"] = {{"mode", e.mode},
                     {"window_size", e.window_size},
-                    {"keyframe_interval_s", e.keyframe_interval_s},
                     {"imu_only_warning_s", e.imu_only_warning_s},
                     {"static_init_duration_s", e.static_init_duration_s},
                     {"static_init_max_gyro", e.static_init_max_gyro},

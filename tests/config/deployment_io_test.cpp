@@ -56,7 +56,6 @@ void expectSame(const Deployment& a, const Deployment& b) {
   EXPECT_EQ(a.plugin_paths, b.plugin_paths);
   EXPECT_EQ(a.estimator.mode, b.estimator.mode);
   EXPECT_EQ(a.estimator.window_size, b.estimator.window_size);
-  EXPECT_EQ(a.estimator.keyframe_interval_s, b.estimator.keyframe_interval_s);
   EXPECT_EQ(a.estimator.imu_only_warning_s, b.estimator.imu_only_warning_s);
   EXPECT_EQ(a.estimator.static_init_duration_s, b.estimator.static_init_duration_s);
   EXPECT_EQ(a.estimator.static_init_max_gyro, b.estimator.static_init_max_gyro);
@@ -125,7 +124,7 @@ TEST(DeploymentIo, RoundTripsThroughJson) {
   EXPECT_EQ(superodom::deploymentToJson(b), printed);
   // Every default is spelled out.
   const json j = json::parse(printed);
-  EXPECT_EQ(j["estimator"]["keyframe_interval_s"], 0.1);
+  EXPECT_EQ(j["estimator"]["factor_commit_lag_s"], 0.3);
   EXPECT_EQ(j["output"]["imu_rate_trajectory"], true);
   EXPECT_EQ(j["plugins"][0]["weighting"]["robust_loss"], "huber");
   EXPECT_EQ(j["sensors"]["cam1"]["T_B_S"].count("rotation_xyzw"), 1u);

@@ -131,7 +131,7 @@ TEST(Deployment, EveryFieldIsRead) {
       "robust_loss_param": 1.5, "gate_sigmas": 5,
       "covariance_floor": {"translation_m": 0.01, "rotation_rad": 0.002}})");
   j["estimator"] = json::parse(R"({"mode": "realtime", "window_size": 20,
-      "keyframe_interval_s": 0.2, "imu_only_warning_s": 2, "static_init_duration_s": 0.5,
+      "imu_only_warning_s": 2, "static_init_duration_s": 0.5,
       "static_init_max_gyro": 0.03, "static_init_max_acc_std": 0.1,
       "rebias_threshold_gyro": 0.02, "rebias_threshold_acc": 0.2, "max_iterations": 4,
       "max_solve_time_s": 0.02, "estimate_enu_alignment": false,
@@ -159,7 +159,6 @@ TEST(Deployment, EveryFieldIsRead) {
   const auto& e = d.estimator;
   EXPECT_EQ(e.mode, "realtime");
   EXPECT_EQ(e.window_size, 20);
-  EXPECT_DOUBLE_EQ(e.keyframe_interval_s, 0.2);
   EXPECT_DOUBLE_EQ(e.imu_only_warning_s, 2.0);
   EXPECT_DOUBLE_EQ(e.static_init_duration_s, 0.5);
   EXPECT_DOUBLE_EQ(e.static_init_max_gyro, 0.03);
