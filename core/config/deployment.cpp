@@ -347,6 +347,7 @@ EstimatorConfig readEstimator(Reader r) {
       r.get<bool>("use_imu_for_bias_feedback", e.use_imu_for_bias_feedback);
   e.factor_commit_lag_s = r.get<double>("factor_commit_lag_s", e.factor_commit_lag_s, non_negative);
   e.node_snap_s = r.get<double>("node_snap_s", e.node_snap_s, non_negative);
+  e.gate_reset_after = r.get<int>("gate_reset_after", e.gate_reset_after, Range{0, 1000000});
   e.history_s = r.get<double>("history_s", e.history_s, positive);
   e.max_prediction_ahead_s =
       r.get<double>("max_prediction_ahead_s", e.max_prediction_ahead_s, non_negative);

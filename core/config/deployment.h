@@ -77,7 +77,9 @@ struct SourceConfig {
   std::map<std::string, std::string> topics;
   // Stereo grouping for euroc (and bags): sensor name of the right camera merged into the left.
   std::map<std::string, std::string> stereo_pairs;  // left sensor -> right sensor
-  double reorder_window_s = 0.05;  // out-of-order messages within this window are reordered
+  // Out-of-order messages within this window are reordered. LiDAR drivers publish a sweep at
+  // its end but stamp it at its start, so the window must exceed one sweep (0.1 s at 10 Hz).
+  double reorder_window_s = 0.2;
   double start_offset_s = 0.0;     // skip this much input time at the start
   double duration_s = 0.0;         // 0 = all
   std::string ground_truth_topic;  // optional (rosbag): geometry_msgs/PoseStamped topic
@@ -108,6 +110,10 @@ struct EstimatorConfig {
   // Measurements other than IMU are delivered to plugins once the IMU has reached their stamp
   // (plus a point cloud's sweep span) plus this margin, so predictions cover them [s].
   double imu_lookahead_s = 0.01;
+  // After this many consecutive gate rejections of one plugin, its next factor is accepted
+  // ungated (and logged): the IMU prediction, not the plugin, is then the likelier culprit, and
+  // a gate that never reopens would leave the estimator on the IMU alone for good. 0 disables.
+  int gate_reset_after = 5;
 };
 
 struct OutputConfig {

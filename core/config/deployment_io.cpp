@@ -98,6 +98,7 @@ std::string deploymentToJson(const Deployment& d) {
                     {"use_imu_for_bias_feedback", e.use_imu_for_bias_feedback},
                     {"factor_commit_lag_s", e.factor_commit_lag_s},
                     {"node_snap_s", e.node_snap_s},
+                    {"gate_reset_after", e.gate_reset_after},
                     {"history_s", e.history_s},
                     {"max_prediction_ahead_s", e.max_prediction_ahead_s},
                     {"initial_acc_bias_sigma", e.initial_acc_bias_sigma},

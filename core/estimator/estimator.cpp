@@ -613,9 +613,18 @@ void Estimator::commitStaged(sod_time_ns horizon) {
       os.precision(3);
       os << "Mahalanobis d^2 " << d2 << " > " << bound << " at t=" << fmtTime(s.factor.t1)
          << " s";
-      rejectLocked(s.plugin, "gate", s.factor.t1, os.str());
-      continue;
+      const int reset_after = deployment_.estimator.gate_reset_after;
+      int& run = consecutive_gated_[s.plugin];
+      if (reset_after <= 0 || run < reset_after) {
+        ++run;
+        rejectLocked(s.plugin, "gate", s.factor.t1, os.str());
+        continue;
+      }
+      addEvent(s.factor.t1, s.plugin, "degraded",
+               "gate reset after " + std::to_string(run) + " consecutive rejections: " +
+                   os.str() + " accepted to re-anchor the IMU prediction");
     }
+    consecutive_gated_[s.plugin] = 0;
     accepted.push_back({&s, cov});
   }
   // Nodes at the accepted factors' exact times (both ends of relative poses), appended in

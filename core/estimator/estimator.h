@@ -151,6 +151,7 @@ class Estimator : public HostServices {
   uint64_t sequence_ = 0;
   std::map<std::string, Weighting> weighting_;
   std::map<std::string, FactorCounts> counts_;
+  std::map<std::string, int> consecutive_gated_;  // per plugin, for gate_reset_after
   std::vector<HealthEvent> events_;
   std::map<std::string, int> health_state_;
   std::map<std::string, TimingSeries> timing_;

@@ -96,7 +96,7 @@ TEST(Deployment, ValidFileFillsStructsAndDefaults) {
   EXPECT_EQ(d.source.type, "rosbag");
   EXPECT_EQ(d.source.path, "/base/data/run.bag");
   EXPECT_EQ(d.source.topics.at("/imu/data"), "imu");
-  EXPECT_DOUBLE_EQ(d.source.reorder_window_s, 0.05);
+  EXPECT_DOUBLE_EQ(d.source.reorder_window_s, 0.2);
   EXPECT_EQ(d.imu.sensor, "imu");
   EXPECT_DOUBLE_EQ(d.imu.noise.acc_random_walk, 3.0e-3);
   EXPECT_DOUBLE_EQ(d.imu.gravity, 9.81);
@@ -634,6 +634,8 @@ TEST(Deployment, CheckSourceExists) {
 }
 
 // Every deployment shipped in configs/ must validate, with its data where the tests find it.
+// Deployments over recorded data (under $SUPERODOM_DATA) must also find that data; those over
+// simulated bags (sim_*.json) take their bag from `superodom run --input`.
 TEST(Deployment, RepositoryConfigsValidate) {
   const fs::path configs = fs::path(SUPERODOM_SOURCE_DIR) / "configs";
   if (std::getenv("SUPERODOM_DATA") == nullptr) {
@@ -652,7 +654,8 @@ TEST(Deployment, RepositoryConfigsValidate) {
     SCOPED_TRACE(f.string());
     try {
       const Deployment d = superodom::loadDeployment(f.string());
-      superodom::checkSourceExists(d);
+      const std::string data = std::getenv("SUPERODOM_DATA");
+      if (d.source.path.compare(0, data.size(), data) == 0) superodom::checkSourceExists(d);
     } catch (const ConfigError& e) {
       ADD_FAILURE() << e.what();
     }
