@@ -1,9 +1,10 @@
 #include "core/estimator/outputs.h"
 
+#include "core/io/trajectory_io.h"
+
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
-#include <cinttypes>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -12,11 +13,9 @@ namespace superodom {
 
 std::string tumLine(sod_time_ns t, const Eigen::Vector3d& p, const Eigen::Quaterniond& q) {
   char buf[256];
-  const long long sec = static_cast<long long>(t / 1000000000);
-  const long long ns = static_cast<long long>(t % 1000000000);
-  std::snprintf(buf, sizeof(buf), "%lld.%09lld %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", sec, ns,
-                p.x(), p.y(), p.z(), q.x(), q.y(), q.z(), q.w());
-  return buf;
+  std::snprintf(buf, sizeof(buf), " %.6f %.6f %.6f %.9f %.9f %.9f %.9f\n", p.x(), p.y(), p.z(),
+                q.x(), q.y(), q.z(), q.w());
+  return formatNsAsSeconds(t) + buf;
 }
 
 TimingStats timingStats(std::vector<double> s) {
@@ -53,9 +52,7 @@ void OutputWriter::imuState(const NavState& x, const Matrix15d& covariance) {
   if (!trajectory_) return;
   buffer_ += tumLine(x.t, x.p_W, x.q_WB);
   char buf[48];
-  std::snprintf(buf, sizeof(buf), "%lld.%09lld", static_cast<long long>(x.t / 1000000000),
-                static_cast<long long>(x.t % 1000000000));
-  sd_buffer_ += buf;
+  sd_buffer_ += formatNsAsSeconds(x.t);
   for (int i = 0; i < 9; ++i) {
     std::snprintf(buf, sizeof(buf), ",%.6g", std::sqrt(std::max(0.0, covariance(i, i))));
     sd_buffer_ += buf;
