@@ -1,5 +1,7 @@
 #include "core/eval/eval_command.h"
 
+#include <algorithm>
+
 #include <cctype>
 #include <cmath>
 #include <cstdio>
@@ -113,6 +115,11 @@ int runEval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
       writeTrajectoryPlot(o.plot, pd);
     }
 
+    // A position-only reference (e.g. a GNSS track from gnss-track) has identity orientations:
+    // rotation errors against it would measure the estimate's attitude, not an error.
+    const bool gt_has_orientation = std::any_of(gt.begin(), gt.end(), [](const StampedPose& p) {
+      return p.q.angularDistance(Eigen::Quaterniond::Identity()) > 1e-9;
+    });
     const Eigen::Quaterniond qa(a.R);
     if (o.json) {
       nlohmann::json j;
@@ -128,11 +135,14 @@ int runEval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
                         {"translation", {a.t.x(), a.t.y(), a.t.z()}},
                         {"rotation_xyzw", {qa.x(), qa.y(), qa.z(), qa.w()}}};
       j["ate"] = {{"translation_m", statsJson(ate.translation)},
-                  {"rotation_deg", statsJson(ate.rotation_deg)}};
+                  {"rotation_deg", gt_has_orientation ? statsJson(ate.rotation_deg)
+                                                      : nlohmann::json(nullptr)}};
       j["rpe"] = {{"delta", o.rpe_delta},
                   {"unit", o.rpe_unit},
                   {"translation_m", statsJson(rpe.translation)},
-                  {"rotation_deg", statsJson(rpe.rotation_deg)}};
+                  {"rotation_deg", gt_has_orientation ? statsJson(rpe.rotation_deg)
+                                                      : nlohmann::json(nullptr)}};
+      j["ground_truth_has_orientation"] = gt_has_orientation;
       if (!o.plot.empty()) j["plot"] = o.plot;
       out << j.dump(2) << "\n";
     } else {
@@ -146,11 +156,13 @@ int runEval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
       out << "metric                       rmse       mean     median        std        min"
              "        max\n";
       out << statsRow("ATE trans [m]", ate.translation);
-      out << statsRow("ATE rot [deg]", ate.rotation_deg);
+      if (gt_has_orientation) out << statsRow("ATE rot [deg]", ate.rotation_deg);
       std::snprintf(b, sizeof(b), "RPE trans [m] /%g%s", o.rpe_delta, o.rpe_unit.c_str());
       out << statsRow(b, rpe.translation);
       std::snprintf(b, sizeof(b), "RPE rot [deg] /%g%s", o.rpe_delta, o.rpe_unit.c_str());
-      out << statsRow(b, rpe.rotation_deg);
+      if (gt_has_orientation) out << statsRow(b, rpe.rotation_deg);
+      if (!gt_has_orientation)
+        out << "(the ground truth has no orientation: rotation errors are not reported)\n";
       out << "(RPE over " << rpe.pairs.size() << " segments)\n";
       if (!o.plot.empty()) out << "plot written to " << o.plot << "\n";
     }

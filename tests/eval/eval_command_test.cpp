@@ -129,6 +129,32 @@ TEST(EvalCommand, TableOutputAndPlots) {
   EXPECT_GE(std::count(s.begin(), s.end(), '\n'), 30);
 }
 
+// A position-only reference (a GNSS track: identity orientations) gets no rotation rows.
+TEST(EvalCommand, PositionOnlyGroundTruthReportsNoRotationError) {
+  const auto dir = scratch("eval_position_only");
+  const auto gt = superodom::readTumTrajectory(dataDir() + "/evo_test_data/fr2_desk_groundtruth.txt");
+  std::vector<superodom::StampedPose> positions = gt;
+  for (auto& p : positions) p.q = Eigen::Quaterniond::Identity();
+  const std::string gt_path = (dir / "positions.tum").string();
+  superodom::writeTumTrajectory(gt_path, positions);
+  EvalOptions o;
+  o.gt = gt_path;
+  o.est = dataDir() + "/evo_test_data/fr2_desk_ORB.txt";
+  std::ostringstream out, err;
+  ASSERT_EQ(runEval(o, out, err), 0) << err.str();
+  EXPECT_NE(out.str().find("ATE trans [m]"), std::string::npos) << out.str();
+  EXPECT_EQ(out.str().find("ATE rot"), std::string::npos) << out.str();
+  EXPECT_NE(out.str().find("no orientation"), std::string::npos) << out.str();
+  o.json = true;
+  std::ostringstream jout;
+  ASSERT_EQ(runEval(o, jout, err), 0) << err.str();
+  const auto j = nlohmann::json::parse(jout.str());
+  EXPECT_TRUE(j["ate"]["rotation_deg"].is_null());
+  EXPECT_FALSE(j["ground_truth_has_orientation"].get<bool>());
+  // The translation figures are those of the full ground truth (evo: 0.008119 m).
+  EXPECT_NEAR(j["ate"]["translation_m"]["rmse"].get<double>(), 0.0081189, 5e-7);
+}
+
 TEST(EvalCommand, BadInputGivesOneMessageAndNonZero) {
   const auto dir = scratch("eval_bad");
   EvalOptions o;
