@@ -63,15 +63,14 @@ std::string eurocZupt(const std::string& extra_plugin_fields = "",
 })";
 }
 
-// A simulated ground-robot drive (IMU + wheel), written once through `superodom simulate`.
-const std::string& simulatedWheelDeployment() {
-  static std::string cfg;
-  if (!cfg.empty()) return cfg;
-  const std::string dir = tempDir("sim");
+// A simulated ground-robot drive (IMU + wheel) written through `superodom simulate` into a
+// folder of the calling test's own: ctest runs test cases as parallel processes.
+std::string simulatedWheelDeployment(const std::string& name) {
+  const std::string dir = tempDir("sim_" + name);
   const Result sim = run("simulate --scenario courtyard --duration 12 --seed 3 --no-camera "
                          "--no-lidar --no-gnss --out " + dir + "/sim.bag --gt " + dir + "/gt.tum");
   if (sim.status != 0) throw std::runtime_error("simulate failed: " + sim.output);
-  cfg = writeFile(dir, "sim_wheel.json", R"({
+  return writeFile(dir, "sim_wheel.json", R"({
   "name": "sim-wheel",
   "source": {"type": "rosbag", "path": "sim.bag",
              "topics": {"/imu/data": "imu", "/wheel/odom": "wheel"}},
@@ -82,7 +81,6 @@ const std::string& simulatedWheelDeployment() {
   "plugins": [{"name": "wheel", "library": "wheel", "inputs": ["wheel"],
                "weighting": {"gate_sigmas": 6}}]
 })");
-  return cfg;
 }
 
 int acceptedIn(const std::string& report_path) {
@@ -179,7 +177,7 @@ TEST(Cli, PluginCheckPassesAndFails) {
 }
 
 TEST(Cli, RunWritesEveryOutputAndIsDeterministic) {
-  const std::string cfg = simulatedWheelDeployment();
+  const std::string cfg = simulatedWheelDeployment("replay");
   const std::string dir = fs::path(cfg).parent_path().string();
   Result a = run("run " + cfg + " --out " + dir + "/a --quiet");
   ASSERT_EQ(a.status, 0) << a.output;
@@ -213,7 +211,7 @@ TEST(Cli, RunWritesEveryOutputAndIsDeterministic) {
 }
 
 TEST(Cli, RealtimeModeRunsEachPluginOnItsOwnThread) {
-  const std::string cfg = simulatedWheelDeployment();
+  const std::string cfg = simulatedWheelDeployment("realtime");
   const std::string dir = fs::path(cfg).parent_path().string() + "/rt";
   const Result r = run("run " + cfg + " --out " + dir + " --mode realtime --rate 0 --quiet");
   ASSERT_EQ(r.status, 0) << r.output;
