@@ -35,25 +35,16 @@ Eigen::Matrix<double, N, N> randomCovariance(double scale) {
   return scale * (A * A.transpose() + 0.5 * Eigen::Matrix<double, N, N>::Identity());
 }
 
-ImuNoise euroc() {
-  ImuNoise n;
-  n.gyro_noise_density = 1.6968e-04;
-  n.gyro_random_walk = 1.9393e-05;
-  n.acc_noise_density = 2.0e-3;
-  n.acc_random_walk = 3.0e-3;
-  return n;
-}
-
 TEST(ImuFactor, JacobiansMatchNumericalAndZeroAtTruth) {
   test::SimTrajectory traj;
   const Eigen::Vector3d ba(0.05, -0.03, 0.08), bg(0.01, -0.02, 0.005);
-  const auto sim = test::simulateImu(traj, 200.0, 1.0, euroc(), ba, bg, 3, false);
+  const auto sim = test::simulateImu(traj, 200.0, 1.0, test::eurocNoise(), ba, bg, 3, false);
   const int64_t t0 = 100000000, t1 = 600000000;
   // Linearised at a bias different from the truth, so the first-order correction is exercised.
   const Eigen::Vector3d ba_lin = ba + Eigen::Vector3d(0.01, 0.02, -0.01);
   const Eigen::Vector3d bg_lin = bg + Eigen::Vector3d(-0.002, 0.001, 0.003);
   auto pre = std::make_shared<ImuPreintegration>(
-      ImuPreintegration::fromSamples(sim.samples, t0, t1, ba_lin, bg_lin, euroc()));
+      ImuPreintegration::fromSamples(sim.samples, t0, t1, ba_lin, bg_lin, test::eurocNoise()));
   ImuFactor f(pre, traj.gW());
   const NavState xi = traj.state(t0, ba, bg), xj = traj.state(t1, ba, bg);
   Eigen::Matrix<double, 6, 1> bias;

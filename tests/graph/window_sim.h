@@ -30,15 +30,6 @@ struct Scenario {
   NavState x0_est;  // truth at node 0 perturbed by a draw from prior_cov
 };
 
-inline ImuNoise eurocNoise() {
-  ImuNoise n;
-  n.gyro_noise_density = 1.6968e-04;
-  n.gyro_random_walk = 1.9393e-05;
-  n.acc_noise_density = 2.0e-3;
-  n.acc_random_walk = 3.0e-3;
-  return n;
-}
-
 inline Scenario makeScenario(int num_nodes, uint32_t seed, double sigma_p = 0.02,
                              double sigma_theta = 0.01) {
   Scenario s;

@@ -17,6 +17,17 @@
 
 namespace superodom::test {
 
+// The ADIS16448 noise of EuRoC's imu0/sensor.yaml (Kalibr convention).
+inline ImuNoise eurocNoise() {
+  ImuNoise n;
+  n.gyro_noise_density = 1.6968e-04;
+  n.gyro_random_walk = 1.9393e-05;
+  n.acc_noise_density = 2.0e-3;
+  n.acc_random_walk = 3.0e-3;
+  return n;
+}
+
+
 struct SimTrajectory {
   double gravity = 9.81;
   // Position: p(t) = c + A .* sin(w .* t + ph) (per axis), orientation phi(t) = B .* sin(u .* t).

@@ -11,20 +11,11 @@
 namespace superodom {
 namespace {
 
-ImuNoise euroc() {
-  ImuNoise n;
-  n.gyro_noise_density = 1.6968e-04;
-  n.gyro_random_walk = 1.9393e-05;
-  n.acc_noise_density = 2.0e-3;
-  n.acc_random_walk = 3.0e-3;
-  return n;
-}
-
 TEST(ImuPropagator, FollowsSimulatedTrajectoryAndAgreesWithPreintegration) {
   test::SimTrajectory traj;
   const Eigen::Vector3d ba(0.05, -0.1, 0.08), bg(0.01, -0.02, 0.015);
-  const auto sim = test::simulateImu(traj, 200.0, 2.0, euroc(), ba, bg, 5, false);
-  ImuPropagator prop(euroc(), traj.gravity);
+  const auto sim = test::simulateImu(traj, 200.0, 2.0, test::eurocNoise(), ba, bg, 5, false);
+  ImuPropagator prop(test::eurocNoise(), traj.gravity);
   prop.reset(traj.state(0, ba, bg), Matrix15d::Identity() * 1e-6);
   for (const auto& s : sim.samples) prop.propagate(s.t, s.acc, s.gyro);
   const int64_t t1 = sim.samples.back().t;
@@ -33,7 +24,7 @@ TEST(ImuPropagator, FollowsSimulatedTrajectoryAndAgreesWithPreintegration) {
   EXPECT_LT((prop.state().v_W - truth.v_W).norm(), 1e-3);
   EXPECT_LT(so3::Log(Eigen::Quaterniond(truth.q_WB.inverse() * prop.state().q_WB)).norm(), 1e-5);
   // Same midpoint/trapezoid scheme as the preintegration: the two agree to round-off.
-  const auto pre = ImuPreintegration::fromSamples(sim.samples, 0, t1, ba, bg, euroc());
+  const auto pre = ImuPreintegration::fromSamples(sim.samples, 0, t1, ba, bg, test::eurocNoise());
   const NavState x = pre.predict(traj.state(0, ba, bg), traj.gW());
   EXPECT_LT((prop.state().p_W - x.p_W).norm(), 1e-9);
   EXPECT_LT((prop.state().v_W - x.v_W).norm(), 1e-9);
@@ -42,7 +33,7 @@ TEST(ImuPropagator, FollowsSimulatedTrajectoryAndAgreesWithPreintegration) {
 TEST(ImuPropagator, CovarianceMatchesMonteCarlo) {
   // 400 noisy runs (fixed seed) over 1 s at 200 Hz with bias random walk; the error of
   // [p, theta, v] relative to the true trajectory must match the propagated covariance.
-  ImuNoise noise = euroc();
+  ImuNoise noise = test::eurocNoise();
   noise.acc_noise_density *= 10;
   noise.gyro_noise_density *= 10;
   noise.acc_random_walk *= 10;
@@ -106,9 +97,9 @@ TEST(ImuPropagator, CovarianceMatchesMonteCarlo) {
 
 TEST(ImuPropagator, PredictAtInterpolatesAndExtrapolates) {
   test::SimTrajectory traj;
-  const auto sim = test::simulateImu(traj, 200.0, 0.5, euroc(), Eigen::Vector3d::Zero(),
+  const auto sim = test::simulateImu(traj, 200.0, 0.5, test::eurocNoise(), Eigen::Vector3d::Zero(),
                                      Eigen::Vector3d::Zero(), 9, false);
-  ImuPropagator prop(euroc(), traj.gravity);
+  ImuPropagator prop(test::eurocNoise(), traj.gravity);
   prop.reset(traj.state(0), Matrix15d::Identity() * 1e-6);
   for (const auto& s : sim.samples) prop.propagate(s.t, s.acc, s.gyro);
   const int64_t tn = prop.state().t;

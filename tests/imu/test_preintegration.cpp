@@ -13,15 +13,6 @@ namespace {
 
 const Eigen::Vector3d kZero = Eigen::Vector3d::Zero();
 
-ImuNoise euroc() {
-  ImuNoise n;
-  n.gyro_noise_density = 1.6968e-04;
-  n.gyro_random_walk = 1.9393e-05;
-  n.acc_noise_density = 2.0e-3;
-  n.acc_random_walk = 3.0e-3;
-  return n;
-}
-
 // Closed-form deltas for a constant body rate w and constant bias-free specific force a over
 // T (rotation about a fixed axis u, |w| = om):
 //   beta  = [T I + (1-cos om T)/om W + (T - sin(om T)/om) W^2] a
@@ -61,7 +52,7 @@ TEST(ImuPreintegration, ClosedFormMotionAtRates30HzTo1kHz) {
     for (double rate : {30.0, 100.0, 200.0, 400.0, 1000.0}) {
       const double T = 2.0;
       const int n = static_cast<int>(std::lround(T * rate));
-      ImuPreintegration pre(ba, bg, euroc());
+      ImuPreintegration pre(ba, bg, test::eurocNoise());
       for (int k = 0; k < n; ++k) pre.integrate(1.0 / rate, c.a + ba, c.w + bg);
       Eigen::Vector3d alpha, beta;
       Eigen::Quaterniond gamma;
@@ -81,13 +72,13 @@ TEST(ImuPreintegration, ClosedFormMotionAtRates30HzTo1kHz) {
 // Preintegrates the simulated (noise-free) trajectory over [0, T] with linearisation biases.
 ImuPreintegration integrateSim(const std::vector<ImuSample>& s, int64_t t1,
                                const Eigen::Vector3d& ba, const Eigen::Vector3d& bg) {
-  return ImuPreintegration::fromSamples(s, 0, t1, ba, bg, euroc());
+  return ImuPreintegration::fromSamples(s, 0, t1, ba, bg, test::eurocNoise());
 }
 
 TEST(ImuPreintegration, PredictsSimulatedTrajectory) {
   test::SimTrajectory traj;
   for (double rate : {30.0, 200.0, 1000.0}) {
-    const auto sim = test::simulateImu(traj, rate, 1.1, euroc(), kZero, kZero, 1, false);
+    const auto sim = test::simulateImu(traj, rate, 1.1, test::eurocNoise(), kZero, kZero, 1, false);
     const int64_t t1 = 1000000000;
     const auto pre = integrateSim(sim.samples, t1, kZero, kZero);
     const NavState x1 = pre.predict(traj.state(0), traj.gW());
@@ -103,7 +94,7 @@ TEST(ImuPreintegration, PredictsSimulatedTrajectory) {
 
 TEST(ImuPreintegration, BiasJacobiansMatchNumericalReintegration) {
   test::SimTrajectory traj;
-  const auto sim = test::simulateImu(traj, 200.0, 1.0, euroc(), kZero, kZero, 2, false);
+  const auto sim = test::simulateImu(traj, 200.0, 1.0, test::eurocNoise(), kZero, kZero, 2, false);
   const int64_t t1 = 1000000000;
   const Eigen::Vector3d ba0(0.02, -0.03, 0.05), bg0(0.004, -0.002, 0.003);
   const auto pre = integrateSim(sim.samples, t1, ba0, bg0);
@@ -147,7 +138,7 @@ TEST(ImuPreintegration, CovarianceMatchesMonteCarlo) {
   // Noisy constant-rate samples; the linear covariance must match the sample covariance of the
   // delta errors [alpha, theta, beta] over 1000 runs (fixed seed). Noise 10x EuRoC to make the
   // errors dominate round-off; still in the linear regime.
-  ImuNoise noise = euroc();
+  ImuNoise noise = test::eurocNoise();
   noise.acc_noise_density *= 10;
   noise.gyro_noise_density *= 10;
   const double rate = 200.0, dt = 1.0 / rate;
@@ -195,11 +186,11 @@ TEST(ImuPreintegration, CovarianceMatchesMonteCarlo) {
 
 TEST(ImuPreintegration, IntegrateSamplesSplitsExactlyAtArbitraryTimes) {
   test::SimTrajectory traj;
-  const auto sim = test::simulateImu(traj, 200.0, 2.0, euroc(), kZero, kZero, 3, true);
+  const auto sim = test::simulateImu(traj, 200.0, 2.0, test::eurocNoise(), kZero, kZero, 3, true);
   const int64_t t0 = 123456789, tm = 777777777, t1 = 1543210987;  // not on sample times
-  const auto whole = ImuPreintegration::fromSamples(sim.samples, t0, t1, kZero, kZero, euroc());
-  const auto a = ImuPreintegration::fromSamples(sim.samples, t0, tm, kZero, kZero, euroc());
-  const auto b = ImuPreintegration::fromSamples(sim.samples, tm, t1, kZero, kZero, euroc());
+  const auto whole = ImuPreintegration::fromSamples(sim.samples, t0, t1, kZero, kZero, test::eurocNoise());
+  const auto a = ImuPreintegration::fromSamples(sim.samples, t0, tm, kZero, kZero, test::eurocNoise());
+  const auto b = ImuPreintegration::fromSamples(sim.samples, tm, t1, kZero, kZero, test::eurocNoise());
   EXPECT_NEAR(whole.deltaTime(), 1e-9 * (t1 - t0), 1e-12);
   EXPECT_NEAR(a.deltaTime() + b.deltaTime(), whole.deltaTime(), 1e-12);
   // Composition of deltas: alpha = a.alpha + a.beta dt_b + a.gamma b.alpha, etc. Exact except
@@ -214,7 +205,7 @@ TEST(ImuPreintegration, IntegrateSamplesSplitsExactlyAtArbitraryTimes) {
 }
 
 TEST(ImuPreintegration, RejectsBadInput) {
-  ImuPreintegration p(kZero, kZero, euroc());
+  ImuPreintegration p(kZero, kZero, test::eurocNoise());
   EXPECT_THROW(p.integrate(0.0, kZero, kZero), std::invalid_argument);
   EXPECT_THROW(p.integrate(-0.01, kZero, kZero), std::invalid_argument);
   EXPECT_THROW(p.integrate(0.01, Eigen::Vector3d(NAN, 0, 0), kZero), std::invalid_argument);
@@ -225,7 +216,7 @@ TEST(ImuPreintegration, RejectsBadInput) {
   EXPECT_THROW(p.integrateSamples(s, 5, 25), std::invalid_argument);
   EXPECT_THROW(p.integrateSamples(s, 15, 15), std::invalid_argument);
   EXPECT_THROW(p.integrateSamples({}, 0, 10), std::invalid_argument);
-  ImuNoise bad = euroc();
+  ImuNoise bad = test::eurocNoise();
   bad.acc_noise_density = -1;
   EXPECT_THROW(ImuPreintegration(kZero, kZero, bad), std::invalid_argument);
   EXPECT_EQ(p.numSteps(), 0u);
