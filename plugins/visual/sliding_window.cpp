@@ -437,17 +437,9 @@ Matrix6d SlidingWindow::relativeCovariance(const std::vector<Term>& terms) {
   const int nx = dim;
   for (const auto& t : terms)
     if (t.landmark && !index.count(t.blocks.back())) index[t.blocks.back()] = {dim++, 1};
-  std::vector<std::shared_ptr<ceres::CostFunction>> costs;
-  std::vector<std::shared_ptr<ceres::LossFunction>> losses;
-  std::vector<std::vector<double*>> blocks;
-  for (const auto& t : terms) {
-    costs.push_back(t.cost);
-    losses.push_back(t.loss);
-    blocks.push_back(t.blocks);
-  }
   Eigen::MatrixXd H;
   Eigen::VectorXd g;
-  linearise(costs, losses, blocks, index, dim, &H, &g);
+  lineariseTerms(terms, index, dim, &H, &g);
   // Schur complement of the landmarks: each residual touches one inverse depth, so H_ll is
   // diagonal.
   const int nl = dim - nx;
@@ -511,17 +503,9 @@ void SlidingWindow::marginaliseOldest() {
       dim += 15;
     }
   }
-  std::vector<std::shared_ptr<ceres::CostFunction>> costs;
-  std::vector<std::shared_ptr<ceres::LossFunction>> losses;
-  std::vector<std::vector<double*>> blocks;
-  for (const auto& t : involved) {
-    costs.push_back(t.cost);
-    losses.push_back(t.loss);
-    blocks.push_back(t.blocks);
-  }
   Eigen::MatrixXd H;
   Eigen::VectorXd g;
-  linearise(costs, losses, blocks, index, dim, &H, &g);
+  lineariseTerms(involved, index, dim, &H, &g);
   const int nr = dim - nm;
   if (nr > 0) {
     const Eigen::MatrixXd Hmm =
@@ -593,6 +577,21 @@ void SlidingWindow::marginaliseOldest() {
   kfs_.pop_front();
   // The new oldest keyframe's vb prior is now carried by the marginalisation prior.
   if (prior_) kfs_.front().vb_prior = false;
+}
+
+void SlidingWindow::lineariseTerms(
+    const std::vector<Term>& terms,
+    const std::unordered_map<const double*, std::pair<int, int>>& index, int dim,
+    Eigen::MatrixXd* H, Eigen::VectorXd* g) {
+  std::vector<std::shared_ptr<ceres::CostFunction>> costs;
+  std::vector<std::shared_ptr<ceres::LossFunction>> losses;
+  std::vector<std::vector<double*>> blocks;
+  for (const auto& t : terms) {
+    costs.push_back(t.cost);
+    losses.push_back(t.loss);
+    blocks.push_back(t.blocks);
+  }
+  linearise(costs, losses, blocks, index, dim, H, g);
 }
 
 }  // namespace superodom::visual

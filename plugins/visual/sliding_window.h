@@ -128,6 +128,10 @@ class SlidingWindow {
   std::vector<Term> buildTerms(bool with_marginal_prior);
   void marginaliseOldest();
   Eigen::Matrix<double, 6, 6> relativeCovariance(const std::vector<Term>& terms);
+  // linearise() over a list of terms.
+  static void lineariseTerms(const std::vector<Term>& terms,
+                             const std::unordered_map<const double*, std::pair<int, int>>& index,
+                             int dim, Eigen::MatrixXd* H, Eigen::VectorXd* g);
 
   BackEndParams p_;
   Eigen::Isometry3d T_B_C0_;
