@@ -84,6 +84,7 @@ Estimator::Estimator(const Deployment& d)
   wo.estimate_enu_alignment = d.estimator.estimate_enu_alignment;
   wo.rebias_threshold_acc = d.estimator.rebias_threshold_acc;
   wo.rebias_threshold_gyro = d.estimator.rebias_threshold_gyro;
+  wo.imu_factors = d.estimator.use_imu_for_bias_feedback;
   graph_ = std::make_unique<SlidingWindowGraph>(wo);
   propagator_ = std::make_unique<ImuPropagator>(noise_, gravity_);
 }
@@ -556,9 +557,12 @@ sod_time_ns Estimator::nodeFor(sod_time_ns t, bool* created) {
   Matrix15d P;
   if (!predictLocked(t, &guess, &P)) return -1;
   guess.t = t;
-  const NavState newest = graph_->newest();
-  auto pre = std::make_shared<ImuPreintegration>(ImuPreintegration::fromSamples(
-      samplesCovering(newest_node_t_, t), newest_node_t_, t, newest.b_a, newest.b_g, noise_));
+  std::shared_ptr<ImuPreintegration> pre;
+  if (deployment_.estimator.use_imu_for_bias_feedback) {
+    const NavState newest = graph_->newest();
+    pre = std::make_shared<ImuPreintegration>(ImuPreintegration::fromSamples(
+        samplesCovering(newest_node_t_, t), newest_node_t_, t, newest.b_a, newest.b_g, noise_));
+  }
   graph_->addNode(guess, pre);
   newest_node_t_ = t;
   *created = true;
@@ -684,6 +688,16 @@ void Estimator::solveAndSlide() {
   timing_["window_solve"].add(
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   if (!report.usable) addEvent(newest_node_t_, "core", "degraded", "window solve not usable");
+  if (!deployment_.estimator.use_imu_for_bias_feedback) {
+    // LOAM-like baseline: the window does not estimate velocity, so each node takes the
+    // finite-difference velocity of the odometry poses, v_i = (p_i - p_{i-1}) / dt [m/s, W],
+    // which then seeds the IMU prediction (with the biases of the initialisation).
+    for (size_t i = 1; i < graph_->size(); ++i) {
+      const NavState a = graph_->state(i - 1), b = graph_->state(i);
+      const double dt = toSeconds(b.t - a.t);
+      if (dt > 1e-3) graph_->setVelocity(i, (b.p_W - a.p_W) / dt);
+    }
+  }
   const size_t window = static_cast<size_t>(deployment_.estimator.window_size);
   while (graph_->size() > window) {
     t0 = std::chrono::steady_clock::now();

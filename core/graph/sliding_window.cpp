@@ -89,6 +89,7 @@ void SlidingWindowGraph::initialize(const NavState& x0,
   std::vector<BlockInfo> blocks = {poseBlock(node->pose), euclideanBlock(node->velocity, 3),
                                    euclideanBlock(node->bias, 6)};
   nodes_.push_back(std::move(node));
+  held_covariance_ = prior_covariance.bottomRightCorner<9, 9>();
   try {
     priors_.push_back(MarginalizationFactor::fromCovariance(blocks, prior_covariance));
   } catch (const std::invalid_argument& e) {
@@ -100,7 +101,7 @@ void SlidingWindowGraph::initialize(const NavState& x0,
 void SlidingWindowGraph::addNode(const NavState& guess,
                                  std::shared_ptr<ImuPreintegration> from_previous) {
   if (nodes_.empty()) throw std::logic_error("SlidingWindowGraph::addNode before initialize()");
-  if (!from_previous)
+  if (!from_previous && options_.imu_factors)
     throw std::invalid_argument("SlidingWindowGraph::addNode: null preintegration");
   const int64_t t_prev = nodes_.back()->t;
   if (guess.t <= t_prev) {
@@ -108,7 +109,7 @@ void SlidingWindowGraph::addNode(const NavState& guess,
                                 " ns is not after the newest node t=" + std::to_string(t_prev));
   }
   const double span = 1e-9 * static_cast<double>(guess.t - t_prev);
-  if (std::abs(from_previous->deltaTime() - span) > 1e-6) {
+  if (from_previous && std::abs(from_previous->deltaTime() - span) > 1e-6) {
     throw std::invalid_argument("SlidingWindowGraph::addNode: preintegration spans " +
                                 std::to_string(from_previous->deltaTime()) + " s, nodes are " +
                                 std::to_string(span) + " s apart");
@@ -120,6 +121,20 @@ void SlidingWindowGraph::addNode(const NavState& guess,
   Node& prev = *nodes_.back();
   auto node = std::make_unique<Node>();
   writeNode(guess, node.get());
+  if (!options_.imu_factors) {
+    // The weak link: the guess's motion relative to the newest node, T_B0_B1 = T_W_B0^-1 T_W_B1.
+    const NavState x0 = readNode(prev);
+    const Eigen::Vector3d t_B0_B1 = x0.q_WB.conjugate() * (guess.p_W - x0.p_W);
+    const Eigen::Quaterniond q_B0_B1 = x0.q_WB.conjugate() * guess.q_WB.normalized();
+    Eigen::Matrix<double, 6, 6> cov = Eigen::Matrix<double, 6, 6>::Zero();
+    cov.diagonal().head<3>().setConstant(std::pow(options_.weak_link_sigma_translation, 2));
+    cov.diagonal().tail<3>().setConstant(std::pow(options_.weak_link_sigma_rotation, 2));
+    Node* n1 = node.get();
+    nodes_.push_back(std::move(node));
+    addFactor(std::make_unique<RelativePoseFactor>(t_B0_B1, q_B0_B1, cov), RobustLoss::kNone, 0.0,
+              {poseBlock(prev.pose), poseBlock(n1->pose)}, "addNode");
+    return;
+  }
   auto imu = std::make_unique<ImuFactor>(from_previous, Eigen::Vector3d(0, 0, -options_.gravity));
   Factor f;
   f.id = next_id_++;
@@ -239,7 +254,7 @@ std::vector<BlockInfo> SlidingWindowGraph::allBlocks() const {
   return blocks;
 }
 
-std::unique_ptr<ceres::Problem> SlidingWindowGraph::buildProblem() const {
+std::unique_ptr<ceres::Problem> SlidingWindowGraph::buildProblem(bool hold_constant) const {
   ceres::Problem::Options po;
   po.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -251,6 +266,12 @@ std::unique_ptr<ceres::Problem> SlidingWindowGraph::buildProblem() const {
   }
   if (enu_used_ && !options_.estimate_enu_alignment) {
     problem->SetParameterBlockConstant(const_cast<double*>(enu_));
+  }
+  if (hold_constant && !options_.imu_factors) {
+    for (const auto& n : nodes_) {
+      problem->SetParameterBlockConstant(n->velocity);
+      problem->SetParameterBlockConstant(n->bias);
+    }
   }
   for (const Factor& f : factors_) {
     std::vector<double*> ptrs;
@@ -333,7 +354,8 @@ Eigen::Matrix<double, 15, 15> SlidingWindowGraph::covariance(size_t i) const {
     throw std::out_of_range("SlidingWindowGraph::covariance: index " + std::to_string(i) +
                             " >= size " + std::to_string(nodes_.size()));
   }
-  auto problem = buildProblem();
+  // Nothing held constant, so every block keeps its columns in the Jacobian (15 per node).
+  auto problem = buildProblem(false);
   const std::vector<BlockInfo> blocks = allBlocks();
   ceres::Problem::EvaluateOptions eo;
   eo.num_threads = 1;
@@ -360,7 +382,23 @@ Eigen::Matrix<double, 15, 15> SlidingWindowGraph::covariance(size_t i) const {
   E.block(offset, 0, 15, 15).setIdentity();
   const Eigen::MatrixXd X = H.ldlt().solve(E);
   Eigen::Matrix<double, 15, 15> P = X.block(offset, 0, 15, 15);
+  if (!options_.imu_factors) {
+    // Velocity and biases are not estimated here: report what the initial prior said of them,
+    // uncorrelated with the pose.
+    P.block<6, 9>(0, 6).setZero();
+    P.block<9, 6>(6, 0).setZero();
+    P.block<9, 9>(6, 6) = held_covariance_;
+  }
   return 0.5 * (P + P.transpose());
+}
+
+void SlidingWindowGraph::setVelocity(size_t i, const Eigen::Vector3d& v_W) {
+  if (i >= nodes_.size()) {
+    throw std::out_of_range("SlidingWindowGraph::setVelocity: index " + std::to_string(i) +
+                            " >= size " + std::to_string(nodes_.size()));
+  }
+  if (!v_W.allFinite()) throw std::invalid_argument("SlidingWindowGraph::setVelocity: not finite");
+  for (int k = 0; k < 3; ++k) nodes_[i]->velocity[k] = v_W[k];
 }
 
 std::optional<std::pair<double, Eigen::Vector3d>> SlidingWindowGraph::enuAlignment() const {

@@ -49,6 +49,13 @@ struct WindowOptions {
   bool estimate_enu_alignment = true;  // false: T_E_W is held at its initial value
   double rebias_threshold_acc = 0.1, rebias_threshold_gyro = 0.01;  // [m/s^2], [rad/s]
   bool deterministic = true;  // no wall-clock limit (byte-identical replay)
+  // false: the LOAM-like baseline (paper's "without IMU bias feedback"). No IMU factors enter
+  // the window; consecutive nodes are linked only by a very weak relative-pose guess (the IMU
+  // prediction, sigmas below) that fixes the gauge of nodes no odometry factor reaches;
+  // velocity and bias blocks are held constant (the caller sets velocities, see setVelocity).
+  bool imu_factors = true;
+  double weak_link_sigma_translation = 100.0;  // [m]
+  double weak_link_sigma_rotation = 10.0;      // [rad]
 };
 
 class SlidingWindowGraph {
@@ -71,7 +78,8 @@ class SlidingWindowGraph {
 
   // Appends a node with initial guess `guess` and the IMU factor from the newest node. The
   // preintegration must span exactly newest().t -> guess.t (within 1 us). Throws
-  // std::invalid_argument / std::logic_error (before initialize()).
+  // std::invalid_argument / std::logic_error (before initialize()). Without imu_factors the
+  // preintegration is not used (it may be null) and the weak link is added instead.
   void addNode(const NavState& guess, std::shared_ptr<ImuPreintegration> from_previous);
 
   bool hasNode(int64_t t) const;
@@ -100,6 +108,8 @@ class SlidingWindowGraph {
   void marginalizeOldest();
 
   NavState state(size_t i) const;  // i = 0 is the oldest node; std::out_of_range otherwise
+  // Overwrites node i's velocity v_W [m/s] (the LOAM-like mode's finite-difference velocity).
+  void setVelocity(size_t i, const Eigen::Vector3d& v_W);
   NavState newest() const;
   // Marginal covariance of node i over [dp_W, dtheta_B, dv_W, db_a, db_g] from the window's
   // information matrix (Gauss-Newton J^T J at the current estimate, priors included).
@@ -133,7 +143,7 @@ class SlidingWindowGraph {
   int addFactor(std::unique_ptr<ceres::CostFunction> cost, RobustLoss loss, double loss_param,
                 std::vector<BlockInfo> blocks, const char* who);
   void rebias();
-  std::unique_ptr<ceres::Problem> buildProblem() const;
+  std::unique_ptr<ceres::Problem> buildProblem(bool hold_constant = true) const;
   std::vector<BlockInfo> allBlocks() const;
   static void writeNode(const NavState& x, Node* n);
   static NavState readNode(const Node& n);
@@ -144,6 +154,9 @@ class SlidingWindowGraph {
   std::vector<Factor> factors_;
   std::vector<std::unique_ptr<MarginalizationFactor>> priors_;
   double enu_[4] = {0, 0, 0, 0};
+  // Without imu_factors: the initial prior's covariance of [v_W, b_a, b_g], reported for every
+  // node since nothing in the window estimates those blocks.
+  Eigen::Matrix<double, 9, 9> held_covariance_ = Eigen::Matrix<double, 9, 9>::Identity();
   bool enu_used_ = false;
   int next_id_ = 1;
 };

@@ -99,6 +99,48 @@ TEST(SlidingWindowGraph, DeterministicAndBounded) {
   EXPECT_EQ(0, std::memcmp(bytes[0].data(), bytes[1].data(), bytes[0].size() * sizeof(double)));
 }
 
+TEST(SlidingWindowGraph, WithoutImuFactorsTheWindowIsTheChainedOdometry) {
+  // The LOAM-like baseline (imu_factors = false): no IMU information in the window, so the
+  // newest pose is the initial pose composed with every relative pose (the weak links from the
+  // IMU guesses move it by < 1e-6 of the odometry's weight), and biases stay at the initial
+  // estimate however many nodes are marginalised.
+  const auto s = test::makeScenario(30, 41);
+  WindowOptions wo;
+  wo.imu_factors = false;
+  SlidingWindowGraph g(wo);
+  Eigen::Vector3d p = s.x0_est.p_W;
+  Eigen::Quaterniond q = s.x0_est.q_WB;
+  double max_dp = 0, max_dth = 0;
+  test::runScenario(s, g, true, [&](SlidingWindowGraph& graph, size_t k, const auto& rep) {
+    EXPECT_TRUE(rep.usable);
+    p += q * s.rel[k - 1].t;
+    q = (q * s.rel[k - 1].q).normalized();
+    const NavState x = graph.newest();
+    max_dp = std::max(max_dp, (x.p_W - p).norm());
+    max_dth = std::max(max_dth, rotErr(x.q_WB, q));
+    EXPECT_EQ(x.b_a, s.x0_est.b_a);
+    EXPECT_EQ(x.b_g, s.x0_est.b_g);
+  });
+  EXPECT_EQ(g.size(), wo.window_size);
+  EXPECT_LT(max_dp, 1e-6);
+  EXPECT_LT(max_dth, 1e-6);
+  // With IMU factors the same data pull the estimate away from the chained odometry.
+  SlidingWindowGraph fused{WindowOptions{}};
+  test::runScenario(s, fused, true, [](SlidingWindowGraph&, size_t, const auto&) {});
+  EXPECT_GT((fused.newest().p_W - p).norm(), 1e-3);
+  // Velocity is the caller's (finite differences in the runtime); the covariance stays SPD with
+  // the initial prior's velocity and bias blocks.
+  g.setVelocity(g.size() - 1, Eigen::Vector3d(1, 2, 3));
+  EXPECT_EQ(g.newest().v_W, Eigen::Vector3d(1, 2, 3));
+  EXPECT_THROW(g.setVelocity(100, Eigen::Vector3d::Zero()), std::out_of_range);
+  const auto P = g.covariance(g.size() - 1);
+  Eigen::SelfAdjointEigenSolver<Matrix15d> es(P);
+  EXPECT_GT(es.eigenvalues().minCoeff(), 0.0);
+  EXPECT_NEAR(P(12, 12), s.prior_cov(12, 12), 1e-12);
+  // The pose block accumulates the odometry noise of the 29 steps (2 cm each, in 3D).
+  EXPECT_GT(std::sqrt(P(0, 0) + P(1, 1) + P(2, 2)), 0.02 * std::sqrt(29.0) * 0.5);
+}
+
 TEST(SlidingWindowGraph, CovarianceIsPositiveDefiniteAndShrinksWithData) {
   const auto s = test::makeScenario(15, 31);
   WindowOptions wo;
