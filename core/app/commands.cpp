@@ -181,6 +181,13 @@ void registerSimulate(CLI::App& app) {
   cmd->add_flag("--no-camera", no_camera, "Leave the camera out");
   cmd->add_flag("--no-wheel", no_wheel, "Leave the wheel encoders out");
   cmd->add_flag("--no-gnss", no_gnss, "Leave the GNSS out");
+  static std::vector<std::string> wheel_slip;
+  cmd->add_option("--wheel-slip", wheel_slip,
+                  "START:END[:FACTOR[:YAW_RATE]] (repeatable): over [START, END) s the wheels "
+                  "report FACTOR x the true forward speed (default 2.5) and the yaw rate + "
+                  "YAW_RATE rad/s (default 0), while IMU and ground truth follow the true motion; "
+                  "replaces the slips drawn from the seed ('none': no slip at all)")
+      ->take_all();
   cmd->add_flag("--list", list, "List the scenarios and their sensors");
   cmd->callback([] {
     guarded("simulate", [] {
@@ -195,6 +202,7 @@ void registerSimulate(CLI::App& app) {
       opt.enable_camera = !no_camera;
       opt.enable_wheel = !no_wheel;
       opt.enable_gnss = !no_gnss;
+      if (!wheel_slip.empty()) opt.wheel_slips = sim::parseWheelSlips(wheel_slip);
       return sim::runSimulate(opt, std::cout, std::cerr);
     });
   });

@@ -291,13 +291,15 @@ Measurement CameraModel::frame(const Trajectory& traj, const World& world, const
   return m;
 }
 
-WheelModel::WheelModel(const WheelParams& p, uint64_t seed, double duration_s)
+WheelModel::WheelModel(const WheelParams& p, uint64_t seed, double duration_s,
+                       const std::vector<SlipInterval>* slip_override)
     : p_(p), rng_(seed, "wheel") {
   if (!(p.rate_hz > 0.0)) throw std::invalid_argument("WheelModel: rate_hz must be > 0");
   scale_ = rng_.normal(p.scale_error_sigma);
   yaw_scale_ = rng_.normal(p.yaw_scale_error_sigma);
   slips_ = drawIntervals(rng_, p.slip_events_per_minute, p.slip_min_s, p.slip_max_s,
                          p.slip_min_gain, p.slip_max_gain, duration_s);
+  if (slip_override) slips_ = *slip_override;
 }
 
 Measurement WheelModel::sample(const Trajectory& traj, double t_true) {
@@ -317,6 +319,9 @@ Measurement WheelModel::sample(const Trajectory& traj, double t_true) {
   m.wheel.linear[0] =
       (1.0 + scale_) * (1.0 + slip_gain) * v_O.x() + rng_.normal(p_.speed_noise_sigma);
   m.wheel.angular[2] = (1.0 + yaw_scale_) * w_O.z() + rng_.normal(p_.yaw_rate_noise_sigma);
+  // A skid turns the encoders' differential without turning the body [rad/s]. Added only when
+  // set, so the drawn stretches (yaw_rate 0) leave the output bit for bit as it was.
+  if (slip && slip->yaw_rate != 0.0) m.wheel.angular[2] += slip->yaw_rate;
   // Covariance of the white noise; lateral/vertical speed are the non-holonomic zeros (loose),
   // roll/pitch rates are not measured (huge). Slip and scale error are NOT in it (unknown to a
   // real driver).

@@ -157,7 +157,9 @@ class CameraModel {
 
 // Differential-drive wheel odometry as a body twist of frame O (x forward, z up):
 // forward speed and yaw rate only (non-holonomic), with a per-run scale error and injected slip
-// stretches where the wheels spin (measured speed too high).
+// stretches where the wheels spin (measured speed too high). The stretches are drawn from the
+// seed, or given explicitly (`slip_override`) for slip tests; the IMU and the ground truth always
+// follow the true motion.
 struct WheelParams {
   double rate_hz = 50.0;
   double speed_noise_sigma = 0.02;     // [m/s]
@@ -171,13 +173,19 @@ struct WheelParams {
   double time_offset_s = 0.0;
 };
 
+// [t0, t1) in trajectory time [s]. Wheel slip: measured forward speed = true * (1 + gain), plus
+// `yaw_rate` [rad/s] added to the measured yaw rate (a skid). GNSS outages use t0, t1 only.
 struct SlipInterval {
   double t0, t1, gain;
+  double yaw_rate = 0.0;
 };
 
 class WheelModel {
  public:
-  WheelModel(const WheelParams& p, uint64_t seed, double duration_s);
+  // `slip_override`, when given, replaces the drawn slip stretches. They are still drawn, so every
+  // noise stream (and so the rest of the output) is the same as without the override.
+  WheelModel(const WheelParams& p, uint64_t seed, double duration_s,
+             const std::vector<SlipInterval>* slip_override = nullptr);
   Measurement sample(const Trajectory& traj, double t_true);
   const std::vector<SlipInterval>& slips() const { return slips_; }
   double scaleError() const { return scale_; }

@@ -1,5 +1,6 @@
 #include "core/sim/simulator.h"
 
+#include <algorithm>
 #include <cmath>
 #include <iomanip>
 #include <limits>
@@ -88,6 +89,59 @@ const char* topicFor(const std::string& sensor) {
   throw std::invalid_argument("topicFor: unknown simulator sensor '" + sensor + "'");
 }
 
+SlipInterval parseWheelSlip(const std::string& spec) {
+  std::vector<double> v;
+  std::string bad;
+  size_t start = 0;
+  while (true) {
+    const size_t colon = spec.find(':', start);
+    const std::string field = spec.substr(start, colon == std::string::npos ? colon : colon - start);
+    size_t used = 0;
+    double x = std::numeric_limits<double>::quiet_NaN();
+    try {
+      x = std::stod(field, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (field.empty() || used != field.size() || !std::isfinite(x)) {
+      throw std::invalid_argument("--wheel-slip '" + spec + "': '" + field +
+                                  "' is not a finite number (expected START:END[:FACTOR[:YAW_RATE]])");
+    }
+    v.push_back(x);
+    if (colon == std::string::npos) break;
+    start = colon + 1;
+  }
+  if (v.size() < 2 || v.size() > 4) {
+    throw std::invalid_argument("--wheel-slip '" + spec +
+                                "': expected START:END[:FACTOR[:YAW_RATE]] (2 to 4 numbers)");
+  }
+  if (!(v[0] >= 0.0 && v[1] > v[0])) {
+    throw std::invalid_argument("--wheel-slip '" + spec + "': need 0 <= START < END [s]");
+  }
+  const double factor = v.size() > 2 ? v[2] : 2.5;
+  if (!(factor > 0.0 && factor <= 100.0)) {
+    throw std::invalid_argument("--wheel-slip '" + spec + "': FACTOR must be in (0, 100]");
+  }
+  SlipInterval s{v[0], v[1], factor - 1.0};  // measured = true * (1 + gain)
+  s.yaw_rate = v.size() > 3 ? v[3] : 0.0;
+  return s;
+}
+
+std::vector<SlipInterval> parseWheelSlips(const std::vector<std::string>& specs) {
+  std::vector<SlipInterval> out;
+  if (specs.size() == 1 && specs[0] == "none") return out;
+  for (const auto& spec : specs) out.push_back(parseWheelSlip(spec));
+  std::sort(out.begin(), out.end(),
+            [](const SlipInterval& a, const SlipInterval& b) { return a.t0 < b.t0; });
+  for (size_t i = 1; i < out.size(); ++i) {
+    if (out[i].t0 < out[i - 1].t1) {
+      throw std::invalid_argument("--wheel-slip: stretches overlap (one starts at " +
+                                  std::to_string(out[i].t0) + " s, before the previous ends)");
+    }
+  }
+  return out;
+}
+
 static void applyOptions(const SimulateOptions& o, Scenario& s, SimulationInfo& info) {
   info.scenario = s.name;
   info.motion = o.motion.empty() ? s.default_motion : o.motion;
@@ -125,6 +179,17 @@ static void applyOptions(const SimulateOptions& o, Scenario& s, SimulationInfo& 
     cam.height = h;
   }
   cam.render_threads = std::max(1, o.render_threads);
+  if (o.wheel_slips) {
+    for (const auto& sl : *o.wheel_slips) {
+      if (!(sl.t0 >= 0.0 && sl.t1 > sl.t0 && sl.t1 <= info.duration_s && sl.gain > -1.0 &&
+            std::isfinite(sl.gain) && std::isfinite(sl.yaw_rate))) {
+        throw std::invalid_argument("wheel slip [" + std::to_string(sl.t0) + ", " +
+                                    std::to_string(sl.t1) +
+                                    ") s must lie within the run (0 .. " +
+                                    std::to_string(info.duration_s) + " s) with a factor > 0");
+      }
+    }
+  }
   rig.has_wheel = rig.has_wheel || info.motion == "walk";
   info.has_lidar = o.enable_lidar;
   info.has_camera = o.enable_camera;
@@ -168,7 +233,7 @@ SimulationInfo simulate(const SimulateOptions& o, SimSink& sink) {
   ImuModel imu(rig.imu, o.seed);
   LidarModel lidar(rig.lidar, o.seed);
   CameraModel camera(rig.camera, o.seed);
-  WheelModel wheel(rig.wheel, o.seed, D);
+  WheelModel wheel(rig.wheel, o.seed, D, o.wheel_slips ? &*o.wheel_slips : nullptr);
   GnssModel gnss(rig.gnss, o.seed, D);
   info.wheel_slips = info.has_wheel ? wheel.slips() : std::vector<SlipInterval>{};
   info.gnss_outages = info.has_gnss ? gnss.outages() : std::vector<SlipInterval>{};
@@ -277,6 +342,15 @@ int runSimulate(const SimulateOptions& o, std::ostream& log, std::ostream& err) 
         << info.counts[kCamera] << " camera, " << info.counts[kWheel] << " wheel, "
         << info.counts[kGnss] << " gnss messages -> " << o.out_bag << "\n";
     if (!o.gt_tum.empty()) log << "  ground truth (TUM, IMU rate) -> " << o.gt_tum << "\n";
+    if (o.wheel_slips && info.has_wheel) {
+      log << "  wheel slip (given):";
+      if (info.wheel_slips.empty()) log << " none";
+      for (const auto& sl : info.wheel_slips) {
+        log << " [" << std::setprecision(2) << sl.t0 << ", " << sl.t1 << ") s x" << 1.0 + sl.gain
+            << " speed, " << std::showpos << sl.yaw_rate << std::noshowpos << " rad/s;";
+      }
+      log << "\n";
+    }
     return 0;
   } catch (const std::exception& e) {
     err << "simulate: " << e.what() << "\n";

@@ -8,6 +8,7 @@
 #include <Eigen/Geometry>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -28,7 +29,17 @@ struct SimulateOptions {
   std::string camera_model;                 // "" = "pinhole" | "fisheye"
   int camera_width = 0, camera_height = 0;  // 0 = 640 x 512 (intrinsics scale with the size)
   int render_threads = 2;
+  // Wheel slip stretches that replace the ones drawn from the seed (slip tests); unset = drawn,
+  // empty = none. Every other output stays the same for the seed. See parseWheelSlip.
+  std::optional<std::vector<SlipInterval>> wheel_slips;
 };
+
+// One `--wheel-slip` value, START:END[:FACTOR[:YAW_RATE]]: over [START, END) s of trajectory time
+// the wheels report FACTOR times the true forward speed (default 2.5: spinning wheels) and the
+// yaw rate plus YAW_RATE [rad/s] (default 0). Throws std::invalid_argument naming the value.
+SlipInterval parseWheelSlip(const std::string& spec);
+// Several values; "none" alone means no slip at all.
+std::vector<SlipInterval> parseWheelSlips(const std::vector<std::string>& specs);
 
 // Ground truth of B at one IMU sample, with the IMU's true biases.
 struct GroundTruthSample {
