@@ -1,6 +1,7 @@
 #include "dynamic_octree_map.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -12,44 +13,57 @@ namespace lidar {
 namespace {
 
 // Squared distance from q to the axis-aligned cube (center, half) [m^2]; 0 inside.
-double boxSquaredDistance(const Eigen::Vector3d& q, const Eigen::Vector3d& center, double half) {
-  const Eigen::Vector3d d = ((q - center).cwiseAbs().array() - half).max(0.0).matrix();
-  return d.squaredNorm();
+inline double boxSquaredDistance(const Eigen::Vector3d& q, const Eigen::Vector3d& center,
+                                 double half) {
+  double d2 = 0.0;
+  for (int a = 0; a < 3; ++a) {
+    const double d = std::abs(q[a] - center[a]) - half;
+    if (d > 0.0) d2 += d * d;
+  }
+  return d2;
 }
 
-int octantOf(const Eigen::Vector3d& p, const Eigen::Vector3d& center) {
+inline int octantOf(const Eigen::Vector3f& p, const Eigen::Vector3f& center) {
   return (p.x() >= center.x() ? 1 : 0) | (p.y() >= center.y() ? 2 : 0) |
          (p.z() >= center.z() ? 4 : 0);
 }
 
-Eigen::Vector3d octantCenter(const Eigen::Vector3d& center, double half, int octant) {
-  const double q = 0.5 * half;
-  return center +
-         Eigen::Vector3d((octant & 1) ? q : -q, (octant & 2) ? q : -q, (octant & 4) ? q : -q);
+// Centre of octant o of the cube (center, half); the child's half edge is half / 2.
+template <class V, class S>
+inline V octantCenter(const V& center, S half, int octant) {
+  const S q = S(0.5) * half;
+  return center + V((octant & 1) ? q : -q, (octant & 2) ? q : -q, (octant & 4) ? q : -q);
 }
 
-// Bounded max-heap of the k best candidates, kept as a sorted small vector (k is small).
+// The k best candidates, sorted by distance in a small vector (k is small: 1..20). Once k are
+// held, bound() is the k-th distance, which prunes every box farther than that.
 struct KnnCollector {
   size_t k;
   double bound2;  // current squared search radius
-  std::vector<Neighbor> best;
+  std::vector<Neighbor>* best;
   double bound() const { return bound2; }
   void accept(const Eigen::Vector3d& p, double d2) {
     if (d2 > bound2) return;
-    auto it = std::upper_bound(best.begin(), best.end(), d2,
-                               [](double v, const Neighbor& n) { return v < n.squared_distance; });
-    best.insert(it, Neighbor{p, d2});
-    if (best.size() > k) best.pop_back();
-    if (best.size() == k) bound2 = best.back().squared_distance;
+    std::vector<Neighbor>& b = *best;
+    if (b.size() == k) b.pop_back();
+    size_t i = b.size();
+    b.push_back(Neighbor{p, d2});
+    // Insertion sort step; ties keep insertion order (deterministic).
+    while (i > 0 && b[i - 1].squared_distance > d2) {
+      b[i] = b[i - 1];
+      --i;
+    }
+    b[i] = Neighbor{p, d2};
+    if (b.size() == k) bound2 = b.back().squared_distance;
   }
 };
 
 struct RadiusCollector {
   double bound2;
-  std::vector<Neighbor> found;
+  std::vector<Neighbor>* found;
   double bound() const { return bound2; }
   void accept(const Eigen::Vector3d& p, double d2) {
-    if (d2 <= bound2) found.push_back(Neighbor{p, d2});
+    if (d2 <= bound2) found->push_back(Neighbor{p, d2});
   }
 };
 
@@ -90,119 +104,182 @@ size_t DynamicOctreeMap::insert(const std::vector<Eigen::Vector3d>& points) {
   size_t stored = 0;
   // Voxel coordinates beyond int32 would alias; such points are as invalid as NaNs here.
   const double limit = 1e9 * params_.voxel_size;
+  // Consecutive scan points mostly fall in the same voxel: remember the last one (the map's
+  // node-based hash table keeps element addresses stable across inserts).
+  Key last_key{0, 0, 0};
+  Voxel* last = nullptr;
   for (const auto& p : points) {
     if (!p.allFinite() || p.cwiseAbs().maxCoeff() > limit) continue;
     const Key key = keyOf(p);
-    auto it = voxels_.find(key);
-    if (it == voxels_.end()) {
-      Voxel v;
-      Node root;
-      root.center = voxelCenter(key);
-      root.half_size = 0.5 * params_.voxel_size;
-      std::fill(root.children, root.children + 8, -1);
-      root.leaf = true;
-      v.nodes.push_back(std::move(root));
-      it = voxels_.emplace(key, std::move(v)).first;
+    if (!last || !(key == last_key)) {
+      auto it = voxels_.find(key);
+      if (it == voxels_.end()) {
+        Voxel v;
+        v.center = voxelCenter(key);
+        v.nodes.emplace_back();  // the root leaf, empty
+        it = voxels_.emplace(key, std::move(v)).first;
+      }
+      last = &it->second;
+      last_key = key;
     }
-    if (insertIntoVoxel(it->second, p)) ++stored;
+    if (insertIntoVoxel(*last, p)) ++stored;
   }
   num_points_ += stored;
   return stored;
 }
 
-bool DynamicOctreeMap::hasPointWithin(const Voxel& v, const Eigen::Vector3d& p, double r2) const {
-  AnyCollector any{r2};
-  searchVoxel(v, p, any);
-  return any.found;
-}
-
 bool DynamicOctreeMap::insertIntoVoxel(Voxel& v, const Eigen::Vector3d& p) {
-  if (static_cast<int>(v.points.size()) >= params_.max_points_per_voxel) return false;
+  if (static_cast<int>(v.num_points) >= params_.max_points_per_voxel) return false;
   const double spacing2 = params_.min_point_spacing * params_.min_point_spacing;
-  if (spacing2 > 0.0 && hasPointWithin(v, p, spacing2)) return false;
-  int32_t n = 0;
-  while (!v.nodes[n].leaf) {
-    const int o = octantOf(p, v.nodes[n].center);
-    int32_t child = v.nodes[n].children[o];
-    if (child < 0) {
-      Node c;
-      c.center = octantCenter(v.nodes[n].center, v.nodes[n].half_size, o);
-      c.half_size = 0.5 * v.nodes[n].half_size;
-      std::fill(c.children, c.children + 8, -1);
-      c.leaf = true;
-      child = static_cast<int32_t>(v.nodes.size());
-      v.nodes[n].children[o] = child;
-      v.nodes.push_back(std::move(c));
-    }
-    n = child;
+  if (spacing2 > 0.0) {
+    AnyCollector any{spacing2};
+    searchVoxel(v, p, any);
+    if (any.found) return false;
   }
-  v.points.push_back(p);
-  v.nodes[n].idx.push_back(static_cast<uint32_t>(v.points.size() - 1));
-  if (static_cast<int>(v.nodes[n].idx.size()) > params_.leaf_capacity &&
-      v.nodes[n].half_size >= params_.min_leaf_size)
-    splitLeaf(v, n);
+  const Eigen::Vector3f off = (p - v.center).cast<float>();
+  // Descend to the leaf holding `off`; node boxes are implied by the path from the root.
+  Eigen::Vector3f c = Eigen::Vector3f::Zero();
+  float half = static_cast<float>(0.5 * params_.voxel_size);
+  int32_t n = 0;
+  while (v.nodes[n].first_child >= 0) {
+    const int o = octantOf(off, c);
+    c = octantCenter(c, half, o);
+    half *= 0.5f;
+    n = v.nodes[n].first_child + o;
+  }
+  if (v.nodes[n].bucket < 0) {
+    v.nodes[n].bucket = static_cast<int32_t>(v.buckets.size());
+    v.buckets.emplace_back();
+  }
+  std::vector<Eigen::Vector3f>& bucket = v.buckets[v.nodes[n].bucket];
+  bucket.push_back(off);
+  ++v.num_points;
+  if (static_cast<int>(bucket.size()) > params_.leaf_capacity && half >= params_.min_leaf_size)
+    splitLeaf(v, n, c);
   return true;
 }
 
-void DynamicOctreeMap::splitLeaf(Voxel& v, int32_t node) {
-  std::vector<uint32_t> idx;
-  idx.swap(v.nodes[node].idx);
-  v.nodes[node].leaf = false;
-  for (uint32_t i : idx) {
-    const int o = octantOf(v.points[i], v.nodes[node].center);
-    int32_t child = v.nodes[node].children[o];
-    if (child < 0) {
-      Node c;
-      c.center = octantCenter(v.nodes[node].center, v.nodes[node].half_size, o);
-      c.half_size = 0.5 * v.nodes[node].half_size;
-      std::fill(c.children, c.children + 8, -1);
-      c.leaf = true;
-      child = static_cast<int32_t>(v.nodes.size());
-      v.nodes[node].children[o] = child;
-      v.nodes.push_back(std::move(c));  // may reallocate: index, never hold references
+void DynamicOctreeMap::splitLeaf(Voxel& v, int32_t node, const Eigen::Vector3f& center) {
+  const int32_t first = static_cast<int32_t>(v.nodes.size());
+  const int32_t old_bucket = v.nodes[node].bucket;
+  v.nodes.resize(v.nodes.size() + 8);  // may reallocate: indices only, never references
+  v.nodes[node].first_child = first;
+  v.nodes[node].bucket = -1;
+  std::vector<Eigen::Vector3f> pts;
+  pts.swap(v.buckets[old_bucket]);
+  // The parent's bucket slot is reused by the first non-empty child (no holes in buckets).
+  bool reused = false;
+  for (const auto& off : pts) {
+    Node& child = v.nodes[first + octantOf(off, center)];
+    if (child.bucket < 0) {
+      if (!reused) {
+        child.bucket = old_bucket;
+        reused = true;
+      } else {
+        child.bucket = static_cast<int32_t>(v.buckets.size());
+        v.buckets.emplace_back();
+      }
     }
-    v.nodes[child].idx.push_back(i);
+    v.buckets[child.bucket].push_back(off);
   }
 }
 
 template <class Visitor>
 void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Visitor& visit) const {
-  // Depth-first, nearest octant first, pruning nodes whose box lies beyond the current bound.
-  int32_t stack[8 * 32];
+  // Depth-first, children nearest first, each pruned by its box distance against the current
+  // bound (which a k-NN search shrinks as it goes). Depth <= log2(voxel/min_leaf) + 1 <= 21.
+  struct Entry {
+    int32_t node;
+    double half;
+    Eigen::Vector3d center;  // relative to the voxel centre [m]
+  };
+  std::array<Entry, 8 * 24> stack;
   int top = 0;
-  stack[top++] = 0;
+  // Offsets are floats: a stored point may sit up to ~1e-7 voxel edges outside its node's
+  // box, so boxes are grown by a margin that keeps the pruning conservative (exact results).
+  const double margin = 1e-5 * params_.voxel_size;
+  const Eigen::Vector3d qr = q - v.center;
+  stack[top++] = Entry{0, 0.5 * params_.voxel_size, Eigen::Vector3d::Zero()};
   while (top > 0) {
-    const Node& n = v.nodes[stack[--top]];
-    if (boxSquaredDistance(q, n.center, n.half_size) > visit.bound()) continue;
-    if (n.leaf) {
-      for (uint32_t i : n.idx) visit.accept(v.points[i], (v.points[i] - q).squaredNorm());
+    const Entry e = stack[--top];
+    if (boxSquaredDistance(qr, e.center, e.half + margin) > visit.bound()) continue;
+    const Node& n = v.nodes[e.node];
+    if (n.first_child < 0) {
+      if (n.bucket < 0) continue;
+      for (const auto& off : v.buckets[n.bucket]) {
+        // Reconstructed exactly as points() does, so distances match a brute-force search.
+        const Eigen::Vector3d p = v.center + off.cast<double>();
+        visit.accept(p, (p - q).squaredNorm());
+      }
       continue;
     }
-    const int first = octantOf(q, n.center);
-    // Push the nearest octant last so that it is popped first.
-    for (int o = 7; o >= 0; --o) {
-      const int c = o ^ first;  // o = 0 gives `first`
-      if (n.children[c] >= 0) stack[top++] = n.children[c];
+    // Nearest octant first (pushed last): o ^ first visits the octant holding q, then its face
+    // neighbours, then the rest, a cheap stand-in for sorting by box distance.
+    const double h = 0.5 * e.half;
+    const int first = (qr.x() >= e.center.x() ? 1 : 0) | (qr.y() >= e.center.y() ? 2 : 0) |
+                      (qr.z() >= e.center.z() ? 4 : 0);
+    for (int i = 7; i >= 0; --i) {
+      const int o = i ^ first;
+      const Node& c = v.nodes[n.first_child + o];
+      if (c.first_child < 0 && c.bucket < 0) continue;  // empty octant
+      const Eigen::Vector3d cc = octantCenter(e.center, e.half, o);
+      if (boxSquaredDistance(qr, cc, h + margin) > visit.bound()) continue;
+      stack[top++] = Entry{n.first_child + o, h, cc};
     }
   }
 }
 
 template <class Visitor>
 void DynamicOctreeMap::searchSphere(const Eigen::Vector3d& q, double r, Visitor& visit) const {
-  const Key lo = keyOf(q - Eigen::Vector3d::Constant(r));
-  const Key hi = keyOf(q + Eigen::Vector3d::Constant(r));
-  // Visit voxels in order of their distance to q so that a k-NN bound shrinks early.
+  // The margin covers the float offsets' rounding (see searchVoxel).
+  const double margin = 1e-5 * params_.voxel_size;
+  const double half = 0.5 * params_.voxel_size + margin;
+  const double r2 = r * r;
+  const Key lo = keyOf(q - Eigen::Vector3d::Constant(r + margin));
+  const Key hi = keyOf(q + Eigen::Vector3d::Constant(r + margin));
+  const int64_t span =
+      static_cast<int64_t>(hi.x - lo.x + 1) * (hi.y - lo.y + 1) * (hi.z - lo.z + 1);
+  // Usual case (r <= voxel_size / 2: at most 8 voxels): sort the candidate keys by their box
+  // distance (computed from the key alone) and look a voxel up only when it can still hold a
+  // better point, so a k-NN query whose bound has shrunk inside the first voxel skips the
+  // other lookups. Keys stay on the stack.
+  constexpr int64_t kSmall = 27;
+  if (span <= kSmall) {
+    std::array<std::pair<double, Key>, kSmall> cand;
+    int m = 0;
+    for (int32_t x = lo.x; x <= hi.x; ++x)
+      for (int32_t y = lo.y; y <= hi.y; ++y)
+        for (int32_t z = lo.z; z <= hi.z; ++z) {
+          const Key k{x, y, z};
+          const double d2 = boxSquaredDistance(q, voxelCenter(k), half);
+          if (d2 <= r2) cand[m++] = {d2, k};
+        }
+    std::sort(cand.begin(), cand.begin() + m,
+              [](const auto& a, const auto& b) { return a.first < b.first; });
+    for (int i = 0; i < m; ++i) {
+      if (cand[i].first > visit.bound()) break;
+      const auto it = voxels_.find(cand[i].second);
+      if (it != voxels_.end()) searchVoxel(it->second, q, visit);
+    }
+    return;
+  }
+  // Large spheres: collect the occupied voxels (by lookup, or by scanning the table when the
+  // sphere's key range exceeds the number of voxels), nearest first.
   std::vector<std::pair<double, const Voxel*>> order;
-  const double half = 0.5 * params_.voxel_size;
-  for (int32_t x = lo.x; x <= hi.x; ++x)
-    for (int32_t y = lo.y; y <= hi.y; ++y)
-      for (int32_t z = lo.z; z <= hi.z; ++z) {
-        const Key k{x, y, z};
-        auto it = voxels_.find(k);
-        if (it == voxels_.end()) continue;
-        const double d2 = boxSquaredDistance(q, voxelCenter(k), half);
-        if (d2 <= r * r) order.emplace_back(d2, &it->second);
-      }
+  auto consider = [&](const Voxel& v) {
+    const double d2 = boxSquaredDistance(q, v.center, half);
+    if (d2 <= r2) order.emplace_back(d2, &v);
+  };
+  if (static_cast<double>(span) <= 2.0 * static_cast<double>(voxels_.size())) {
+    for (int32_t x = lo.x; x <= hi.x; ++x)
+      for (int32_t y = lo.y; y <= hi.y; ++y)
+        for (int32_t z = lo.z; z <= hi.z; ++z) {
+          const auto it = voxels_.find(Key{x, y, z});
+          if (it != voxels_.end()) consider(it->second);
+        }
+  } else {
+    for (const auto& kv : voxels_) consider(kv.second);
+  }
   std::sort(order.begin(), order.end(),
             [](const auto& a, const auto& b) { return a.first < b.first; });
   for (const auto& [d2, voxel] : order) {
@@ -211,31 +288,45 @@ void DynamicOctreeMap::searchSphere(const Eigen::Vector3d& q, double r, Visitor&
   }
 }
 
+void DynamicOctreeMap::knn(const Eigen::Vector3d& q, int k, double max_radius,
+                           std::vector<Neighbor>* out) const {
+  out->clear();
+  if (k <= 0 || !(max_radius > 0.0) || !q.allFinite()) return;
+  out->reserve(static_cast<size_t>(k) + 1);
+  KnnCollector c{static_cast<size_t>(k), max_radius * max_radius, out};
+  searchSphere(q, max_radius, c);
+}
+
 std::vector<Neighbor> DynamicOctreeMap::knn(const Eigen::Vector3d& q, int k,
                                             double max_radius) const {
-  if (k <= 0 || !(max_radius > 0.0) || !q.allFinite()) return {};
-  KnnCollector c{static_cast<size_t>(k), max_radius * max_radius, {}};
-  c.best.reserve(k + 1);
-  searchSphere(q, max_radius, c);
-  return c.best;
+  std::vector<Neighbor> out;
+  knn(q, k, max_radius, &out);
+  return out;
+}
+
+void DynamicOctreeMap::radius(const Eigen::Vector3d& q, double r,
+                              std::vector<Neighbor>* out) const {
+  out->clear();
+  if (!(r > 0.0) || !q.allFinite()) return;
+  RadiusCollector c{r * r, out};
+  searchSphere(q, r, c);
+  std::stable_sort(out->begin(), out->end(), [](const Neighbor& a, const Neighbor& b) {
+    return a.squared_distance < b.squared_distance;
+  });
 }
 
 std::vector<Neighbor> DynamicOctreeMap::radius(const Eigen::Vector3d& q, double r) const {
-  if (!(r > 0.0) || !q.allFinite()) return {};
-  RadiusCollector c{r * r, {}};
-  searchSphere(q, r, c);
-  std::sort(c.found.begin(), c.found.end(), [](const Neighbor& a, const Neighbor& b) {
-    return a.squared_distance < b.squared_distance;
-  });
-  return c.found;
+  std::vector<Neighbor> out;
+  radius(q, r, &out);
+  return out;
 }
 
 size_t DynamicOctreeMap::removeFarVoxels(const Eigen::Vector3d& center, double max_distance) {
   size_t removed = 0;
   const double m2 = max_distance * max_distance;
   for (auto it = voxels_.begin(); it != voxels_.end();) {
-    if ((voxelCenter(it->first) - center).squaredNorm() > m2) {
-      num_points_ -= it->second.points.size();
+    if ((it->second.center - center).squaredNorm() > m2) {
+      num_points_ -= it->second.num_points;
       it = voxels_.erase(it);
       ++removed;
     } else {
@@ -245,11 +336,32 @@ size_t DynamicOctreeMap::removeFarVoxels(const Eigen::Vector3d& center, double m
   return removed;
 }
 
+size_t DynamicOctreeMap::numNodes() const {
+  size_t n = 0;
+  for (const auto& kv : voxels_) n += kv.second.nodes.size();
+  return n;
+}
+
+size_t DynamicOctreeMap::memoryBytes() const {
+  // Hash table: one bucket pointer per slot plus one node (key, voxel, next pointer, hash) per
+  // voxel; each voxel: its nodes, its bucket headers and the bucket contents.
+  size_t bytes = voxels_.bucket_count() * sizeof(void*);
+  for (const auto& kv : voxels_) {
+    const Voxel& v = kv.second;
+    bytes += sizeof(Key) + sizeof(Voxel) + 2 * sizeof(void*);
+    bytes += v.nodes.capacity() * sizeof(Node);
+    bytes += v.buckets.capacity() * sizeof(std::vector<Eigen::Vector3f>);
+    for (const auto& b : v.buckets) bytes += b.capacity() * sizeof(Eigen::Vector3f);
+  }
+  return bytes;
+}
+
 std::vector<Eigen::Vector3d> DynamicOctreeMap::points() const {
   std::vector<Eigen::Vector3d> out;
   out.reserve(num_points_);
   for (const auto& kv : voxels_)
-    out.insert(out.end(), kv.second.points.begin(), kv.second.points.end());
+    for (const auto& b : kv.second.buckets)
+      for (const auto& off : b) out.push_back(kv.second.center + off.cast<double>());
   return out;
 }
 

@@ -1,10 +1,14 @@
-// DynamicOctreeMap: k-NN and radius queries equal brute force on random data (fixed seed), the
-// density and distance bounds hold, and bad parameters throw.
+// DynamicOctreeMap: k-NN and radius queries equal brute force over the stored points (random and
+// scan-like planar data, fixed seeds), stored points equal the inserted ones to float precision,
+// insertion leaves other voxels untouched, the density and distance bounds hold, and bad
+// parameters throw.
 #include "dynamic_octree_map.h"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
+#include <limits>
 #include <random>
 
 namespace superodom {
@@ -27,11 +31,40 @@ std::vector<double> bruteForceSquared(const std::vector<Eigen::Vector3d>& pts,
   return d;
 }
 
+// Checks k-NN (both overloads) and radius queries against brute force over map.points(), the
+// set the map actually stores (offsets are kept as floats, see dynamic_octree_map.h).
+void expectQueriesEqualBruteForce(const DynamicOctreeMap& map,
+                                  const std::vector<Eigen::Vector3d>& queries,
+                                  const std::vector<double>& radii, const std::vector<int>& ks) {
+  const auto stored = map.points();
+  ASSERT_EQ(stored.size(), map.numPoints());
+  std::vector<Neighbor> buffer;
+  for (const auto& q : queries) {
+    for (double r : radii) {
+      const auto ref = bruteForceSquared(stored, q, r);
+      const auto rad = map.radius(q, r);
+      ASSERT_EQ(rad.size(), ref.size()) << "query " << q.transpose() << " r=" << r;
+      for (size_t i = 0; i < ref.size(); ++i) ASSERT_EQ(rad[i].squared_distance, ref[i]);
+      for (int k : ks) {
+        const auto nn = map.knn(q, k, r);
+        map.knn(q, k, r, &buffer);
+        ASSERT_EQ(nn.size(), std::min<size_t>(k, ref.size())) << "k=" << k << " r=" << r;
+        ASSERT_EQ(buffer.size(), nn.size());
+        for (size_t i = 0; i < nn.size(); ++i) {
+          ASSERT_EQ(nn[i].squared_distance, ref[i]) << "k=" << k << " r=" << r << " i=" << i;
+          ASSERT_EQ(buffer[i].squared_distance, ref[i]);
+          ASSERT_EQ((nn[i].point - q).squaredNorm(), nn[i].squared_distance);
+        }
+      }
+    }
+  }
+}
+
 TEST(DynamicOctreeMap, KnnAndRadiusEqualBruteForce) {
   std::mt19937 rng(42);
   DynamicOctreeMapParams params;
   params.voxel_size = 1.5;
-  params.min_point_spacing = 0.0;  // keep every point so brute force sees the same set
+  params.min_point_spacing = 0.0;  // keep every point
   params.max_points_per_voxel = 1 << 20;
   params.leaf_capacity = 8;
   params.min_leaf_size = 0.05;
@@ -41,25 +74,81 @@ TEST(DynamicOctreeMap, KnnAndRadiusEqualBruteForce) {
   for (size_t b = 0; b < 4; ++b)
     map.insert(std::vector<Eigen::Vector3d>(pts.begin() + b * 5000, pts.begin() + (b + 1) * 5000));
   ASSERT_EQ(map.numPoints(), pts.size());
-
+  // Every inserted point is stored to float precision of its offset in the voxel.
+  for (size_t i = 0; i < pts.size(); i += 7) {
+    const auto nn = map.knn(pts[i], 1, 0.1);
+    ASSERT_EQ(nn.size(), 1u);
+    EXPECT_LT(std::sqrt(nn[0].squared_distance), 1e-6);
+  }
   std::uniform_real_distribution<double> u(-11.0, 11.0);
-  for (int t = 0; t < 300; ++t) {
-    const Eigen::Vector3d q(u(rng), u(rng), 0.3 * u(rng));
-    for (double r : {0.3, 1.0, 2.5}) {
-      const auto ref = bruteForceSquared(pts, q, r);
-      const auto rad = map.radius(q, r);
-      ASSERT_EQ(rad.size(), ref.size()) << "query " << q.transpose() << " r=" << r;
-      for (size_t i = 0; i < ref.size(); ++i) EXPECT_DOUBLE_EQ(rad[i].squared_distance, ref[i]);
-      for (int k : {1, 5, 20}) {
-        const auto nn = map.knn(q, k, r);
-        ASSERT_EQ(nn.size(), std::min<size_t>(k, ref.size()));
-        for (size_t i = 0; i < nn.size(); ++i) {
-          EXPECT_DOUBLE_EQ(nn[i].squared_distance, ref[i]);
-          EXPECT_DOUBLE_EQ((nn[i].point - q).squaredNorm(), nn[i].squared_distance);
-        }
-      }
+  std::vector<Eigen::Vector3d> queries(300);
+  for (auto& q : queries) q = Eigen::Vector3d(u(rng), u(rng), 0.3 * u(rng));
+  // r = 2.5 spans more than 27 voxels: the large-sphere path.
+  expectQueriesEqualBruteForce(map, queries, {0.3, 1.0, 2.5}, {1, 5, 20});
+}
+
+// Scan-like data: points on the floor and walls of a room, some on exact grid lines (ties), with
+// the density bound active and the default voxel/leaf parameters of the LiDAR pipeline.
+TEST(DynamicOctreeMap, ScanLikeSurfacesEqualBruteForce) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-12.0, 12.0), h(0.0, 3.0);
+  std::normal_distribution<double> noise(0.0, 0.02);
+  std::vector<Eigen::Vector3d> pts;
+  for (int i = 0; i < 30000; ++i) {
+    switch (i % 4) {
+      case 0:
+        pts.emplace_back(u(rng), u(rng), noise(rng));
+        break;  // floor
+      case 1:
+        pts.emplace_back(12.0 + noise(rng), u(rng), h(rng));
+        break;  // wall x
+      case 2:
+        pts.emplace_back(u(rng), -12.0 + noise(rng), h(rng));
+        break;  // wall y
+      default:
+        pts.emplace_back(0.1 * (i % 97), 0.1 * (i % 89), 0.0);
+        break;  // grid ties
     }
   }
+  DynamicOctreeMap map;  // pipeline defaults: voxel 2 m, spacing 0.1 m, leaf 16
+  for (size_t b = 0; b < pts.size(); b += 6000)
+    map.insert(std::vector<Eigen::Vector3d>(pts.begin() + b,
+                                            pts.begin() + std::min(pts.size(), b + 6000)));
+  EXPECT_LT(map.numPoints(), pts.size());  // the density bound dropped some
+  std::vector<Eigen::Vector3d> queries;
+  for (int i = 0; i < 200; ++i)
+    queries.push_back(pts[(i * 131) % pts.size()] +
+                      Eigen::Vector3d(noise(rng), noise(rng), noise(rng)));
+  queries.emplace_back(0.0, 0.0, 0.0);  // exactly on voxel corners
+  queries.emplace_back(2.0, -2.0, 0.0);
+  expectQueriesEqualBruteForce(map, queries, {0.2, 1.0}, {1, 8, 10});
+}
+
+TEST(DynamicOctreeMap, InsertTouchesOnlyTheVoxelsItFallsIn) {
+  std::mt19937 rng(11);
+  DynamicOctreeMap map;
+  const auto a = randomPoints(5000, 5.0, rng);
+  map.insert(a);
+  const size_t voxels_a = map.numVoxels();
+  std::vector<Eigen::Vector3d> queries(100);
+  std::uniform_real_distribution<double> u(-5.0, 5.0);
+  for (auto& q : queries) q = Eigen::Vector3d(u(rng), u(rng), 0.3 * u(rng));
+  std::vector<std::vector<Neighbor>> before;
+  for (const auto& q : queries) before.push_back(map.knn(q, 8, 1.0));
+  // A second "scan" 100 m away: new voxels only, the old ones answer exactly as before.
+  auto b = randomPoints(5000, 5.0, rng);
+  for (auto& p : b) p.x() += 100.0;
+  const size_t stored = map.insert(b);
+  DynamicOctreeMap only_b;
+  EXPECT_EQ(only_b.insert(b), stored);
+  EXPECT_EQ(map.numVoxels(), voxels_a + only_b.numVoxels());
+  for (size_t i = 0; i < queries.size(); ++i) {
+    const auto nn = map.knn(queries[i], 8, 1.0);
+    ASSERT_EQ(nn.size(), before[i].size());
+    for (size_t j = 0; j < nn.size(); ++j) EXPECT_EQ(nn[j].point, before[i][j].point);
+  }
+  EXPECT_GT(map.memoryBytes(), only_b.memoryBytes());
+  EXPECT_GT(map.numNodes(), map.numVoxels() - 1);
 }
 
 TEST(DynamicOctreeMap, DensityBoundKeepsPointsApartWithinAVoxel) {
