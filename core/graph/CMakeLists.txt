@@ -6,6 +6,7 @@ add_library(superodom_graph STATIC
   relative_pose_factor.cpp
   absolute_position_factor.cpp
   absolute_pose_factor.cpp
+  gauge_anchor_factor.cpp
   body_velocity_factor.cpp
   marginalization_factor.cpp
   sliding_window.cpp)

@@ -10,6 +10,7 @@
 #include "core/graph/absolute_pose_factor.h"
 #include "core/graph/absolute_position_factor.h"
 #include "core/graph/body_velocity_factor.h"
+#include "core/graph/gauge_anchor_factor.h"
 #include "core/graph/imu_factor.h"
 #include "core/graph/relative_pose_factor.h"
 #include "core/imu/so3.h"
@@ -83,6 +84,7 @@ void SlidingWindowGraph::initialize(const NavState& x0,
   factors_.clear();
   priors_.clear();
   enu_used_ = false;
+  world_absolute_ = false;
   std::fill(enu_, enu_ + 4, 0.0);
   auto node = std::make_unique<Node>();
   writeNode(x0, node.get());
@@ -90,6 +92,7 @@ void SlidingWindowGraph::initialize(const NavState& x0,
                                    euclideanBlock(node->bias, 6)};
   nodes_.push_back(std::move(node));
   held_covariance_ = prior_covariance.bottomRightCorner<9, 9>();
+  resetAnchor();
   try {
     priors_.push_back(MarginalizationFactor::fromCovariance(blocks, prior_covariance));
   } catch (const std::invalid_argument& e) {
@@ -195,6 +198,7 @@ int SlidingWindowGraph::addAbsolutePosition(int64_t t, const Eigen::Vector3d& p,
                                             double loss_param) {
   Node& n = nodeAt(t, "addAbsolutePosition");
   if (!in_enu) {
+    world_absolute_ = true;
     return addFactor(std::make_unique<AbsolutePositionFactor>(p, lever_B, cov), loss, loss_param,
                      {poseBlock(n.pose)}, "addAbsolutePosition");
   }
@@ -218,6 +222,7 @@ int SlidingWindowGraph::addAbsolutePose(int64_t t, const Eigen::Vector3d& p_W,
                                         const Eigen::Matrix<double, 6, 6>& cov, RobustLoss loss,
                                         double loss_param) {
   Node& n = nodeAt(t, "addAbsolutePose");
+  world_absolute_ = true;
   return addFactor(std::make_unique<AbsolutePoseFactor>(p_W, q_WB, cov), loss, loss_param,
                    {poseBlock(n.pose)}, "addAbsolutePose");
 }
@@ -254,7 +259,14 @@ std::vector<BlockInfo> SlidingWindowGraph::allBlocks() const {
   return blocks;
 }
 
-std::unique_ptr<ceres::Problem> SlidingWindowGraph::buildProblem(bool hold_constant) const {
+void SlidingWindowGraph::resetAnchor() {
+  const NavState x = readNode(*nodes_.front());
+  anchor_ = std::make_unique<GaugeAnchorFactor>(x.p_W, x.q_WB, options_.anchor_sigma_position,
+                                                options_.anchor_sigma_yaw);
+}
+
+std::unique_ptr<ceres::Problem> SlidingWindowGraph::buildProblem(bool hold_constant,
+                                                                 bool with_anchor) const {
   ceres::Problem::Options po;
   po.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -279,6 +291,9 @@ std::unique_ptr<ceres::Problem> SlidingWindowGraph::buildProblem(bool hold_const
     problem->AddResidualBlock(f.cost.get(), f.loss.get(), ptrs);
   }
   for (const auto& p : priors_) problem->AddResidualBlock(p.get(), nullptr, p->parameterPointers());
+  if (with_anchor && options_.anchor_gauge && !world_absolute_ && anchor_) {
+    problem->AddResidualBlock(anchor_.get(), nullptr, nodes_.front()->pose);
+  }
   return problem;
 }
 
@@ -286,7 +301,7 @@ SlidingWindowGraph::SolveReport SlidingWindowGraph::solve() {
   SolveReport report;
   if (nodes_.empty()) throw std::logic_error("SlidingWindowGraph::solve before initialize()");
   rebias();
-  auto problem = buildProblem();
+  auto problem = buildProblem(true, true);
   ceres::Solver::Options so;
   // The window's Hessian is block-tridiagonal (IMU factors link consecutive nodes): sparse
   // Cholesky is ~10x faster than dense at 10 nodes.
@@ -334,6 +349,7 @@ void SlidingWindowGraph::marginalizeOldest() {
                 priors_.end());
   if (prior) priors_.push_back(std::move(prior));
   nodes_.pop_front();
+  resetAnchor();  // the new oldest node, at its current estimate
 }
 
 NavState SlidingWindowGraph::state(size_t i) const {
@@ -355,7 +371,7 @@ Eigen::Matrix<double, 15, 15> SlidingWindowGraph::covariance(size_t i) const {
                             " >= size " + std::to_string(nodes_.size()));
   }
   // Nothing held constant, so every block keeps its columns in the Jacobian (15 per node).
-  auto problem = buildProblem(false);
+  auto problem = buildProblem(false, false);
   const std::vector<BlockInfo> blocks = allBlocks();
   ceres::Problem::EvaluateOptions eo;
   eo.num_threads = 1;

@@ -39,6 +39,7 @@
 namespace superodom {
 
 class ImuFactor;
+class GaugeAnchorFactor;
 
 struct WindowOptions {
   size_t window_size = 10;             // the runtime marginalises when size() > window_size
@@ -54,6 +55,12 @@ struct WindowOptions {
   // prediction, sigmas below) that fixes the gauge of nodes no odometry factor reaches;
   // velocity and bias blocks are held constant (the caller sets velocities, see setVelocity).
   bool imu_factors = true;
+  // Holds the oldest node's position and yaw (the gauge of IMU + relative factors) during each
+  // solve, see gauge_anchor_factor.h. Off for good once a factor observes the pose in W
+  // (absolute pose, or absolute position not in ENU).
+  bool anchor_gauge = true;
+  double anchor_sigma_position = 0.05;  // [m]
+  double anchor_sigma_yaw = 0.005;      // [rad]
   double weak_link_sigma_translation = 100.0;  // [m]
   double weak_link_sigma_rotation = 10.0;      // [rad]
 };
@@ -143,7 +150,10 @@ class SlidingWindowGraph {
   int addFactor(std::unique_ptr<ceres::CostFunction> cost, RobustLoss loss, double loss_param,
                 std::vector<BlockInfo> blocks, const char* who);
   void rebias();
-  std::unique_ptr<ceres::Problem> buildProblem(bool hold_constant = true) const;
+  // hold_constant: velocity/bias blocks constant without imu_factors; with_anchor: the gauge
+  // anchor (solves only -- the covariance and marginalisation never see it).
+  std::unique_ptr<ceres::Problem> buildProblem(bool hold_constant, bool with_anchor) const;
+  void resetAnchor();
   std::vector<BlockInfo> allBlocks() const;
   static void writeNode(const NavState& x, Node* n);
   static NavState readNode(const Node& n);
@@ -158,6 +168,8 @@ class SlidingWindowGraph {
   // node since nothing in the window estimates those blocks.
   Eigen::Matrix<double, 9, 9> held_covariance_ = Eigen::Matrix<double, 9, 9>::Identity();
   bool enu_used_ = false;
+  bool world_absolute_ = false;  // a factor observes the pose in W: no gauge to anchor
+  std::unique_ptr<GaugeAnchorFactor> anchor_;
   int next_id_ = 1;
 };
 

@@ -7,6 +7,7 @@
 #include "core/graph/absolute_pose_factor.h"
 #include "core/graph/absolute_position_factor.h"
 #include "core/graph/body_velocity_factor.h"
+#include "core/graph/gauge_anchor_factor.h"
 #include "core/graph/imu_factor.h"
 #include "core/graph/marginalization_factor.h"
 #include "core/graph/relative_pose_factor.h"
@@ -99,6 +100,30 @@ TEST(AbsolutePoseFactor, Jacobians) {
   const auto x = randomPose();
   AbsolutePoseFactor f(randVec(1.0), so3::expQuat(randVec(1.0)), randomCovariance<6>(1e-2));
   checkJacobians(f, {x}, {true}, 1e-6, "AbsolutePoseFactor");
+}
+
+TEST(GaugeAnchorFactor, JacobiansAndYawOnly) {
+  const auto x = randomPose();
+  const Eigen::Quaterniond q_a = so3::expQuat(randVec(1.0));
+  GaugeAnchorFactor f(randVec(1.0), q_a, 0.01, 0.002);
+  checkJacobians(f, {x}, {true}, 1e-6, "GaugeAnchorFactor");
+  // Zero at the anchor; a rotation about z_W moves only the yaw row, one about a horizontal
+  // world axis (roll/pitch, observable through gravity) leaves the residual at zero.
+  const Eigen::Vector3d p_a(1, 2, 3);
+  GaugeAnchorFactor g(p_a, q_a, 0.01, 0.002);
+  auto eval = [&](const Eigen::Quaterniond& q) {
+    std::vector<double> pose = poseVec(p_a, q);
+    const double* params[] = {pose.data()};
+    Eigen::Vector4d r;
+    g.Evaluate(params, r.data(), nullptr);
+    return r;
+  };
+  EXPECT_LT(eval(q_a).norm(), 1e-12);
+  const Eigen::Vector4d yawed = eval(so3::expQuat(Eigen::Vector3d(0, 0, 1e-3)) * q_a);
+  EXPECT_NEAR(yawed(3), 1e-3 / 0.002, 1e-6);
+  EXPECT_LT(yawed.head<3>().norm(), 1e-12);
+  EXPECT_LT(eval(so3::expQuat(Eigen::Vector3d(1e-3, -2e-3, 0)) * q_a).norm(), 1e-6);
+  EXPECT_THROW(GaugeAnchorFactor(p_a, q_a, 0.0, 1.0), std::invalid_argument);
 }
 
 TEST(AbsolutePositionFactor, JacobiansInWorldAndEnu) {

@@ -25,6 +25,10 @@ WindowVsBatch compareWindowWithBatch(double sigma_p, double sigma_theta) {
   const auto s = test::makeScenario(60, 11, sigma_p, sigma_theta);
   WindowOptions wo;
   wo.window_size = 10;
+  // The gauge anchor (a deliberate approximation, tested below) holds the oldest node's
+  // position and yaw during a solve; the batch has no such constraint. This test checks the
+  // Schur-complement prior itself, so both run without it.
+  wo.anchor_gauge = false;
   SlidingWindowGraph window(wo);
   WindowOptions bo = wo;
   bo.window_size = 1000;
@@ -139,6 +143,39 @@ TEST(SlidingWindowGraph, WithoutImuFactorsTheWindowIsTheChainedOdometry) {
   EXPECT_NEAR(P(12, 12), s.prior_cov(12, 12), 1e-12);
   // The pose block accumulates the odometry noise of the 29 steps (2 cm each, in 3D).
   EXPECT_GT(std::sqrt(P(0, 0) + P(1, 1) + P(2, 2)), 0.02 * std::sqrt(29.0) * 0.5);
+}
+
+TEST(SlidingWindowGraph, GaugeAnchorHoldsOldestPositionAndYawOnly) {
+  // With the anchor, a solve leaves the oldest node's position and yaw where they were when it
+  // became the oldest (within the anchor's sigmas), while its roll/pitch, velocity and biases
+  // still move; the reported covariance does not contain the anchor.
+  const auto s = test::makeScenario(25, 51, 0.02, 0.01);
+  WindowOptions on, off;
+  off.anchor_gauge = false;
+  SlidingWindowGraph a(on), b(off);
+  double max_dp = 0, max_dyaw = 0, max_dv = 0;
+  NavState oldest_before;
+  bool have = false;
+  test::runScenario(s, a, true, [&](SlidingWindowGraph& g, size_t, const auto&) {
+    const NavState x = g.state(0);
+    if (have && x.t == oldest_before.t) {
+      max_dp = std::max(max_dp, (x.p_W - oldest_before.p_W).norm());
+      const Eigen::Vector3d phi = so3::Log(Eigen::Quaterniond(oldest_before.q_WB.inverse() * x.q_WB));
+      max_dyaw = std::max(max_dyaw, std::abs((oldest_before.q_WB * phi).z()));
+      max_dv = std::max(max_dv, (x.v_W - oldest_before.v_W).norm());
+    }
+    oldest_before = g.state(0);  // after this solve; the next solve starts here
+    have = true;
+  });
+  test::runScenario(s, b, true, [](SlidingWindowGraph&, size_t, const auto&) {});
+  EXPECT_LT(max_dp, 0.01);
+  EXPECT_LT(max_dyaw, 1e-3);
+  EXPECT_GT(max_dv, 1e-4);  // the anchor does not freeze the node
+  // Same data, anchored or not: the trajectories agree to the anchor's scale, and the covariance
+  // of the newest node is computed without the anchor either way.
+  EXPECT_LT((a.newest().p_W - b.newest().p_W).norm(), 0.2);
+  const auto Pa = a.covariance(a.size() - 1), Pb = b.covariance(b.size() - 1);
+  EXPECT_LT((Pa - Pb).norm(), 0.2 * Pb.norm());
 }
 
 TEST(SlidingWindowGraph, CovarianceIsPositiveDefiniteAndShrinksWithData) {
