@@ -13,6 +13,7 @@ out="${1:-out/husky}"
 build/bin/superodom run configs/husky.json --out "$out"
 build/bin/superodom gnss-track "$SUPERODOM_DATA/robot_localization_husky_test1/test1.bag" \
   --topic /fix --out "$out/gps_track.tum"
-echo "accuracy against the GPS track (GPS not fused; its own sigma is about 0.9 m):"
+echo "accuracy against the GPS track (GPS not fused; its own sigma is about 0.9 m horizontally;"
+echo "its altitude wanders by tens of metres, so the comparison is horizontal):"
 build/bin/superodom eval --est "$out/keyframes.tum" --gt "$out/gps_track.tum" --align posyaw \
-  --max-time-diff 0.1 --plot "$out/trajectory.png"
+  --horizontal --max-time-diff 0.1 --plot "$out/trajectory.png"

@@ -149,6 +149,8 @@ void registerEval(CLI::App& app) {
   cmd->add_option("--max-time-diff", opt.max_time_diff, "Association tolerance [s]");
   cmd->add_option("--gt-times", opt.gt_times, "KITTI times file");
   cmd->add_flag("--json", opt.json, "JSON output");
+  cmd->add_flag("--horizontal", opt.horizontal,
+                "Errors in the x-y plane only (for a GNSS reference with unusable altitude)");
   cmd->add_option("--plot", opt.plot, "Write a plot (FILE.png or FILE.svg)");
   cmd->callback([] { guarded("eval", [] { return runEval(opt, std::cout, std::cerr); }); });
 }

@@ -95,6 +95,10 @@ int runEval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
           << "); check that both files use the same clock\n";
       return 2;
     }
+    if (o.horizontal) {
+      for (auto& p : est) p.p.z() = 0.0;
+      for (auto& p : gt) p.p.z() = 0.0;
+    }
     std::vector<Eigen::Vector3d> pe, pg;
     for (size_t i = 0; i < est.size(); ++i) {
       pe.push_back(est[i].p);
@@ -129,6 +133,7 @@ int runEval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
       j["poses_est"] = est_all.size();
       j["poses_gt"] = gt_all.size();
       j["matched"] = est.size();
+      j["horizontal"] = o.horizontal;
       j["path_length_gt_m"] = gt_len;
       j["alignment"] = {{"mode", o.align},
                         {"scale", a.s},
@@ -149,9 +154,9 @@ int runEval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
       char b[512];
       std::snprintf(b, sizeof(b),
                     "estimate     %s (%zu poses)\nground truth %s (%zu poses)\nmatched      %zu "
-                    "poses, ground-truth path %.3f m\nalignment    %s, scale %.6f\n\n",
+                    "poses, ground-truth path %.3f m\nalignment    %s, scale %.6f%s\n\n",
                     o.est.c_str(), est_all.size(), o.gt.c_str(), gt_all.size(), est.size(), gt_len,
-                    o.align.c_str(), a.s);
+                    o.align.c_str(), a.s, o.horizontal ? " (horizontal: x-y plane only)" : "");
       out << b;
       out << "metric                       rmse       mean     median        std        min"
              "        max\n";

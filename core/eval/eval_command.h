@@ -18,6 +18,10 @@ struct EvalOptions {
   bool json = false;            // JSON on `out` instead of the table
   double max_time_diff = 0.01;  // association tolerance [s]
   std::string gt_times;         // kitti: times file for both trajectories (optional)
+  // Errors in the x-y plane only: z of both trajectories is set to 0 after association, before
+  // alignment. For references whose vertical is not usable, e.g. a single-frequency GNSS track
+  // (the Husky bag's altitude wanders by 35 m over a loop that ends where it began).
+  bool horizontal = false;
 };
 
 // Associates, aligns, and reports ATE and RPE. Returns 0 on success, 1 on bad input (one

@@ -155,6 +155,31 @@ TEST(EvalCommand, PositionOnlyGroundTruthReportsNoRotationError) {
   EXPECT_NEAR(j["ate"]["translation_m"]["rmse"].get<double>(), 0.0081189, 5e-7);
 }
 
+// --horizontal ignores a vertical offset that grows along the reference (a GNSS altitude drift):
+// the estimate is the ground truth plus 1 m of z per 10 s; in 3D that is an error, in the plane
+// it is none.
+TEST(EvalCommand, HorizontalIgnoresVerticalDrift) {
+  const auto dir = scratch("eval_horizontal");
+  const auto gt = superodom::readTumTrajectory(dataDir() + "/evo_test_data/fr2_desk_groundtruth.txt");
+  std::vector<superodom::StampedPose> est = gt;
+  for (auto& p : est) p.p.z() += 1e-10 * static_cast<double>(p.t - gt.front().t);  // 0.1 m/s
+  const std::string est_path = (dir / "est.tum").string();
+  superodom::writeTumTrajectory(est_path, est);
+  EvalOptions o;
+  o.gt = dataDir() + "/evo_test_data/fr2_desk_groundtruth.txt";
+  o.est = est_path;
+  o.align = "posyaw";
+  o.json = true;
+  std::ostringstream out3, outh, err;
+  ASSERT_EQ(runEval(o, out3, err), 0) << err.str();
+  o.horizontal = true;
+  ASSERT_EQ(runEval(o, outh, err), 0) << err.str();
+  const auto j3 = nlohmann::json::parse(out3.str()), jh = nlohmann::json::parse(outh.str());
+  EXPECT_GT(j3["ate"]["translation_m"]["rmse"].get<double>(), 0.5);
+  EXPECT_LT(jh["ate"]["translation_m"]["rmse"].get<double>(), 1e-4);  // file precision
+  EXPECT_TRUE(jh["horizontal"].get<bool>());
+}
+
 TEST(EvalCommand, BadInputGivesOneMessageAndNonZero) {
   const auto dir = scratch("eval_bad");
   EvalOptions o;
