@@ -18,6 +18,35 @@ void predictedRelativePose(const Pose& T_W_B0, const Matrix6& P0, const Pose& T_
 void predictedRelativePoseJacobians(const Pose& T_W_B0, const Pose& T_W_B1, Matrix6* J0,
                                     Matrix6* J1);
 
+// The IMU's own prediction of T_B0_B1: the state at t0 carried over [t0, t1] by the
+// preintegrated IMU delta (Forster et al. 2015, eqs. 26-27, the ABI's alpha/beta/gamma with
+// gravity kept out):
+//   R_B0_B1 = gamma(b_g),   t_B0_B1 = R_W_B0^T (v_W0 dt + g_W dt^2 / 2) + alpha(b_a, b_g),
+// with the delta's first-order bias correction to the state's biases (Forster eq. 44). Its
+// covariance is J P0 J^T + Sigma_delta[alpha, gamma] (the delta's noise comes after t0, so the two
+// are independent). Unlike predictedRelativePose it depends only on the velocity, tilt and bias
+// uncertainty at t0, not on the absolute position uncertainty, which grows without bound while the
+// wheels are distrusted and would blind the gate (a 2.5x wheel spin read as "consistent again").
+struct ImuStateAtT0 {
+  Pose T_W_B;
+  Eigen::Vector3d v_W = Eigen::Vector3d::Zero();  // [m/s]
+  Eigen::Vector3d b_a = Eigen::Vector3d::Zero(), b_g = Eigen::Vector3d::Zero();
+  Eigen::Matrix<double, 15, 15> P = Eigen::Matrix<double, 15, 15>::Zero();  // ABI state tangent
+};
+struct ImuDelta {
+  double dt = 0.0;  // t1 - t0 [s]
+  Eigen::Vector3d alpha = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d gamma = Eigen::Matrix3d::Identity();
+  Eigen::Matrix<double, 6, 6> cov_alpha_gamma = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Vector3d b_a_lin = Eigen::Vector3d::Zero(), b_g_lin = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d d_alpha_d_ba = Eigen::Matrix3d::Zero(), d_alpha_d_bg = Eigen::Matrix3d::Zero();
+  Eigen::Matrix3d d_gamma_d_bg = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d g_W = Eigen::Vector3d(0.0, 0.0, -9.81);  // [m/s^2]
+};
+// J (6x15) is the derivative of T_B0_B1 (ABI tangent) with respect to the state error at t0.
+void imuRelativePose(const ImuStateAtT0& x0, const ImuDelta& delta, Pose* T_B0_B1, Matrix6* P,
+                     Eigen::Matrix<double, 6, 15>* J = nullptr);
+
 // Residual between two estimates of the same relative pose, [t_a - t_b, Log(R_b^T R_a)].
 Eigen::Matrix<double, 6, 1> relativePoseResidual(const Pose& a, const Pose& b);
 
@@ -47,8 +76,12 @@ class SlipDetector {
     double inflation = 1.0;  // multiply the wheel covariance by this
   };
 
-  // Feeds one factor's test statistic d2.
-  Verdict update(double d2);
+  // Feeds one factor's test statistic d2 = r^T (P_wheel + P_imu)^-1 r and, optionally, the
+  // wheel factor's own d2_wheel = r^T P_wheel^-1 r. While slipping the inflation is at least
+  // d2_wheel, so the inflated factor's own covariance covers its disagreement with the IMU
+  // (r^T (k P_wheel)^-1 r <= 1): spinning wheels that report a consistent wrong speed then cannot
+  // pull the velocity, which IMU + wheel only observe through the wheels, towards it.
+  Verdict update(double d2, double d2_wheel = 0.0);
   bool slipping() const { return slipping_; }
 
  private:

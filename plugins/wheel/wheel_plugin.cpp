@@ -224,10 +224,10 @@ class WheelOdometryPlugin : public Plugin {
       PendingFactor& p = pending_.front();
       double inflation = 1.0;
       if (params_.slip.enabled) {
-        double d2 = 0.0;
+        double d2 = 0.0, d2_wheel = 0.0;
         Pose T_pred;
-        if (predictRelative(p.t0, p.t1, &T_pred, &d2, p.T_B0_B1, p.P_B)) {
-          inflation = applySlipVerdict(p, T_pred, d2);
+        if (predictRelative(p.t0, p.t1, &T_pred, &d2, &d2_wheel, p.T_B0_B1, p.P_B)) {
+          inflation = applySlipVerdict(p, T_pred, d2, d2_wheel);
         } else if (flush || (now - p.t1) * kNsToS > params_.slip.max_delay_s) {
           ++num_unchecked_;
           inflation = slip_.slipping() ? last_inflation_ : 1.0;
@@ -257,27 +257,38 @@ class WheelOdometryPlugin : public Plugin {
     }
   }
 
-  // IMU-predicted T_B0_B1 and the squared Mahalanobis distance of the wheel factor from it;
-  // false while the host cannot predict both ends.
+  // IMU-predicted T_B0_B1 and the squared Mahalanobis distance of the wheel factor from it,
+  // under both covariances (d2) and under the wheel's alone (d2_wheel); false while the host
+  // cannot predict both ends. The prediction is the state at t0 carried by the preintegrated IMU
+  // (imuRelativePose); a host without preintegration gets the two predicted states' difference.
   bool predictRelative(sod_time_ns t0, sod_time_ns t1, Pose* T_pred, double* d2,
-                       const Pose& T_wheel, const Matrix6& P_wheel) const {
+                       double* d2_wheel, const Pose& T_wheel, const Matrix6& P_wheel) const {
     sod_imu_state s0, s1;
     if (!host_.predictState(t0, &s0) || !host_.predictState(t1, &s1)) return false;
     if (!allFinite(s0.covariance, 225) || !allFinite(s1.covariance, 225) || !allFinite(s0.p_W, 3) ||
         !allFinite(s1.p_W, 3) || !allFinite(s0.q_WB, 4) || !allFinite(s1.q_WB, 4))
       return false;
     Matrix6 P_pred;
-    predictedRelativePose(stateToPose(s0), stateCovariance(s0), stateToPose(s1),
-                          stateCovariance(s1), T_pred, &P_pred);
+    sod_imu_delta delta{};
+    delta.struct_size = sizeof(delta);
+    if (host_.preintegrate(t0, t1, &delta) && allFinite(delta.covariance, 81) &&
+        allFinite(delta.alpha, 3) && allFinite(delta.gamma, 4) && allFinite(s0.v_W, 3)) {
+      imuRelativePose(stateAtT0(s0), deltaOf(delta, t0, t1), T_pred, &P_pred);
+    } else {
+      predictedRelativePose(stateToPose(s0), stateCovariance(s0), stateToPose(s1),
+                            stateCovariance(s1), T_pred, &P_pred);
+    }
     *d2 = mahalanobisSquared(T_wheel, P_wheel, *T_pred, P_pred);
+    *d2_wheel = mahalanobisSquared(T_wheel, P_wheel, *T_pred, Matrix6::Zero());
     return true;
   }
 
   // Feeds the slip detector; reports health changes; returns the covariance inflation.
-  double applySlipVerdict(const PendingFactor& p, const Pose& T_pred, double d2) {
+  double applySlipVerdict(const PendingFactor& p, const Pose& T_pred, double d2,
+                          double d2_wheel) {
     const Pose& T_wheel = p.T_B0_B1;
     const sod_time_ns t1 = p.t1;
-    const SlipDetector::Verdict v = slip_.update(d2);
+    const SlipDetector::Verdict v = slip_.update(d2, d2_wheel);
     last_inflation_ = v.inflation;
     if (v.slipping) ++num_slip_factors_;
     if (v.changed) {
@@ -305,6 +316,36 @@ class WheelOdometryPlugin : public Plugin {
               .toRotationMatrix();
     p.t = Eigen::Vector3d(s.p_W[0], s.p_W[1], s.p_W[2]);
     return p;
+  }
+  static ImuStateAtT0 stateAtT0(const sod_imu_state& s) {
+    ImuStateAtT0 x;
+    x.T_W_B = stateToPose(s);
+    x.v_W = Eigen::Vector3d(s.v_W[0], s.v_W[1], s.v_W[2]);
+    x.b_a = Eigen::Vector3d(s.b_a[0], s.b_a[1], s.b_a[2]);
+    x.b_g = Eigen::Vector3d(s.b_g[0], s.b_g[1], s.b_g[2]);
+    x.P = Eigen::Map<const Eigen::Matrix<double, 15, 15, Eigen::RowMajor>>(s.covariance);
+    return x;
+  }
+  static ImuDelta deltaOf(const sod_imu_delta& d, sod_time_ns t0, sod_time_ns t1) {
+    using M3 = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>;
+    using V3 = Eigen::Map<const Eigen::Vector3d>;
+    ImuDelta x;
+    x.dt = (t1 - t0) * kNsToS;
+    x.alpha = V3(d.alpha);
+    x.gamma = Eigen::Quaterniond(d.gamma[3], d.gamma[0], d.gamma[1], d.gamma[2])
+                  .normalized()
+                  .toRotationMatrix();
+    // The ABI's 9x9 is over [alpha, gamma, beta]: its top-left 6x6 is [alpha, gamma].
+    x.cov_alpha_gamma =
+        Eigen::Map<const Eigen::Matrix<double, 9, 9, Eigen::RowMajor>>(d.covariance)
+            .block<6, 6>(0, 0);
+    x.b_a_lin = V3(d.bias_a);
+    x.b_g_lin = V3(d.bias_g);
+    x.d_alpha_d_ba = M3(d.d_alpha_d_ba);
+    x.d_alpha_d_bg = M3(d.d_alpha_d_bg);
+    x.d_gamma_d_bg = M3(d.d_gamma_d_bg);
+    x.g_W = V3(d.gravity_W);
+    return x;
   }
   static Matrix6 stateCovariance(const sod_imu_state& s) {
     return Eigen::Map<const Eigen::Matrix<double, 15, 15, Eigen::RowMajor>>(s.covariance)
