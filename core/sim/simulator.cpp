@@ -95,7 +95,8 @@ SlipInterval parseWheelSlip(const std::string& spec) {
   size_t start = 0;
   while (true) {
     const size_t colon = spec.find(':', start);
-    const std::string field = spec.substr(start, colon == std::string::npos ? colon : colon - start);
+    const std::string field =
+        spec.substr(start, colon == std::string::npos ? colon : colon - start);
     size_t used = 0;
     double x = std::numeric_limits<double>::quiet_NaN();
     try {
@@ -104,8 +105,9 @@ SlipInterval parseWheelSlip(const std::string& spec) {
       used = 0;
     }
     if (field.empty() || used != field.size() || !std::isfinite(x)) {
-      throw std::invalid_argument("--wheel-slip '" + spec + "': '" + field +
-                                  "' is not a finite number (expected START:END[:FACTOR[:YAW_RATE]])");
+      throw std::invalid_argument(
+          "--wheel-slip '" + spec + "': '" + field +
+          "' is not a finite number (expected START:END[:FACTOR[:YAW_RATE]])");
     }
     v.push_back(x);
     if (colon == std::string::npos) break;
@@ -184,8 +186,7 @@ static void applyOptions(const SimulateOptions& o, Scenario& s, SimulationInfo& 
       if (!(sl.t0 >= 0.0 && sl.t1 > sl.t0 && sl.t1 <= info.duration_s && sl.gain > -1.0 &&
             std::isfinite(sl.gain) && std::isfinite(sl.yaw_rate))) {
         throw std::invalid_argument("wheel slip [" + std::to_string(sl.t0) + ", " +
-                                    std::to_string(sl.t1) +
-                                    ") s must lie within the run (0 .. " +
+                                    std::to_string(sl.t1) + ") s must lie within the run (0 .. " +
                                     std::to_string(info.duration_s) + " s) with a factor > 0");
       }
     }

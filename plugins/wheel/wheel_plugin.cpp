@@ -261,8 +261,8 @@ class WheelOdometryPlugin : public Plugin {
   // under both covariances (d2) and under the wheel's alone (d2_wheel); false while the host
   // cannot predict both ends. The prediction is the state at t0 carried by the preintegrated IMU
   // (imuRelativePose); a host without preintegration gets the two predicted states' difference.
-  bool predictRelative(sod_time_ns t0, sod_time_ns t1, Pose* T_pred, double* d2,
-                       double* d2_wheel, const Pose& T_wheel, const Matrix6& P_wheel) const {
+  bool predictRelative(sod_time_ns t0, sod_time_ns t1, Pose* T_pred, double* d2, double* d2_wheel,
+                       const Pose& T_wheel, const Matrix6& P_wheel) const {
     sod_imu_state s0, s1;
     if (!host_.predictState(t0, &s0) || !host_.predictState(t1, &s1)) return false;
     if (!allFinite(s0.covariance, 225) || !allFinite(s1.covariance, 225) || !allFinite(s0.p_W, 3) ||
@@ -284,8 +284,7 @@ class WheelOdometryPlugin : public Plugin {
   }
 
   // Feeds the slip detector; reports health changes; returns the covariance inflation.
-  double applySlipVerdict(const PendingFactor& p, const Pose& T_pred, double d2,
-                          double d2_wheel) {
+  double applySlipVerdict(const PendingFactor& p, const Pose& T_pred, double d2, double d2_wheel) {
     const Pose& T_wheel = p.T_B0_B1;
     const sod_time_ns t1 = p.t1;
     const SlipDetector::Verdict v = slip_.update(d2, d2_wheel);
@@ -336,9 +335,8 @@ class WheelOdometryPlugin : public Plugin {
                   .normalized()
                   .toRotationMatrix();
     // The ABI's 9x9 is over [alpha, gamma, beta]: its top-left 6x6 is [alpha, gamma].
-    x.cov_alpha_gamma =
-        Eigen::Map<const Eigen::Matrix<double, 9, 9, Eigen::RowMajor>>(d.covariance)
-            .block<6, 6>(0, 0);
+    x.cov_alpha_gamma = Eigen::Map<const Eigen::Matrix<double, 9, 9, Eigen::RowMajor>>(d.covariance)
+                            .block<6, 6>(0, 0);
     x.b_a_lin = V3(d.bias_a);
     x.b_g_lin = V3(d.bias_g);
     x.d_alpha_d_ba = M3(d.d_alpha_d_ba);

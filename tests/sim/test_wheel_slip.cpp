@@ -39,8 +39,8 @@ TEST(WheelSlipSpec, ParsesDefaultsAndAllFields) {
 }
 
 TEST(WheelSlipSpec, RejectsBadValuesWithTheValueInTheMessage) {
-  for (const char* bad : {"", "6", "6:", ":9", "6:9:", "a:9", "6:9x", "9:6", "6:6", "-1:2",
-                          "6:9:0", "6:9:-2", "6:9:2:nan", "6:9:2:0.1:5", "6:inf"}) {
+  for (const char* bad : {"", "6", "6:", ":9", "6:9:", "a:9", "6:9x", "9:6", "6:6", "-1:2", "6:9:0",
+                          "6:9:-2", "6:9:2:nan", "6:9:2:0.1:5", "6:inf"}) {
     try {
       parseWheelSlip(bad);
       ADD_FAILURE() << "accepted '" << bad << "'";

@@ -65,8 +65,8 @@ TEST(WheelImuPrediction, ExactForADeltaOfAKnownMotion) {
   T1.R = x0.T_W_B.R * expSO3(Eigen::Vector3d(0.01, 0.02, 0.2));
   T1.t = x0.T_W_B.t + Eigen::Vector3d(0.12, 0.05, -0.01);
   d.gamma = x0.T_W_B.R.transpose() * T1.R;
-  d.alpha = x0.T_W_B.R.transpose() *
-            (T1.t - x0.T_W_B.t - x0.v_W * d.dt - 0.5 * d.dt * d.dt * d.g_W);
+  d.alpha =
+      x0.T_W_B.R.transpose() * (T1.t - x0.T_W_B.t - x0.v_W * d.dt - 0.5 * d.dt * d.dt * d.g_W);
   Pose T;
   Matrix6 P;
   imuRelativePose(x0, d, &T, &P);
@@ -149,7 +149,7 @@ TEST(WheelSlipInflation, CoversTheWheelFactorsOwnDisagreement) {
   EXPECT_TRUE(v.slipping);
   EXPECT_DOUBLE_EQ(v.inflation, 4000.0);
   EXPECT_DOUBLE_EQ(det.update(2000.0, 2500.0).inflation, 2500.0);  // d2_wheel >= d2 > d2 / gate
-  EXPECT_DOUBLE_EQ(det.update(1.0, 20.0).inflation, 50.0);       // the configured minimum
+  EXPECT_DOUBLE_EQ(det.update(1.0, 20.0).inflation, 50.0);         // the configured minimum
   EXPECT_DOUBLE_EQ(det.update(1.0, std::nan("")).inflation, 50.0);
 }
 

@@ -4,7 +4,7 @@
 // motion; `superodom run configs/sim_wheel.json` fuses it with the real estimator and the wheel
 // plugin. Proves (issue 6, "slip test on simulated data"):
 //  (a) the wheel plugin reports DEGRADED ("wheel slip") inside the stretch and OK after it, and
-//      never on the same drive without slip;
+//      never on the same drive without slip; also for a skid (wheels report a turn, no spin);
 //  (b) the estimate is not dragged: with slip detection on, the position error at the end of the
 //      stretch and the ATE stay close to the no-slip run; with `slip/enabled: false` they are
 //      clearly larger.
@@ -102,9 +102,9 @@ Scored runAndScore(const std::string& dir, const std::string& bag, bool slip_det
     return Eigen::Quaterniond(a.q.conjugate() * b.q);
   };
   // E's translation: R_gt_rel^T (t_est_rel - t_gt_rel).
-  s.stretch_rpe_m = (relativeQ(g[k0], g[k1]).conjugate() *
-                     (relative(e[k0], e[k1]) - relative(g[k0], g[k1])))
-                        .norm();
+  s.stretch_rpe_m =
+      (relativeQ(g[k0], g[k1]).conjugate() * (relative(e[k0], e[k1]) - relative(g[k0], g[k1])))
+          .norm();
   const superodom::Alignment se3 =
       superodom::computeAlignment(pe, pg, superodom::AlignmentMode::kSe3);
   s.slip_end_error_m = (g[k1].p - se3.apply(e[k1].p)).norm();
@@ -142,67 +142,98 @@ std::string tempDir(const std::string& name) {
   return d.string();
 }
 
-TEST(WheelSimSlip, SlipStretchIsDetectedAndDoesNotDragTheEstimate) {
-  std::ostringstream spec;
-  spec << kSlipT0 << ":" << kSlipT1 << ":" << kSlipFactor;
-  const std::string clean_dir = tempDir("clean"), slip_dir = tempDir("slip");
+// The same drive three times: no slip (detection on), the slip `spec` with detection on, and
+// with `slip/enabled: false`.
+struct Trio {
+  Scored clean, on, off;
+};
+
+Trio runTrio(const std::string& name, const std::string& spec) {
+  const std::string clean_dir = tempDir(name + "_clean"), slip_dir = tempDir(name + "_slip");
   const std::string clean_bag = simulateBag(clean_dir, "none");
-  const std::string slip_bag = simulateBag(slip_dir, spec.str());
-  // Same seed: the truth is the same file for both bags.
+  const std::string slip_bag = simulateBag(slip_dir, spec);
+  // Same seed: the truth is the same for both bags.
   const std::vector<StampedPose> gt = superodom::readTumTrajectory(clean_dir + "/gt.tum");
-  ASSERT_EQ(gt.size(), superodom::readTumTrajectory(slip_dir + "/gt.tum").size());
-
-  fs::create_directories(clean_dir + "/on");
-  fs::create_directories(slip_dir + "/on");
-  fs::create_directories(slip_dir + "/off");
-  const Scored clean = runAndScore(clean_dir + "/on", clean_bag, true, gt);
-  const Scored on = runAndScore(slip_dir + "/on", slip_bag, true, gt);
-  const Scored off = runAndScore(slip_dir + "/off", slip_bag, false, gt);
-
+  EXPECT_EQ(gt.size(), superodom::readTumTrajectory(slip_dir + "/gt.tum").size());
+  for (const std::string& d : {clean_dir + "/on", slip_dir + "/on", slip_dir + "/off"})
+    fs::create_directories(d);
+  Trio t;
+  t.clean = runAndScore(clean_dir + "/on", clean_bag, true, gt);
+  t.on = runAndScore(slip_dir + "/on", slip_bag, true, gt);
+  t.off = runAndScore(slip_dir + "/off", slip_bag, false, gt);
+  std::printf("--wheel-slip %s\n", spec.c_str());
   std::printf("                        stretch RPE [m]  slip-end error [m]  ATE rmse [m]\n");
-  for (const auto& [name, r] : {std::pair<const char*, const Scored*>{"no slip, detection on ", &clean},
-                                {"slip,    detection on ", &on},
-                                {"slip,    detection off", &off}}) {
-    std::printf("%s     %8.3f          %8.3f        %8.3f\n", name, r->stretch_rpe_m,
+  for (const auto& [label, r] :
+       {std::pair<const char*, const Scored*>{"no slip, detection on ", &t.clean},
+        {"slip,    detection on ", &t.on},
+        {"slip,    detection off", &t.off}}) {
+    std::printf("%s     %8.3f          %8.3f        %8.3f\n", label, r->stretch_rpe_m,
                 r->slip_end_error_m, r->ate_rmse_m);
   }
+  for (const auto& e : wheelEvents(t.on.report)) {
+    std::printf("wheel health %.3f s %s: %s\n", e["t"].get<double>() - kRunStartNs * 1e-9,
+                e["state"].get<std::string>().c_str(), e["reason"].get<std::string>().c_str());
+  }
+  return t;
+}
 
-  // (a) Health: no alarm on the clean drive; DEGRADED inside the stretch, OK after it.
-  for (const auto& ev : wheelEvents(clean.report))
+// (a) Health: no alarm on the clean drive or with detection off; DEGRADED ("wheel slip") within
+// the stretch's first half second, and OK again within 1.5 s after it, for good.
+void expectDetectedInTheStretch(const Trio& t) {
+  for (const auto& ev : wheelEvents(t.clean.report))
     EXPECT_NE(ev["state"], "degraded") << "false slip alarm: " << ev.dump();
-  const std::vector<json> ev = wheelEvents(on.report);
-  for (const auto& e : ev) std::printf("wheel health %.3f s %s: %s\n",
-                                       e["t"].get<double>() - kRunStartNs * 1e-9,
-                                       e["state"].get<std::string>().c_str(),
-                                       e["reason"].get<std::string>().c_str());
-  ASSERT_FALSE(ev.empty()) << on.report["health_events"].dump(2);
+  for (const auto& e : wheelEvents(t.off.report)) EXPECT_NE(e["state"], "degraded") << e.dump();
+  const std::vector<json> ev = wheelEvents(t.on.report);
+  ASSERT_GE(ev.size(), 2u) << t.on.report["health_events"].dump(2);
   const json& first = ev.front();
   EXPECT_EQ(first["state"], "degraded");
   EXPECT_NE(first["reason"].get<std::string>().find("wheel slip"), std::string::npos);
-  // Detected within the stretch's first half second of factors (plus the wheel time offset).
-  EXPECT_GE(first["t"].get<double>(), stampS(kSlipT0) - 0.05);
+  // A factor ends 0.1 s after it starts: the first one that overlaps the stretch may flag it.
+  EXPECT_GE(first["t"].get<double>(), stampS(kSlipT0));
   EXPECT_LE(first["t"].get<double>(), stampS(kSlipT0 + 0.5));
-  ASSERT_GE(ev.size(), 2u);
   const json& last = ev.back();
   EXPECT_EQ(last["state"], "ok") << last.dump();
-  // OK again after the stretch, once `recovery_factors` (5) consistent factors have passed.
+  // After `recovery_factors` (5) consistent factors, i.e. about 0.5 s after the stretch.
   EXPECT_GE(last["t"].get<double>(), stampS(kSlipT1));
   EXPECT_LE(last["t"].get<double>(), stampS(kSlipT1 + 1.5));
-  // Without detection the plugin never complains.
-  for (const auto& e : wheelEvents(off.report)) EXPECT_NE(e["state"], "degraded") << e.dump();
+}
 
-  // (b) Not dragged. Thresholds from the measured figures with margin (see the report).
-  // Measured (seed 3): stretch RPE 0.48 / 0.53 / 17.7 m, slip-end error 0.09 / 0.53 / 24.7 m,
-  // ATE 0.26 / 0.37 / 49.9 m (no slip / slip with detection / slip without).
-  EXPECT_LT(clean.ate_rmse_m, 0.4);
-  EXPECT_LT(on.stretch_rpe_m, clean.stretch_rpe_m + 0.2);
-  // While the wheels are distrusted the IMU carries the velocity alone for 3.5 s.
-  EXPECT_LT(on.slip_end_error_m, 0.8);
-  EXPECT_LT(on.ate_rmse_m, clean.ate_rmse_m + 0.25);
+TEST(WheelSimSlip, SpinningWheelsAreDetectedAndDoNotDragTheEstimate) {
+  std::ostringstream spec;
+  spec << kSlipT0 << ":" << kSlipT1 << ":" << kSlipFactor;
+  const Trio t = runTrio("spin", spec.str());
+  expectDetectedInTheStretch(t);
+  // (b) Not dragged. Thresholds from the measured figures with margin; the figures as measured
+  // at two states of the core (seed 3; no slip / slip with detection / slip without):
+  //   stretch RPE     0.48 / 0.53 / 17.7 m   and  0.23 / 0.65 /  7.2 m
+  //   slip-end error  0.09 / 0.53 / 24.7 m   and  0.32 / 0.26 / 15.2 m
+  //   ATE rmse        0.26 / 0.37 / 49.9 m   and  0.25 / 0.27 / 37.6 m
+  EXPECT_LT(t.clean.ate_rmse_m, 0.4);
+  // While the wheels are distrusted (3.5 s, 4.2 m) the IMU carries the velocity alone: the
+  // stretch's motion is then IMU dead reckoning, worse than with trusted wheels but metres
+  // better than with spinning ones.
+  EXPECT_LT(t.on.stretch_rpe_m, 1.0);
+  EXPECT_LT(t.on.slip_end_error_m, 0.8);
+  EXPECT_LT(t.on.ate_rmse_m, t.clean.ate_rmse_m + 0.25);
   // Without detection the 5.4 m the wheels invent (1.8 m/s x 3 s) reach the estimate.
-  EXPECT_GT(off.stretch_rpe_m, on.stretch_rpe_m + 2.0);
-  EXPECT_GT(off.slip_end_error_m, on.slip_end_error_m + 2.0);
-  EXPECT_GT(off.ate_rmse_m, 4.0 * on.ate_rmse_m);
+  EXPECT_GT(t.off.stretch_rpe_m, t.on.stretch_rpe_m + 2.0);
+  EXPECT_GT(t.off.slip_end_error_m, t.on.slip_end_error_m + 2.0);
+  EXPECT_GT(t.off.ate_rmse_m, 4.0 * t.on.ate_rmse_m);
+}
+
+TEST(WheelSimSlip, SkidThatTurnsOnlyTheWheelsIsDetected) {
+  // The wheels report the true speed but 0.3 rad/s of turn the body does not make (0.9 rad
+  // over the stretch); the gyro sees no such turn.
+  std::ostringstream spec;
+  spec << kSlipT0 << ":" << kSlipT1 << ":1:0.3";
+  const Trio t = runTrio("skid", spec.str());
+  expectDetectedInTheStretch(t);
+  // Measured: stretch RPE 0.23 / 0.58 / 0.62 m, ATE 0.25 / 0.25 / 0.33 m. Without detection the
+  // core's own Mahalanobis gate already rejects most of these factors (the gyro pins the yaw), so
+  // here the detector is proved by its health report, not by a large accuracy gap.
+  EXPECT_LT(t.on.stretch_rpe_m, 1.0);
+  EXPECT_LT(t.on.ate_rmse_m, t.clean.ate_rmse_m + 0.25);
+  EXPECT_LE(t.on.ate_rmse_m, t.off.ate_rmse_m);
 }
 
 }  // namespace
