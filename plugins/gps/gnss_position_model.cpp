@@ -31,6 +31,7 @@ Eigen::Matrix3d fixCovariance(const sod_gnss_fix& fix, const GnssCovarianceConfi
   // Raise each axis to the floor; adding a non-negative diagonal keeps P positive definite.
   const double floor2 = config.min_sigma_m * config.min_sigma_m;
   for (int i = 0; i < 3; ++i) P(i, i) = std::max(P(i, i), floor2);
+  P(2, 2) = std::max(P(2, 2), config.min_sigma_vertical_m * config.min_sigma_vertical_m);
   if (source) *source = why.empty() ? "message" : why;
   return P;
 }

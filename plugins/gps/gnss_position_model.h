@@ -17,6 +17,11 @@ struct GnssCovarianceConfig {
   double unknown_sigma_vertical_m = 6.0;
   // Floor on every axis' standard deviation, also for delivered covariances.
   double min_sigma_m = 0.01;
+  // Extra floor on the Up axis only [m]; 0 = none. Single-frequency receivers often report a
+  // vertical sigma far below their real altitude error (the Husky bag: sigma_U 1.8 m reported,
+  // altitude wandering by 35 m over a closed loop), and a wrong Up pulls a ground robot's
+  // attitude through the planar wheel constraint.
+  double min_sigma_vertical_m = 0.0;
 };
 
 // The ENU covariance [m^2] of a fix. Delivered covariances are used as they are (the ABI and

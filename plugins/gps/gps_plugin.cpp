@@ -63,6 +63,7 @@ GpsParams parseGpsParams(const std::string& json_text) {
     c.unknown_sigma_vertical_m =
         r.get("unknown_sigma_vertical_m", c.unknown_sigma_vertical_m, positive);
     c.min_sigma_m = r.get("min_sigma_m", c.min_sigma_m, positive);
+    c.min_sigma_vertical_m = r.get("min_sigma_vertical_m", c.min_sigma_vertical_m, non_negative);
     p.outage_timeout_s = r.get("outage_timeout_s", p.outage_timeout_s, positive);
     const std::optional<double> start = r.optional<double>("outage_start_s", non_negative);
     const std::optional<double> end = r.optional<double>("outage_end_s", non_negative);

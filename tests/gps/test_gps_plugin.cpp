@@ -202,6 +202,18 @@ TEST_F(GpsPluginTest, CovarianceFromTheFixOrTheFallback) {
   EXPECT_TRUE(host_.rejections.empty());
 }
 
+TEST_F(GpsPluginTest, VerticalFloorRaisesOnlyTheUpAxis) {
+  create(originParams(R"("min_sigma_vertical_m": 30.0)"));
+  sod_gnss_fix f = fixAtEnu(0.0, {0, 0, 0});
+  f.covariance_type = SOD_GNSS_COV_DIAGONAL_KNOWN;
+  const double diag[9] = {0.81, 0, 0, 0, 0.81, 0, 0, 0, 3.24};  // the Husky receiver's
+  std::memcpy(f.position_covariance, diag, sizeof(diag));
+  send(f);
+  ASSERT_EQ(host_.factors.size(), 1u);
+  EXPECT_TRUE(cov3(host_.factors[0])
+                  .isApprox(Eigen::Vector3d(0.81, 0.81, 900.0).asDiagonal().toDenseMatrix(), 1e-12));
+}
+
 TEST_F(GpsPluginTest, JumpCheckSkipsImplausibleFixes) {
   create(originParams(R"("max_speed_mps": 5.0, "max_consecutive_jumps": 3)"));
   send(fixAtEnu(0.0, {0, 0, 0}));
