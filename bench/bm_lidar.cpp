@@ -1,60 +1,65 @@
 // LiDAR odometry benchmarks (plugins/lidar):
-//   BM_LidarScan  one 16-ring sweep of ~20k points through the whole pipeline (deskew, filters,
-//                 downsampling, PCA features, multi-metric ICP with IMU prior, degeneracy,
-//                 map insert) against a map built from the previous sweep.
+//   BM_LioScan    one simulated VLP-16 sweep (core/sim ray caster, ~20-28k points with per-point
+//                 firing times) through the whole pipeline, deskew to factor: range filter, IMU
+//                 deskew, downsampling, PCA features, multi-metric ICP with the IMU prior,
+//                 degeneracy-aware covariance, map insert and far-voxel removal. The map is grown
+//                 over the ten previous simulated sweeps by the same pipeline.
 //   BM_OctreeKnn  k = 8 nearest neighbours within 1 m in a DynamicOctreeMap of ~200k points.
 //   BM_OctreeInsertScan  inserting one downsampled sweep into a grown map (touched voxels only).
+// The 300-scan map comparison (octree vs. KD-tree rebuild) is in bm_lidar_map.cpp.
+#include "bench/bm_lidar_sim.h"
 #include "dynamic_octree_map.h"
 #include "lidar_odometry.h"
 #include "scan_preprocessing.h"
-#include "tests/lidar/synthetic_world.h"
 
 #include <benchmark/benchmark.h>
 
 #include <random>
 
 namespace sl = superodom::lidar;
-namespace syn = superodom::lidar::synthetic;
+namespace sb = superodom::lidar::simbench;
+namespace sim = superodom::sim;
 
 namespace {
 
-sl::ScanInput toScan(const syn::Sweep& s, int64_t t) {
-  sl::ScanInput in;
-  in.t = t;
-  in.points.resize(s.offset.size());
-  for (size_t i = 0; i < s.offset.size(); ++i)
-    in.points[i] = sl::Vec3(s.xyz[3 * i], s.xyz[3 * i + 1], s.xyz[3 * i + 2]);
-  in.time_offset = s.offset;
-  return in;
-}
-
-bool predict(sod_time_ns t, sl::PredictedPose* out) {
-  const double ts = static_cast<double>(t) / syn::kNsPerS;
-  out->T_W_B = syn::predictedPose(ts);
-  out->covariance = sl::Mat6::Identity() * (1e-4 + 0.01 * ts);
-  out->covariance_valid = true;
-  return true;
-}
-
-void BM_LidarScan(benchmark::State& state) {
-  const int64_t t0 = 0, t1 = 100000000;
-  const auto s0 = toScan(syn::makeSweep(t0, 0.288), t0);  // 1250 columns x 16 rings
-  const auto s1 = toScan(syn::makeSweep(t1, 0.288), t1);
-  sl::LidarOdometry warm(sl::LidarParams{}, syn::kT_B_L);
-  warm.process(s0, predict);
-  size_t factors = 0;
+void BM_LioScan(benchmark::State& state, const char* scenario) {
+  const sim::Scenario s = sim::makeScenario(scenario);
+  const sim::Trajectory traj = sim::makeScenarioTrajectory(s, s.default_motion, 20.0);
+  sim::LidarModel lidar(s.rig.lidar, 1);
+  const sl::Pose T_B_L = sb::toPose(s.rig.lidar.T_B_L);
+  const sl::PosePredictor predict = [&traj](sod_time_ns t, sl::PredictedPose* out) {
+    return sb::predictFromTruth(traj, t, out);
+  };
+  // Ten sweeps (1 s of walking, ~1.2 m) build the map; the eleventh is the one measured.
+  sl::LidarOdometry warm(sl::LidarParams{}, T_B_L);
+  const double t_first = 8.0;
+  for (int k = 0; k < 10; ++k) {
+    const auto out =
+        warm.process(sb::toScanInput(lidar.sweep(traj, s.world, t_first + 0.1 * k)), predict);
+    if (k > 0 && !out.has_factor) {
+      state.SkipWithError(("warm-up sweep without a factor: " + out.problem).c_str());
+      return;
+    }
+  }
+  const sl::ScanInput scan = sb::toScanInput(lidar.sweep(traj, s.world, t_first + 1.0));
+  size_t factors = 0, corr = 0;
   for (auto _ : state) {
     state.PauseTiming();
-    sl::LidarOdometry odom = warm;  // the state after the first sweep
+    sl::LidarOdometry odom = warm;  // the state after the warm-up sweeps
     state.ResumeTiming();
-    const sl::ScanOutput out = odom.process(s1, predict);
+    const sl::ScanOutput out = odom.process(scan, predict);
     factors += out.has_factor;
+    corr = out.icp.num_correspondences[0] + out.icp.num_correspondences[1] +
+           out.icp.num_correspondences[2];
     benchmark::DoNotOptimize(out.T_B0_B1.t.data());
   }
   if (factors != static_cast<size_t>(state.iterations())) state.SkipWithError("no factor emitted");
-  state.counters["points"] = static_cast<double>(s1.points.size());
+  state.counters["points"] = static_cast<double>(scan.points.size());
+  state.counters["map_points"] = static_cast<double>(warm.map().numPoints());
+  state.counters["correspondences"] = static_cast<double>(corr);
 }
-BENCHMARK(BM_LidarScan)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_LioScan, courtyard, "courtyard")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_LioScan, corridor, "corridor")->Unit(benchmark::kMillisecond);
 
 void BM_OctreeKnn(benchmark::State& state) {
   std::mt19937 rng(1);
@@ -79,25 +84,22 @@ void BM_OctreeKnn(benchmark::State& state) {
 BENCHMARK(BM_OctreeKnn);
 
 void BM_OctreeInsertScan(benchmark::State& state) {
-  const auto sweep = toScan(syn::makeSweep(0, 0.288), 0);
-  const auto ds = sl::voxelDownsample(sweep.points, 0.3, 6000);
+  const sim::Scenario s = sim::makeScenario("courtyard");
+  const sim::Trajectory traj = sim::makeScenarioTrajectory(s, s.default_motion, 20.0);
+  sim::LidarModel lidar(s.rig.lidar, 1);
+  const sl::Pose T_B_L = sb::toPose(s.rig.lidar.T_B_L);
   sl::DynamicOctreeMap base;
-  for (int k = 0; k < 10; ++k) {  // a map grown over ten sweeps along the trajectory
-    const sl::Pose T = syn::truePose(0.1 * k) * syn::kT_B_L;
-    std::vector<sl::Vec3> w(ds.size());
-    for (size_t i = 0; i < ds.size(); ++i) w[i] = T * ds[i];
-    base.insert(w);
-  }
-  const sl::Pose T = syn::truePose(1.05) * syn::kT_B_L;
-  std::vector<sl::Vec3> w(ds.size());
-  for (size_t i = 0; i < ds.size(); ++i) w[i] = T * ds[i];
+  for (int k = 0; k < 10; ++k)  // a map grown over ten sweeps along the trajectory
+    base.insert(sb::truthRegisteredScan(lidar.sweep(traj, s.world, 8.0 + 0.1 * k), traj, T_B_L));
+  const auto w = sb::truthRegisteredScan(lidar.sweep(traj, s.world, 9.0), traj, T_B_L);
   for (auto _ : state) {
     state.PauseTiming();
     sl::DynamicOctreeMap map = base;
     state.ResumeTiming();
     benchmark::DoNotOptimize(map.insert(w));
   }
-  state.counters["points"] = static_cast<double>(ds.size());
+  state.counters["points"] = static_cast<double>(w.size());
+  state.counters["map_points"] = static_cast<double>(base.numPoints());
 }
 BENCHMARK(BM_OctreeInsertScan)->Unit(benchmark::kMicrosecond);
 
