@@ -396,11 +396,14 @@ void Estimator::rejectLocked(const std::string& plugin, const std::string& reaso
                              const std::string& detail) {
   auto& c = counts_[plugin];
   const uint64_t n = ++c.rejected[reason];
-  // The first rejection of each kind, and then every 100th, goes into the event log.
+  // The first rejection of each kind, and then every 100th, goes into the event log. They are
+  // the core's decisions, not the plugin's health, so the module is "core" and the plugin is
+  // named in the reason.
   if (n == 1 || n % 100 == 0)
-    addEvent(t, plugin, "degraded",
-             "factor rejected (" + reason + (n > 1 ? ", " + std::to_string(n) + " so far" : "") +
-                 ")" + (detail.empty() ? "" : ": " + detail));
+    addEvent(t, "core", "degraded",
+             "factor from " + plugin + " rejected (" + reason +
+                 (n > 1 ? ", " + std::to_string(n) + " so far" : "") + ")" +
+                 (detail.empty() ? "" : ": " + detail));
 }
 
 void Estimator::reportHealth(const std::string& plugin, sod_health_state state, sod_time_ns t,
@@ -624,8 +627,9 @@ void Estimator::commitStaged(sod_time_ns horizon) {
         rejectLocked(s.plugin, "gate", s.factor.t1, os.str());
         continue;
       }
-      addEvent(s.factor.t1, s.plugin, "degraded",
-               "gate reset after " + std::to_string(run) + " consecutive rejections: " +
+      addEvent(s.factor.t1, "core", "degraded",
+               "gate reset for " + s.plugin + " after " + std::to_string(run) +
+                   " consecutive rejections: " +
                    os.str() + " accepted to re-anchor the IMU prediction");
     }
     consecutive_gated_[s.plugin] = 0;

@@ -161,7 +161,8 @@ TEST(Estimator, GateRejectsAFactorOneMetreOff) {
   EXPECT_LT(o.max_error_after_init, 0.05);
   bool logged = false;
   for (const auto& e : o.est->healthEvents())
-    if (e.module == "odom" && e.reason.find("gate") != std::string::npos) logged = true;
+    if (e.module == "core" && e.reason.find("factor from odom rejected (gate") != std::string::npos)
+      logged = true;
   EXPECT_TRUE(logged);
 }
 
