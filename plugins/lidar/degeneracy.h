@@ -20,7 +20,7 @@ namespace superodom {
 namespace lidar {
 
 struct DegeneracyParams {
-  double min_eigenvalue = 0.05;      // threshold on lambda_i / m (m = residual rows)
+  double min_eigenvalue = 0.025;     // threshold on lambda_i / m (m = residual rows)
   double degenerate_variance = 1e2;  // variance along a degenerate direction [m^2 or rad^2]
 };
 

@@ -169,9 +169,14 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
   const Mat6 G = extrinsicConjugationJacobian(T_B_L_, T_L0_L1) * G1;
   const Mat6 Ginv = G.inverse();
   const Mat6 N_out = Ginv.transpose() * out.icp.normal_matrix * Ginv;
-  out.degeneracy = analyzeDegeneracy(N_out, out.icp.residual_dimension, out.icp.residual_variance,
+  out.degeneracy = analyzeDegeneracy(N_out, out.icp.residual_dimension,
+                                     out.icp.residual_variance * params_.residual_correlation,
                                      params_.degeneracy);
   out.covariance = out.degeneracy.covariance;
+  out.covariance.diagonal().head<3>().array() +=
+      params_.bias_sigma_translation * params_.bias_sigma_translation;
+  out.covariance.diagonal().tail<3>().array() +=
+      params_.bias_sigma_rotation * params_.bias_sigma_rotation;
   out.T_B0_B1 = T_B_L_ * T_L0_L1 * T_L_B_;
   out.has_factor = true;
   out.T_M_B = T_M_L * T_L_B_;

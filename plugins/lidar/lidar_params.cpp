@@ -48,6 +48,9 @@ LidarParams parseLidarParams(const std::string& json_text) {
   boolean(r, "deskew", p.deskew);
   number(r, "deskew_sample_interval", p.deskew_sample_interval, jp::Range{1e-4, 1.0});
   number(r, "map_radius", p.map_radius, kPositive);
+  number(r, "residual_correlation", p.residual_correlation, jp::Range::atLeast(1.0));
+  number(r, "bias_sigma_translation", p.bias_sigma_translation, kNonNegative);
+  number(r, "bias_sigma_rotation", p.bias_sigma_rotation, kNonNegative);
   number(r, "prior_min_sigma_translation", p.prior_min_sigma_translation, kPositive);
   number(r, "prior_min_sigma_rotation", p.prior_min_sigma_rotation, kPositive);
   number(r, "prior_default_sigma_translation", p.prior_default_sigma_translation, kPositive);
@@ -78,6 +81,8 @@ LidarParams parseLidarParams(const std::string& json_text) {
     boolean(i, "use_point", p.icp.use_point);
     boolean(i, "use_line", p.icp.use_line);
     boolean(i, "use_plane", p.icp.use_plane);
+    number(i, "ring_arc_sin", p.icp.ring_arc_sin, jp::Range{0.0, 1.0});
+    number(i, "ring_arc_radius", p.icp.ring_arc_radius, kPositive);
     i.finish();
   }
   {

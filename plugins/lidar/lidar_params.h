@@ -27,6 +27,15 @@ struct LidarParams {
   IcpParams icp;
   DynamicOctreeMapParams map;
   double map_radius = 150.0;  // [m] voxels farther from the sensor are dropped
+  // Honest covariance of the relative pose (see README "Covariance"): the Hessian part
+  // sigma_hat^2 N^-1 is multiplied by residual_correlation (neighbouring residuals share map
+  // points, so m rows carry about m / residual_correlation independent ones), and the
+  // scan-to-map bias that no residual statistic sees (ring sampling, map discretisation) is
+  // added as an independent error of bias_sigma_translation [m] / bias_sigma_rotation [rad] per
+  // factor, measured against the simulator's ground truth (tests/lidar/test_lidar_consistency).
+  double residual_correlation = 2.0;
+  double bias_sigma_translation = 0.0015;  // [m]
+  double bias_sigma_rotation = 0.0005;     // [rad]
   DegeneracyParams degeneracy;
   // IMU prior: relative-motion covariance floors, and the fallback when the host's covariance
   // is missing or not positive-definite.

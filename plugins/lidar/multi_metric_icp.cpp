@@ -43,6 +43,15 @@ Mat3 metricMatrix(const Correspondence& c) {
 
 int residualDim(FeatureType t) { return t == FeatureType::kPlane ? 1 : 3; }
 
+// True when direction v_S (scan frame) lies within asin(max_sin) of the cone of constant
+// elevation through the scan point p_S, whose normal is the elevation direction e_el.
+bool isRingArc(const Vec3& p, const Vec3& v_S, double max_sin) {
+  const double rho = std::hypot(p.x(), p.y()), range = p.norm();
+  if (!(rho > 1e-6)) return false;
+  const Vec3 e_el(-p.x() * p.z() / (rho * range), -p.y() * p.z() / (rho * range), rho / range);
+  return std::abs(v_S.dot(e_el)) < max_sin;
+}
+
 }  // namespace
 
 std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& features,
@@ -69,8 +78,6 @@ std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& feat
     if (static_cast<int>(found.size()) < params.map_neighbors) continue;
     nb.clear();
     for (const auto& n : found) nb.push_back(n.point);
-    const PcaResult pca = computePca(nb);
-    if (!pca.valid) continue;
     // Eq. w2: w = 1 - sum_i (p_i - p_bar)^T A (p_i - p_bar) / (k d_max^2). With the PCA of the
     // map neighbours the sum over k equals k * lambda_3 for a plane (A = n n^T) and
     // k * (lambda_2 + lambda_3) for a line (A = I - v v^T). d_max is squared so that the ratio
@@ -82,6 +89,24 @@ std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& feat
     // it is linear, and not at all where it is scattered.
     Correspondence c;
     c.p = f.p;
+    PcaResult pca = computePca(nb);
+    if (!pca.valid) continue;
+    if (pca.sigma_1d > pca.sigma_2d && pca.sigma_1d >= pca.sigma_3d &&
+        isRingArc(f.p, T_M_S.R.transpose() * pca.principal, params.ring_arc_sin)) {
+      // A map "line" lying in the cone that the scan point's ring sweeps (a curve of constant
+      // elevation seen from the sensor) is a ring arc on a surface, not an edge: its
+      // point-to-line residual measures where the rings happened to hit, not a misalignment (a
+      // 0.1 deg pitch moves a ring on the ground at 30 m by ~1 m, on a wall at 45 m by 8 cm),
+      // and pulls the scan onto the previous sweeps' rings. The surface is found in a wider
+      // neighbourhood that reaches the adjacent rings; it is matched point-to-plane if planar,
+      // else not at all.
+      const auto wide = map.radius(pm, params.ring_arc_radius);
+      if (static_cast<int>(wide.size()) <= params.map_neighbors) continue;
+      nb.clear();
+      for (const auto& n : wide) nb.push_back(n.point);
+      pca = computePca(nb);
+      if (!pca.valid || !(pca.sigma_2d >= pca.sigma_1d && pca.sigma_2d >= pca.sigma_3d)) continue;
+    }
     c.q = pca.mean;
     if (pca.sigma_2d >= pca.sigma_1d && pca.sigma_2d >= pca.sigma_3d && params.use_plane) {
       c.type = FeatureType::kPlane;

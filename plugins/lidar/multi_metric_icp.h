@@ -36,7 +36,7 @@ struct IcpParams {
   int map_neighbors = 8;                     // k of the map k-NN per feature
   double point_sigma = 0.05;                 // residual whitening in the solve [m]
   double robust_scale = 0.1;                 // Cauchy scale [m]
-  double d_max = 0.2;         // eq. w2: max RMS distance of map neighbours to line/plane [m]
+  double d_max = 0.08;        // eq. w2: max RMS distance of map neighbours to line/plane [m]
   double sigma_3d_max = 1.0;  // eq. w1: sigma_3Dmax; w = min(1, sigma_3D / sigma_3Dmax)
   double min_weight = 0.05;   // correspondences with w below this are dropped
   double convergence_translation = 1e-4;  // [m]
@@ -44,6 +44,10 @@ struct IcpParams {
   int min_correspondences = 30;           // fewer -> result.valid = false
   double min_residual_sigma = 0.01;       // floor of the residual std used in the covariance [m]
   bool use_point = true, use_line = true, use_plane = true;
+  // Map lines within asin(ring_arc_sin) of the cone the scan point's ring sweeps are ring arcs,
+  // not edges, and are not matched (0.5 = 30 deg).
+  double ring_arc_sin = 0.5;
+  double ring_arc_radius = 1.5;  // [m] neighbourhood searched for the surface under a ring arc
 };
 
 // Pose prior on T_M_S with covariance over [dp_M, dtheta_S] (e.g. the IMU prediction).

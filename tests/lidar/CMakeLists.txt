@@ -9,3 +9,5 @@ target_include_directories(test_lidar_plugin PRIVATE ${PROJECT_SOURCE_DIR}/plugi
 add_dependencies(test_lidar_plugin superodom_plugin_lidar)
 superodom_add_test(test_lidar_odometry SOURCES test_lidar_odometry.cpp LIBS superodom_lidar_core)
 add_dependencies(test_lidar_odometry superodom-lidar-align)
+# NEES of the emitted factors against the simulator's ground truth (core/sim, fixed seed).
+superodom_add_test(test_lidar_consistency SOURCES test_lidar_consistency.cpp LIBS superodom_lidar_core superodom_sim)

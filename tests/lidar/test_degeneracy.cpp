@@ -87,7 +87,10 @@ TEST(Degeneracy, CorridorIsDegenerateAlongItsAxis) {
 TEST(Degeneracy, ClosedRoomIsNotDegenerate) {
   const RegistrationResult r = registerCorridor(true);
   ASSERT_TRUE(r.icp.valid);
-  EXPECT_FALSE(r.degeneracy.isDegenerate()) << r.degeneracy.summary();
+  EXPECT_FALSE(r.degeneracy.isDegenerate())
+      << r.degeneracy.summary() << " corr " << r.icp.num_correspondences[0] << "/"
+      << r.icp.num_correspondences[1] << "/" << r.icp.num_correspondences[2] << " ev "
+      << r.degeneracy.eigenvalues.transpose();
   EXPECT_LT(r.covariance(0, 0), 1e-3);
   EXPECT_NEAR(r.icp.T.t.x(), 0.3, 0.01);
 }

@@ -193,23 +193,29 @@ TEST_F(LidarPluginTest, CorridorReportsDegradedAlongXThenRecovers) {
       << host.health.front().second;
   EXPECT_EQ(host.health.back().first, SOD_HEALTH_OK) << host.health.back().second;
   ASSERT_EQ(host.factors.size(), 13u);
-  // While the end wall is out of range: the translation covariance is one large variance along
-  // the corridor axis (in B0: R_W_B0^T e_x) and small across it.
+  // While the end wall is out of range: the corridor axis (in B0: R_W_B0^T e_x) lies in the span
+  // of the inflated translation directions, and across the corridor (y) the variance stays small.
+  // (z can be inflated too: floor and ceiling rings are far apart in a one-ring-deep map, and
+  // ring arcs are not used as lines, see multi_metric_icp.cpp.)
   int degenerate_factors = 0;
   for (const auto& f : host.factors) {
     Mat6 C;
     for (int i = 0; i < 36; ++i) C(i / 6, i % 6) = f.covariance[i];
     EXPECT_EQ(Eigen::LLT<Mat6>(C).info(), Eigen::Success);
-    if (C.diagonal().maxCoeff() < 10.0) continue;
+    const Mat3 R_W_B0 = truePose(static_cast<double>(f.t0) / kNsPerS).R;
+    const Vec3 axis_B0 = R_W_B0.transpose() * Vec3::UnitX();
+    const Vec3 across_B0 = R_W_B0.transpose() * Vec3::UnitY();
+    const Mat3 Ct = C.topLeftCorner<3, 3>();
+    if (axis_B0.dot(Ct * axis_B0) < 10.0) continue;
     ++degenerate_factors;
-    const Eigen::SelfAdjointEigenSolver<Mat3> es(C.topLeftCorner<3, 3>());
-    const Vec3 axis_B0 =
-        truePose(static_cast<double>(f.t0) / kNsPerS).R.transpose() * Vec3::UnitX();
-    EXPECT_GT(es.eigenvalues()(2), 10.0);
-    EXPECT_GT(std::abs(es.eigenvectors().col(2).dot(axis_B0)), 0.95);
-    if (f.t0 > 0) {  // the first factor (a one-scan map) also lacks z
-      EXPECT_LT(es.eigenvalues()(1), 1e-2);
-    }
+    // The inflated variance is along the axis (not a mix with the observed directions).
+    const Eigen::SelfAdjointEigenSolver<Mat3> es(Ct);
+    Vec3 in_span = Vec3::Zero();
+    for (int i = 0; i < 3; ++i)
+      if (es.eigenvalues()(i) > 10.0)
+        in_span += es.eigenvectors().col(i).dot(axis_B0) * es.eigenvectors().col(i);
+    EXPECT_GT(in_span.norm(), 0.95);
+    EXPECT_LT(across_B0.dot(Ct * across_B0), 1e-2);
   }
   EXPECT_GE(degenerate_factors, 3);
   Mat6 L;
