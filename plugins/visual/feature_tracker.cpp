@@ -37,7 +37,7 @@ const std::vector<TrackedFeature>& FeatureTracker::track(const cv::Mat& gray) {
                                 std::to_string(gray.cols) + "x" + std::to_string(gray.rows));
   stats_ = FrontEndStats{};
   const cv::Size win(p_.klt_window_px, p_.klt_window_px);
-  std::vector<cv::Mat> pyramid;
+  std::vector<cv::Mat>& pyramid = spare_pyramid_;  // the buffers of two frames ago
   cv::buildOpticalFlowPyramid(gray, pyramid, win, p_.klt_pyramid_levels);
 
   if (!prev_pyramid_.empty() && !features_.empty()) {
@@ -100,45 +100,68 @@ const std::vector<TrackedFeature>& FeatureTracker::track(const cv::Mat& gray) {
 }
 
 cv::Mat shiTomasiResponse(const cv::Mat& gray) {
+  CornerWorkspace ws;
+  cv::Mat eig;
+  shiTomasiResponse(gray, &eig, &ws);
+  return eig;
+}
+
+void shiTomasiResponse(const cv::Mat& gray, cv::Mat* eig, CornerWorkspace* ws) {
   // Gradients in intensity fraction per pixel (Sobel 3x3 has gain 8 on a unit ramp).
-  cv::Mat dx, dy;
   const double s = 1.0 / (8.0 * 255.0);
-  cv::Sobel(gray, dx, CV_32F, 1, 0, 3, s);
-  cv::Sobel(gray, dy, CV_32F, 0, 1, 3, s);
-  cv::Mat xx = dx.mul(dx), xy = dx.mul(dy), yy = dy.mul(dy);
-  const cv::Size block(3, 3);
-  cv::boxFilter(xx, xx, -1, block);
-  cv::boxFilter(xy, xy, -1, block);
-  cv::boxFilter(yy, yy, -1, block);
-  cv::Mat eig(gray.size(), CV_32F);
+  cv::Sobel(gray, ws->dx, CV_32F, 1, 0, 3, s);
+  cv::Sobel(gray, ws->dy, CV_32F, 0, 1, 3, s);
+  ws->xx.create(gray.size(), CV_32F);
+  ws->xy.create(gray.size(), CV_32F);
+  ws->yy.create(gray.size(), CV_32F);
   for (int y = 0; y < gray.rows; ++y) {
-    const float* a = xx.ptr<float>(y);
-    const float* b = xy.ptr<float>(y);
-    const float* c = yy.ptr<float>(y);
-    float* e = eig.ptr<float>(y);
+    const float* gx = ws->dx.ptr<float>(y);
+    const float* gy = ws->dy.ptr<float>(y);
+    float* a = ws->xx.ptr<float>(y);
+    float* b = ws->xy.ptr<float>(y);
+    float* c = ws->yy.ptr<float>(y);
+    for (int x = 0; x < gray.cols; ++x) {
+      a[x] = gx[x] * gx[x];
+      b[x] = gx[x] * gy[x];
+      c[x] = gy[x] * gy[x];
+    }
+  }
+  // 3x3 mean of the structure tensor (in place: OpenCV's box filter handles aliasing).
+  const cv::Size block(3, 3);
+  cv::boxFilter(ws->xx, ws->xx, -1, block);
+  cv::boxFilter(ws->xy, ws->xy, -1, block);
+  cv::boxFilter(ws->yy, ws->yy, -1, block);
+  eig->create(gray.size(), CV_32F);
+  for (int y = 0; y < gray.rows; ++y) {
+    const float* a = ws->xx.ptr<float>(y);
+    const float* b = ws->xy.ptr<float>(y);
+    const float* c = ws->yy.ptr<float>(y);
+    float* e = eig->ptr<float>(y);
     for (int x = 0; x < gray.cols; ++x) {
       const float h = 0.5f * (a[x] - c[x]);
       e[x] = 0.5f * (a[x] + c[x]) - std::sqrt(h * h + b[x] * b[x]);
     }
   }
-  return eig;
 }
 
 void FeatureTracker::detect(const cv::Mat& gray) {
   const int need = p_.max_features - static_cast<int>(features_.size());
   if (need <= 0) return;
   // Occupancy mask: no new corner within min_distance of a tracked one.
-  cv::Mat mask(gray.size(), CV_8UC1, cv::Scalar(255));
+  mask_.create(gray.size(), CV_8UC1);
+  mask_.setTo(cv::Scalar(255));
+  cv::Mat& mask = mask_;
   for (const auto& f : features_)
     cv::circle(mask, cv::Point(static_cast<int>(f.px.x()), static_cast<int>(f.px.y())),
                p_.min_distance_px, cv::Scalar(0), cv::FILLED);
-  const cv::Mat eig = shiTomasiResponse(gray);
+  shiTomasiResponse(gray, &eig_, &corner_ws_);
+  const cv::Mat& eig = eig_;
   double max_eig = 0;
   cv::minMaxLoc(eig, nullptr, &max_eig);
   const float thr =
       static_cast<float>(std::max(p_.min_corner_response, p_.quality_level * max_eig));
-  cv::Mat dil;
-  cv::dilate(eig, dil, cv::Mat());  // 3x3 non-maximum suppression
+  cv::dilate(eig, dil_, cv::Mat());  // 3x3 non-maximum suppression
+  const cv::Mat& dil = dil_;
 
   const int cells = p_.grid_cols * p_.grid_rows;
   const int quota = std::max(1, (p_.max_features + cells - 1) / cells);
@@ -207,7 +230,7 @@ void FeatureTracker::matchStereo(const cv::Mat& gray_right, const CameraModel& c
     throw std::invalid_argument("FeatureTracker::matchStereo: right image does not match camera 1");
   if (prev_pyramid_.empty()) return;
   const cv::Size win(p_.klt_window_px, p_.klt_window_px);
-  std::vector<cv::Mat> right;
+  std::vector<cv::Mat>& right = right_pyramid_;
   cv::buildOpticalFlowPyramid(gray_right, right, win, p_.stereo_pyramid_levels);
   std::vector<cv::Point2f> left_pts, right_pts, back;
   // Initial guess: the corner's ray at a typical depth mapped into view 1, which absorbs the

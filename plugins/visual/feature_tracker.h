@@ -35,6 +35,12 @@ struct FrontEndParams {
   double stereo_min_depth = 0.2, stereo_max_depth = 40.0;  // accepted stereo depth [m]
 };
 
+// Intermediate images of shiTomasiResponse, kept between calls: a fresh 640x512 float image
+// per frame costs more in page faults than its arithmetic.
+struct CornerWorkspace {
+  cv::Mat dx, dy, xx, xy, yy;
+};
+
 struct TrackedFeature {
   uint64_t id = 0;
   Eigen::Vector2d px;  // distorted pixel in view 0
@@ -81,6 +87,10 @@ class FeatureTracker {
   FrontEndParams p_;
   CameraModel cam0_;
   std::vector<cv::Mat> prev_pyramid_;
+  // Buffers reused from frame to frame (the pyramid of two frames ago is rebuilt in place).
+  std::vector<cv::Mat> spare_pyramid_, right_pyramid_;
+  CornerWorkspace corner_ws_;
+  cv::Mat eig_, dil_, mask_;
   std::vector<TrackedFeature> features_;
   uint64_t next_id_ = 1;
   FrontEndStats stats_;
@@ -91,6 +101,8 @@ class FeatureTracker {
 // Shi-Tomasi corner response: the smaller eigenvalue of the 3x3-averaged structure tensor of the
 // intensity gradient, with the gradient in (intensity / 255) per pixel. CV_32F, same size.
 cv::Mat shiTomasiResponse(const cv::Mat& gray);
+// Same, into `eig`, with the intermediate images kept in `ws` between calls.
+void shiTomasiResponse(const cv::Mat& gray, cv::Mat* eig, CornerWorkspace* ws);
 
 double triangulateStereo(const Eigen::Vector2d& m0, const Eigen::Vector2d& m1,
                          const Eigen::Isometry3d& T_C0_C1);

@@ -115,6 +115,40 @@ void linearise(const std::vector<std::shared_ptr<ceres::CostFunction>>& costs,
   PoseManifold manifold;
   for (size_t t = 0; t < costs.size(); ++t) {
     const ceres::CostFunction& c = *costs[t];
+    // Fast path (most terms): the reprojection cost gives its tangent Jacobians directly.
+    if (const auto* rc = dynamic_cast<const ReprojectionCost*>(&c)) {
+      Eigen::Vector2d r;
+      Eigen::Matrix<double, 2, 6> Ja, Jk;
+      Eigen::Vector2d Jrho;
+      if (!rc->evaluateTangent(blocks[t].data(), r.data(), &Ja, &Jk, &Jrho)) continue;
+      double w = 1.0;
+      if (losses[t]) {
+        double rho[3];
+        losses[t]->Evaluate(r.squaredNorm(), rho);
+        w = std::sqrt(std::max(rho[1], 0.0));
+      }
+      Eigen::Matrix<double, 2, 13> Jt;
+      Jt << Ja, Jk, Jrho;
+      Jt *= w;
+      r *= w;
+      const int sizes13[3] = {6, 6, 1}, col0[3] = {0, 6, 12};
+      int off[3];
+      for (int b = 0; b < 3; ++b) {
+        const auto it = index.find(blocks[t][b]);
+        off[b] = it == index.end() ? -1 : it->second.first;
+      }
+      for (int a = 0; a < 3; ++a) {
+        if (off[a] < 0) continue;
+        g->segment(off[a], sizes13[a]).noalias() +=
+            Jt.middleCols(col0[a], sizes13[a]).transpose() * r;
+        for (int b = 0; b < 3; ++b) {
+          if (off[b] < 0) continue;
+          H->block(off[a], off[b], sizes13[a], sizes13[b]).noalias() +=
+              Jt.middleCols(col0[a], sizes13[a]).transpose() * Jt.middleCols(col0[b], sizes13[b]);
+        }
+      }
+      continue;
+    }
     const int m = c.num_residuals();
     const auto& sizes = c.parameter_block_sizes();
     std::vector<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> J(
@@ -402,10 +436,17 @@ WindowResult SlidingWindow::addKeyframe(const KeyframeInput& in) {
     ++n;
   }
   res.reprojection_rms_px = n ? std::sqrt(sum2 / n) : 0.0;
+  // Drop the outliers' terms before their landmarks (the terms point at their inverse depth).
+  if (!bad.empty())
+    terms.erase(std::remove_if(terms.begin(), terms.end(),
+                               [&](const Term& t) { return t.landmark && bad.count(t.landmark); }),
+                terms.end());
   for (uint64_t id : bad) {
     lms_.erase(id);
     res.outliers.push_back(id);
   }
+  for (const auto& [id, lm] : lms_)
+    if (lm.depth_prior) ++res.num_depth_priors;
 
   Keyframe& last = kfs_.back();
   res.p_W = pOf(last.pose);
@@ -418,78 +459,112 @@ WindowResult SlidingWindow::addKeyframe(const KeyframeInput& in) {
     res.t1 = last.t;
     res.T_B0_B1 = Eigen::Translation3d(qi.conjugate() * (pOf(last.pose) - pOf(prev.pose))) *
                   (qi.conjugate() * qj);
-    std::vector<Term> lin = buildTerms(true);
-    res.covariance = relativeCovariance(lin);
+    res.covariance = relativeCovariance(terms);
   }
-  if (static_cast<int>(kfs_.size()) > p_.window_size) marginaliseOldest();
+  if (static_cast<int>(kfs_.size()) > p_.window_size) marginaliseOldest(terms);
   return res;
 }
 
 Matrix6d SlidingWindow::relativeCovariance(const std::vector<Term>& terms) {
-  // Index: keyframe states first (15 each), then landmarks (1 each).
+  // Only the landmark terms (reprojection, stereo, LiDAR depth prior) count: the emitted factor
+  // must not carry the IMU's information a second time. Their information has a gauge freedom
+  // (a rigid motion of the whole window, and the scale too for a monocular window without
+  // depth), under which T_i^-1 T_j is invariant; fixing keyframe i (the older of the pair)
+  // removes the rigid gauge exactly, and the remaining unobserved directions are bounded by
+  // max_output_sigma_* below.
+  const int nk = static_cast<int>(kfs_.size());
+  const int ki = nk - 2, kj = nk - 1;
   std::unordered_map<const double*, std::pair<int, int>> index;
   int dim = 0;
-  for (auto& k : kfs_) {
-    index[k.pose] = {dim, 6};
-    index[k.vb] = {dim + 6, 9};
-    dim += 15;
+  for (int k = 0; k < nk; ++k) {
+    if (k == ki) continue;  // gauge: held fixed
+    index[kfs_[k].pose] = {dim, 6};
+    dim += 6;
   }
   const int nx = dim;
-  for (const auto& t : terms)
-    if (t.landmark && !index.count(t.blocks.back())) index[t.blocks.back()] = {dim++, 1};
+  std::vector<Term> visual;
+  for (const auto& t : terms) {
+    if (!t.landmark) continue;
+    visual.push_back(t);
+    if (!index.count(t.blocks.back())) index[t.blocks.back()] = {dim++, 1};
+  }
   Eigen::MatrixXd H;
   Eigen::VectorXd g;
-  lineariseTerms(terms, index, dim, &H, &g);
+  lineariseTerms(visual, index, dim, &H, &g);
   // Schur complement of the landmarks: each residual touches one inverse depth, so H_ll is
-  // diagonal.
+  // diagonal; an inverse depth without information is left out (pseudo-inverse).
   const int nl = dim - nx;
   Eigen::MatrixXd Hxx = H.topLeftCorner(nx, nx);
   if (nl > 0) {
-    const Eigen::VectorXd d = H.bottomRightCorner(nl, nl).diagonal().array().max(1e-12).inverse();
+    const Eigen::ArrayXd hll = H.bottomRightCorner(nl, nl).diagonal().array();
+    const Eigen::VectorXd d = (hll > 1e-12).select(hll.inverse(), 0.0).matrix();
     const Eigen::MatrixXd Hxl = H.topRightCorner(nx, nl);
-    Hxx -= Hxl * d.asDiagonal() * Hxl.transpose();
+    Hxx.noalias() -= Hxl * d.asDiagonal() * Hxl.transpose();
   }
-  Hxx = 0.5 * (Hxx + Hxx.transpose()).eval();
-  Hxx.diagonal().array() += 1e-9;
-  const int i = (static_cast<int>(kfs_.size()) - 2) * 15, j = i + 15;
-  // Marginal covariance of (pose_i, pose_j): the corresponding columns of H^-1.
-  Eigen::MatrixXd E = Eigen::MatrixXd::Zero(nx, 12);
-  E.block<6, 6>(i, 0).setIdentity();
-  E.block<6, 6>(j, 6).setIdentity();
-  const Eigen::MatrixXd S = Hxx.ldlt().solve(E);
-  Eigen::Matrix<double, 12, 12> Cij;
-  Cij.topRows<6>() = S.middleRows(i, 6);
-  Cij.bottomRows<6>() = S.middleRows(j, 6);
-  const Keyframe& a = kfs_[kfs_.size() - 2];
-  const Keyframe& b = kfs_.back();
-  const auto Jr = relativePoseJacobian(pOf(a.pose), qOf(a.pose), pOf(b.pose), qOf(b.pose));
-  Matrix6d C = Jr * Cij * Jr.transpose();
+  // Marginal information of keyframe j: the other free keyframes eliminated by Schur
+  // complement (pseudo-inverse: a keyframe may see no landmark at all).
+  const int j = (kj > ki ? kj - 1 : kj) * 6;
+  Eigen::Matrix<double, 6, 6> Hj = Hxx.block<6, 6>(j, j);
+  const int no = nx - 6;
+  if (no > 0) {
+    Eigen::MatrixXd Hoo(no, no), Hjo(6, no);
+    std::vector<int> rows;
+    for (int r = 0; r < nx; ++r)
+      if (r < j || r >= j + 6) rows.push_back(r);
+    for (int a2 = 0; a2 < no; ++a2) {
+      for (int b2 = 0; b2 < no; ++b2) Hoo(a2, b2) = Hxx(rows[a2], rows[b2]);
+      Hjo.col(a2) = Hxx.block<6, 1>(j, rows[a2]);
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (Hoo + Hoo.transpose()));
+    const Eigen::VectorXd ev = es.eigenvalues();
+    const double floor = 1e-9 * std::max(1.0, ev.maxCoeff());
+    const Eigen::VectorXd inv = (ev.array() > floor).select(ev.array().inverse(), 0.0).matrix();
+    const Eigen::MatrixXd B = Hjo * es.eigenvectors();
+    Hj.noalias() -= B * inv.asDiagonal() * B.transpose();
+  }
+  Hj = 0.5 * (Hj + Hj.transpose()).eval();
+  // T_ij's tangent from keyframe j's (keyframe i fixed): dxi_ij = Jj dxi_j, so the information
+  // of T_ij is Jj^-T Hj Jj^-1.
+  const Keyframe& a = kfs_[ki];
+  const Keyframe& b = kfs_[kj];
+  const Eigen::Matrix<double, 6, 12> Jr =
+      relativePoseJacobian(pOf(a.pose), qOf(a.pose), pOf(b.pose), qOf(b.pose));
+  const Matrix6d Jj_inv = Jr.rightCols<6>().inverse();
+  Matrix6d Hrel = Jj_inv.transpose() * Hj * Jj_inv;
+  // Bound the unobserved directions: in units of the ceilings (D), every eigenvalue of the
+  // information is raised to at least 1, i.e. no direction is less certain than the ceiling.
+  Eigen::Matrix<double, 6, 1> dsig;
+  dsig << Eigen::Vector3d::Constant(p_.max_output_sigma_translation),
+      Eigen::Vector3d::Constant(p_.max_output_sigma_rotation);
+  const Matrix6d S = dsig.asDiagonal() * (0.5 * (Hrel + Hrel.transpose())) * dsig.asDiagonal();
+  Eigen::SelfAdjointEigenSolver<Matrix6d> e6(S);
+  const Eigen::Matrix<double, 6, 1> lam = e6.eigenvalues().array().max(1.0).matrix();
+  const Matrix6d Sinv =
+      e6.eigenvectors() * lam.cwiseInverse().asDiagonal() * e6.eigenvectors().transpose();
+  Matrix6d C = dsig.asDiagonal() * Sinv * dsig.asDiagonal();
   return 0.5 * (C + C.transpose());
 }
 
-void SlidingWindow::marginaliseOldest() {
+void SlidingWindow::marginaliseOldest(const std::vector<Term>& all) {
   Keyframe& old = kfs_.front();
   const uint64_t old_uid = old.uid;
-  std::vector<Term> all = buildTerms(true);
   // Dropped: the oldest state and the inverse depths anchored in it.
   std::unordered_map<const double*, std::pair<int, int>> index;
-  int dim = 0;
   index[old.pose] = {0, 6};
   index[old.vb] = {6, 9};
-  dim = 15;
   std::set<const double*> dropped_rho;
   for (auto& [id, lm] : lms_)
     if (lm.anchor == old_uid && lm.initialised) dropped_rho.insert(&lm.rho);
-  for (const double* r : dropped_rho) index[r] = {dim++, 1};
-  const int nm = dim;
   std::vector<Term> involved;
   for (const auto& t : all) {
     bool touches = false;
     for (double* b : t.blocks)
-      if (index.count(b)) touches = true;
+      if (b == old.pose || b == old.vb || dropped_rho.count(b)) touches = true;
     if (touches) involved.push_back(t);
   }
   // Kept: every other keyframe touched by the involved terms (pose and vb together).
+  // Layout: [old (15) | kept keyframes (15 each) | dropped inverse depths (1 each)].
+  int dim = 15;
   std::vector<uint64_t> kept;
   for (size_t i = 1; i < kfs_.size(); ++i) {
     bool touched = false;
@@ -503,23 +578,36 @@ void SlidingWindow::marginaliseOldest() {
       dim += 15;
     }
   }
+  const int nx = dim;
+  for (const double* r : dropped_rho) index[r] = {dim++, 1};
+  const int nl = dim - nx;
   Eigen::MatrixXd H;
   Eigen::VectorXd g;
   lineariseTerms(involved, index, dim, &H, &g);
-  const int nr = dim - nm;
+  const int nr = nx - 15;
   if (nr > 0) {
-    const Eigen::MatrixXd Hmm =
-        0.5 * (H.topLeftCorner(nm, nm) + H.topLeftCorner(nm, nm).transpose());
-    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(Hmm);
-    const Eigen::VectorXd ev = es.eigenvalues();
-    Eigen::VectorXd inv = Eigen::VectorXd::Zero(nm);
-    for (int i = 0; i < nm; ++i)
-      if (ev(i) > 1e-8) inv(i) = 1.0 / ev(i);
-    const Eigen::MatrixXd Hmm_inv =
+    // 1) The dropped inverse depths: their block is diagonal (one per residual).
+    Eigen::MatrixXd Hxx = H.topLeftCorner(nx, nx);
+    Eigen::VectorXd gx = g.head(nx);
+    if (nl > 0) {
+      const Eigen::ArrayXd hll = H.bottomRightCorner(nl, nl).diagonal().array();
+      const Eigen::VectorXd d = (hll > 1e-8).select(hll.inverse(), 0.0).matrix();
+      const Eigen::MatrixXd HxlD = H.topRightCorner(nx, nl) * d.asDiagonal();
+      Hxx.noalias() -= HxlD * H.topRightCorner(nx, nl).transpose();
+      gx.noalias() -= HxlD * g.tail(nl);
+    }
+    // 2) The oldest state (15x15, pseudo-inverse for unobserved directions).
+    const Eigen::Matrix<double, 15, 15> Hmm =
+        0.5 * (Hxx.topLeftCorner<15, 15>() + Hxx.topLeftCorner<15, 15>().transpose());
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 15, 15>> es(Hmm);
+    const Eigen::Matrix<double, 15, 1> ev = es.eigenvalues();
+    const Eigen::Matrix<double, 15, 1> inv = (ev.array() > 1e-8).select(ev.cwiseInverse(), 0.0);
+    const Eigen::Matrix<double, 15, 15> Hmm_inv =
         es.eigenvectors() * inv.asDiagonal() * es.eigenvectors().transpose();
-    const Eigen::MatrixXd Hrm = H.bottomLeftCorner(nr, nm);
-    const Eigen::MatrixXd Hp = H.bottomRightCorner(nr, nr) - Hrm * Hmm_inv * Hrm.transpose();
-    const Eigen::VectorXd gp = g.tail(nr) - Hrm * Hmm_inv * g.head(nm);
+    const Eigen::MatrixXd Hrm = Hxx.bottomLeftCorner(nr, 15);
+    const Eigen::MatrixXd HrmInv = Hrm * Hmm_inv;
+    const Eigen::MatrixXd Hp = Hxx.bottomRightCorner(nr, nr) - HrmInv * Hrm.transpose();
+    const Eigen::VectorXd gp = gx.tail(nr) - HrmInv * gx.head<15>();
     Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> ep(0.5 * (Hp + Hp.transpose()));
     const Eigen::VectorXd s = ep.eigenvalues().array().max(0.0);
     Eigen::VectorXd sq = Eigen::VectorXd::Zero(nr), sq_inv = Eigen::VectorXd::Zero(nr);

@@ -33,6 +33,11 @@ struct BackEndParams {
   double min_depth = 0.1, max_depth = 60.0;  // [m]
   double min_triangulation_deg = 1.0;        // parallax needed to triangulate a mono landmark
   double default_depth = 4.0;                // initial depth of an untriangulated landmark [m]
+  // Ceiling of the emitted standard deviations: along directions the images (and LiDAR depth)
+  // do not observe (monocular scale, a single keyframe pair without parallax) the visual
+  // information is zero, and the factor says "no information" with this much uncertainty.
+  double max_output_sigma_translation = 1.0;  // [m]
+  double max_output_sigma_rotation = 0.5;     // [rad]
   // Used when the host's predicted covariance is not positive definite.
   double fallback_position_sigma = 0.1;   // [m]
   double fallback_rotation_sigma = 0.05;  // [rad]
@@ -65,7 +70,12 @@ struct WindowResult {
   bool has_relative_pose = false;
   int64_t t0 = 0, t1 = 0;
   Eigen::Isometry3d T_B0_B1 = Eigen::Isometry3d::Identity();
-  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Identity();  // [dp, dth]
+  // Covariance of T_B0_B1 over [dp_B0, dtheta] from the visual (and LiDAR-depth) information of
+  // the window only: the IMU terms, the IMU pose priors and the marginalisation prior (which
+  // mixes IMU information in) help the solve but are not counted, since the core fuses the IMU
+  // itself.
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Identity();
+  int num_depth_priors = 0;  // landmarks with a LiDAR depth prior in the solve
   double reprojection_rms_px = 0;
   int num_landmarks = 0;  // landmarks in the solve
   int num_visual_residuals = 0;
@@ -126,7 +136,9 @@ class SlidingWindow {
   Keyframe* find(uint64_t uid);
   void triangulatePending();
   std::vector<Term> buildTerms(bool with_marginal_prior);
-  void marginaliseOldest();
+  // `terms`: the window's terms at the current estimate (as solved, outliers removed).
+  void marginaliseOldest(const std::vector<Term>& terms);
+  // Visual-only covariance of the two newest keyframes' relative pose (see WindowResult).
   Eigen::Matrix<double, 6, 6> relativeCovariance(const std::vector<Term>& terms);
   // linearise() over a list of terms.
   static void lineariseTerms(const std::vector<Term>& terms,

@@ -1,6 +1,7 @@
 #include "vio_factors.h"
 
 #include <Eigen/Eigenvalues>
+#include <cmath>
 #include <stdexcept>
 #include <string>
 
@@ -46,6 +47,85 @@ bool PoseManifold::MinusJacobian(const double* x, double* jacobian) const {
   J.setZero();
   J.topLeftCorner<3, 3>().setIdentity();
   J.bottomRightCorner<3, 4>() = 4.0 * P.bottomRightCorner<4, 3>().transpose();
+  return true;
+}
+
+ceres::CostFunction* ReprojectionFactor::create(const Eigen::Vector2d& m_a,
+                                                const Eigen::Vector2d& m_k,
+                                                const Eigen::Isometry3d& T_B_Ca,
+                                                const Eigen::Isometry3d& T_B_Ck, double sqrt_info) {
+  return new ReprojectionCost(m_a, m_k, T_B_Ca, T_B_Ck, sqrt_info);
+}
+
+ReprojectionCost::ReprojectionCost(const Eigen::Vector2d& m_a, const Eigen::Vector2d& m_k,
+                                   const Eigen::Isometry3d& T_B_Ca, const Eigen::Isometry3d& T_B_Ck,
+                                   double sqrt_info)
+    : ray_a_B_(T_B_Ca.linear() * Eigen::Vector3d(m_a.x(), m_a.y(), 1.0)),
+      t_B_Ca_(T_B_Ca.translation()),
+      R_Ck_B_(T_B_Ck.linear().transpose()),
+      t_B_Ck_(T_B_Ck.translation()),
+      m_k_(m_k),
+      w_(sqrt_info) {}
+
+bool ReprojectionCost::evaluateTangent(double const* const* x, double* r,
+                                       Eigen::Matrix<double, 2, 6>* J_a,
+                                       Eigen::Matrix<double, 2, 6>* J_k,
+                                       Eigen::Vector2d* J_rho) const {
+  const Eigen::Map<const Eigen::Vector3d> p_a(x[0]), p_k(x[1]);
+  const Eigen::Map<const Eigen::Quaterniond> q_a(x[0] + 3), q_k(x[1] + 3);
+  const double rho = x[2][0];
+  if (!(std::abs(rho) > 1e-12)) return false;
+  const Eigen::Matrix3d R_a = q_a.toRotationMatrix(), R_k = q_k.toRotationMatrix();
+  const Eigen::Vector3d f = ray_a_B_ / rho + t_B_Ca_;  // landmark in B_a [m]
+  const Eigen::Vector3d p_W = R_a * f + p_a;
+  const Eigen::Vector3d p_Bk = R_k.transpose() * (p_W - p_k);
+  const Eigen::Vector3d p_Ck = R_Ck_B_ * (p_Bk - t_B_Ck_);
+  if (!(std::abs(p_Ck.z()) > 1e-9)) return false;
+  const double iz = 1.0 / p_Ck.z();
+  r[0] = w_ * (p_Ck.x() * iz - m_k_.x());
+  r[1] = w_ * (p_Ck.y() * iz - m_k_.y());
+  if (!J_a && !J_k && !J_rho) return true;
+  Eigen::Matrix<double, 2, 3> Jpi;
+  Jpi << iz, 0, -p_Ck.x() * iz * iz, 0, iz, -p_Ck.y() * iz * iz;
+  Jpi *= w_;
+  const Eigen::Matrix<double, 2, 3> A = Jpi * R_Ck_B_;         // d r / d p_Bk
+  const Eigen::Matrix<double, 2, 3> AW = A * R_k.transpose();  // d r / d p_W
+  if (J_a) {
+    J_a->leftCols<3>() = AW;
+    J_a->rightCols<3>() = -AW * R_a * skew<double>(f);
+  }
+  if (J_k) {
+    J_k->leftCols<3>() = -AW;
+    J_k->rightCols<3>() = A * skew<double>(p_Bk);
+  }
+  if (J_rho) *J_rho = -AW * (R_a * ray_a_B_) / (rho * rho);
+  return true;
+}
+
+bool ReprojectionCost::Evaluate(double const* const* x, double* residuals,
+                                double** jacobians) const {
+  if (!jacobians) return evaluateTangent(x, residuals, nullptr, nullptr, nullptr);
+  Eigen::Matrix<double, 2, 6> Ja, Jk;
+  Eigen::Vector2d Jr;
+  if (!evaluateTangent(x, residuals, &Ja, &Jk, &Jr)) return false;
+  // Lift to the ambient parameters: J_theta * 4 P_q^T with P_q = 0.5 L(q)[I; 0] (PlusJacobian).
+  const auto lift = [](const double* pose, const Eigen::Matrix<double, 2, 6>& Jt, double* out) {
+    const double qx = pose[3], qy = pose[4], qz = pose[5], qw = pose[6];
+    Eigen::Matrix<double, 4, 3> L;
+    L << qw, -qz, qy,  //
+        qz, qw, -qx,   //
+        -qy, qx, qw,   //
+        -qx, -qy, -qz;
+    Eigen::Map<Eigen::Matrix<double, 2, 7, Eigen::RowMajor>> J(out);
+    J.leftCols<3>() = Jt.leftCols<3>();
+    J.rightCols<4>() = 2.0 * Jt.rightCols<3>() * L.transpose();
+  };
+  if (jacobians[0]) lift(x[0], Ja, jacobians[0]);
+  if (jacobians[1]) lift(x[1], Jk, jacobians[1]);
+  if (jacobians[2]) {
+    jacobians[2][0] = Jr(0);
+    jacobians[2][1] = Jr(1);
+  }
   return true;
 }
 

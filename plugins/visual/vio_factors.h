@@ -61,15 +61,43 @@ struct ReprojectionFactor {
     return true;
   }
 
+  // The analytic ReprojectionCost (the templated operator above is its reference).
   static ceres::CostFunction* create(const Eigen::Vector2d& m_a, const Eigen::Vector2d& m_k,
                                      const Eigen::Isometry3d& T_B_Ca,
-                                     const Eigen::Isometry3d& T_B_Ck, double sqrt_info) {
-    return new ceres::AutoDiffCostFunction<ReprojectionFactor, 2, 7, 7, 1>(
-        new ReprojectionFactor(m_a, m_k, T_B_Ca, T_B_Ck, sqrt_info));
-  }
+                                     const Eigen::Isometry3d& T_B_Ck, double sqrt_info);
 
   Eigen::Vector2d m_a_, m_k_;
   Eigen::Isometry3d T_B_Ca_, T_B_Ck_;
+  double w_;
+};
+
+// ReprojectionFactor with analytic Jacobians (the back end's hot path: ~1000 residuals per
+// solve). Derivation in the tangent [dp_W, dtheta_B] of each pose, with f = R_B_Ca m_a / rho +
+// t_B_Ca, p_W = R_a f + p_a, p_Bk = R_k^T (p_W - p_k), p_Ck = R_B_Ck^T (p_Bk - t_B_Ck):
+//   d p_Ck / d dp_a = R_Ck_B R_k^T,      d p_Ck / d dtheta_a = -R_Ck_B R_k^T R_a [f]x,
+//   d p_Ck / d dp_k = -R_Ck_B R_k^T,     d p_Ck / d dtheta_k = R_Ck_B [p_Bk]x,
+//   d p_Ck / d rho  = -R_Ck_B R_k^T R_a R_B_Ca m_a / rho^2,
+// chained with the pinhole projection d(x/z, y/z)/d p = [1 0 -x/z; 0 1 -y/z] / z. Ceres wants
+// Jacobians over the 7 ambient pose parameters; the tangent Jacobian J_t is lifted to
+// J_t * PlusJacobian^+ (= [J_dp, 4 J_dtheta P_q^T] for a unit quaternion), so that Ceres'
+// J * PlusJacobian reproduces J_t exactly.
+class ReprojectionCost : public ceres::SizedCostFunction<2, 7, 7, 1> {
+ public:
+  ReprojectionCost(const Eigen::Vector2d& m_a, const Eigen::Vector2d& m_k,
+                   const Eigen::Isometry3d& T_B_Ca, const Eigen::Isometry3d& T_B_Ck,
+                   double sqrt_info);
+  bool Evaluate(double const* const* x, double* residuals, double** jacobians) const override;
+  // Jacobians in the tangent spaces (2x6, 2x6, 2x1) at x; residual in r. For tests and for the
+  // linearisation of the window.
+  bool evaluateTangent(double const* const* x, double* r, Eigen::Matrix<double, 2, 6>* J_a,
+                       Eigen::Matrix<double, 2, 6>* J_k, Eigen::Vector2d* J_rho) const;
+
+ private:
+  Eigen::Vector3d ray_a_B_;  // R_B_Ca * [m_a; 1]
+  Eigen::Vector3d t_B_Ca_;
+  Eigen::Matrix3d R_Ck_B_;
+  Eigen::Vector3d t_B_Ck_;
+  Eigen::Vector2d m_k_;
   double w_;
 };
 

@@ -101,6 +101,28 @@ VisualOdometryParams parseVisualParams(const std::string& params_json) {
     q.min_interval_s = k.get<double>("min_interval_s", q.min_interval_s, jp::Range::atLeast(0));
     k.finish();
   }
+  {
+    auto l = r.object("lidar_depth");
+    auto& q = p.lidar_depth;
+    q.enabled = l.get<bool>("enabled", q.enabled);
+    q.keep_sweeps = l.get<int>("keep_sweeps", q.keep_sweeps, jp::Range{1, 20});
+    q.deskew_step_s = l.get<double>("deskew_step_s", q.deskew_step_s, jp::Range{1e-4, 0.1});
+    q.search_radius_px = l.get<double>("search_radius_px", q.search_radius_px, pos);
+    q.min_points = l.get<int>("min_points", q.min_points, jp::Range{3, 16});
+    q.max_points = l.get<int>("max_points", q.max_points, jp::Range{3, 16});
+    q.max_plane_rms = l.get<double>("max_plane_rms", q.max_plane_rms, pos);
+    q.front_gap = l.get<double>("front_gap", q.front_gap, pos);
+    q.range_sigma = l.get<double>("range_sigma", q.range_sigma, pos);
+    q.relative_sigma = l.get<double>("relative_sigma", q.relative_sigma, jp::Range::atLeast(0));
+    q.min_depth = l.get<double>("min_depth", q.min_depth, pos);
+    q.max_depth = l.get<double>("max_depth", q.max_depth, pos);
+    q.min_incidence_cos = l.get<double>("min_incidence_cos", q.min_incidence_cos, jp::Range{0, 1});
+    if (q.max_points < q.min_points)
+      throw jp::ParamError(l.pathOf("max_points"), "must be >= min_points");
+    if (!(q.max_depth > q.min_depth))
+      throw jp::ParamError(l.pathOf("max_depth"), "must be > min_depth");
+    l.finish();
+  }
   r.finish();
   return p;
 }
@@ -112,11 +134,17 @@ ImageQuality measureImageQuality(const cv::Mat& gray) {
 }
 
 cv::Mat toGray(const sod_image_view& v) {
+  cv::Mat out;
+  toGray(v, &out);
+  return out;
+}
+
+void toGray(const sod_image_view& v, cv::Mat* out_ptr) {
+  cv::Mat& out = *out_ptr;
   if (!v.data || v.width == 0 || v.height == 0)
     throw PluginError("image view is empty", SOD_INVALID_ARGUMENT);
   const int w = static_cast<int>(v.width), h = static_cast<int>(v.height);
   uint8_t* data = const_cast<uint8_t*>(v.data);
-  cv::Mat out;
   switch (v.encoding) {
     case SOD_IMAGE_MONO8:
       if (v.stride < v.width) throw PluginError("MONO8 stride < width", SOD_INVALID_ARGUMENT);
@@ -138,11 +166,10 @@ cv::Mat toGray(const sod_image_view& v) {
       throw PluginError("unsupported image encoding " + std::to_string(v.encoding),
                         SOD_INVALID_ARGUMENT);
   }
-  return out;
 }
 
 VisualOdometry::VisualOdometry(const Host& host, const VisualOdometryParams& params)
-    : host_(host), p_(params), cam0_(params.camera) {
+    : host_(host), p_(params), cam0_(params.camera), depth_map_(params.lidar_depth) {
   if (p_.camera_right) cam1_.emplace(*p_.camera_right);
   tracker_ = std::make_unique<FeatureTracker>(p_.front_end, cam0_);
 }
@@ -161,6 +188,33 @@ void VisualOdometry::lazyInit(const std::string& sensor) {
     T_B_C1_ = toIsometry(host_.extrinsic(sensor + "/1"));
     window_->setStereo(*T_B_C1_);
   }
+}
+
+namespace {
+// T_W_B(t) from the host's IMU odometry (the plugin's only source of motion between frames).
+LidarDepthMap::PoseAt hostPoseAt(const Host& host) {
+  return [&host](sod_time_ns t) -> std::optional<Eigen::Isometry3d> {
+    sod_imu_state st;
+    if (!host.predictState(t, &st)) return std::nullopt;
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = quatFromXyzw(st.q_WB).toRotationMatrix();
+    T.translation() = Eigen::Vector3d(st.p_W[0], st.p_W[1], st.p_W[2]);
+    return T;
+  };
+}
+}  // namespace
+
+void VisualOdometry::onPointCloud(const std::string& sensor, const sod_point_cloud& cloud) {
+  if (!p_.lidar_depth.enabled) return;
+  if (cloud.num_points > 0 && !cloud.xyz)
+    throw PluginError("point cloud from '" + sensor + "' has points but no xyz array",
+                      SOD_INVALID_ARGUMENT);
+  auto it = T_B_L_.find(sensor);
+  if (it == T_B_L_.end()) it = T_B_L_.emplace(sensor, toIsometry(host_.extrinsic(sensor))).first;
+  if (depth_map_.addSweep(cloud, it->second, hostPoseAt(host_)))
+    ++counters_.sweeps;
+  else
+    host_.debug("visual: LiDAR sweep not kept (no IMU prediction over it yet)");
 }
 
 void VisualOdometry::setHealth(sod_health_state s, sod_time_ns t, const std::string& reason) {
@@ -187,7 +241,8 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
                       SOD_INVALID_ARGUMENT);
   lazyInit(sensor);
   ++counters_.frames;
-  cv::Mat gray = toGray(frame.views[0]);
+  toGray(frame.views[0], &gray_);
+  const cv::Mat& gray = gray_;
   if (gray.cols != cam0_.width() || gray.rows != cam0_.height())
     throw PluginError("image is " + std::to_string(gray.cols) + "x" + std::to_string(gray.rows) +
                           " but camera.resolution is " + std::to_string(cam0_.width()) + "x" +
@@ -285,15 +340,26 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
     }
   }
   if (cam1_ && frame.num_views == 2) {
-    cv::Mat right = toGray(frame.views[1]);
-    tracker_->matchStereo(right, *cam1_, T_B_C0_.inverse() * *T_B_C1_);
+    toGray(frame.views[1], &gray_right_);
+    tracker_->matchStereo(gray_right_, *cam1_, T_B_C0_.inverse() * *T_B_C1_);
   }
+  // LiDAR depth: the local depth map projected into this keyframe's camera.
+  const bool with_depth = depth_map_.sweeps() > 0 &&
+                          depth_map_.prepare(t, T_B_C0_, cam0_.focal(), hostPoseAt(host_)) > 0;
   for (const auto& f : tracker_->features()) {
     FeatureObservation o;
     o.id = f.id;
     o.m = f.m;
     o.has_stereo = f.has_stereo;
     o.m_right = f.m_right;
+    if (with_depth) {
+      if (const auto d = depth_map_.depthOf(f.m)) {
+        o.has_depth_prior = true;
+        o.depth = d->depth;
+        o.depth_sigma = d->sigma;
+        ++counters_.depth_priors;
+      }
+    }
     kf.features.push_back(o);
   }
   WindowResult res = window_->addKeyframe(kf);
@@ -303,6 +369,7 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
   last_kf_px_.clear();
   for (const auto& f : tracker_->features()) last_kf_px_[f.id] = f.px;
   counters_.last_reprojection_rms_px = res.reprojection_rms_px;
+  counters_.last_depth_priors = res.num_depth_priors;
 
   // Degradation: inflate the covariance for few features, low contrast, large residuals.
   double inflation = 1.0;

@@ -13,6 +13,7 @@
 #include <string>
 
 #include "camera_model.h"
+#include "depth_map.h"
 #include "feature_tracker.h"
 #include "sliding_window.h"
 
@@ -44,6 +45,7 @@ struct VisualOdometryParams {
   BackEndParams back_end;
   DegradationParams degradation;
   KeyframePolicy keyframes;
+  DepthMapParams lidar_depth;
 };
 
 // Parses the plugin's params JSON (validated: JSON path + problem, unknown keys are errors).
@@ -62,9 +64,15 @@ class VisualOdometry {
   // Processes one camera frame from `sensor` (views in the sensor's frame). Throws PluginError
   // on a malformed frame.
   void onImage(const std::string& sensor, const sod_image_frame& frame);
+  // A LiDAR sweep from `sensor` (points in its frame L, T_B_L from the host): deskewed with the
+  // host's IMU predictions into the local depth map that gives features their depth prior.
+  void onPointCloud(const std::string& sensor, const sod_point_cloud& cloud);
 
   struct Counters {
     int frames = 0, keyframes = 0, factors = 0, failed_frames = 0;
+    int sweeps = 0;             // point clouds kept in the depth map
+    int depth_priors = 0;       // features given a LiDAR depth (all keyframes)
+    int last_depth_priors = 0;  // landmarks with a depth prior in the newest solve
     double last_reprojection_rms_px = 0;
     double last_inflation = 1;
   };
@@ -81,6 +89,8 @@ class VisualOdometry {
   std::optional<CameraModel> cam1_;
   std::unique_ptr<FeatureTracker> tracker_;
   std::unique_ptr<SlidingWindow> window_;
+  LidarDepthMap depth_map_;
+  std::map<std::string, Eigen::Isometry3d> T_B_L_;  // LiDAR extrinsics by sensor name
   std::string sensor_;
   Eigen::Isometry3d T_B_C0_ = Eigen::Isometry3d::Identity();
   std::optional<Eigen::Isometry3d> T_B_C1_;
@@ -92,8 +102,11 @@ class VisualOdometry {
   std::optional<sod_time_ns> last_kf_t_;
   std::map<uint64_t, Eigen::Vector2d> last_kf_px_;
   Counters counters_;
+  cv::Mat gray_, gray_right_;  // frame buffers reused between frames
 };
 
 cv::Mat toGray(const sod_image_view& v);  // throws PluginError on a malformed view
+// Same, into *out (its buffer is reused when the size matches).
+void toGray(const sod_image_view& v, cv::Mat* out);
 
 }  // namespace superodom::visual

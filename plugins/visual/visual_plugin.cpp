@@ -19,6 +19,9 @@ class VisualPlugin : public Plugin {
   void onImage(const std::string& sensor, const sod_image_frame& frame) override {
     vo_.onImage(sensor, frame);
   }
+  void onPointCloud(const std::string& sensor, const sod_point_cloud& cloud) override {
+    vo_.onPointCloud(sensor, cloud);
+  }
 
  private:
   VisualOdometry vo_;
@@ -26,6 +29,7 @@ class VisualPlugin : public Plugin {
 
 }  // namespace superodom::visual
 
-SUPERODOM_REGISTER_PLUGIN(superodom::visual::VisualPlugin, "visual", "0.1.0",
-                          "visual-inertial odometry: KLT front end, sliding-window VIO back end",
-                          SOD_MEAS_IMAGE, SOD_FACTOR_RELATIVE_POSE)
+SUPERODOM_REGISTER_PLUGIN(
+    superodom::visual::VisualPlugin, "visual", "0.1.0",
+    "visual-inertial odometry: KLT front end, LiDAR depth, sliding-window VIO back end",
+    SOD_MEAS_IMAGE | SOD_MEAS_POINT_CLOUD, SOD_FACTOR_RELATIVE_POSE)

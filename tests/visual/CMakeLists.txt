@@ -11,3 +11,6 @@ superodom_add_test(test_vio_plugin SOURCES test_vio_plugin.cpp
 target_compile_definitions(test_vio_plugin PRIVATE
   SUPERODOM_VISUAL_PLUGIN_PATH="$<TARGET_FILE:superodom_plugin_visual>")
 add_dependencies(test_vio_plugin superodom_plugin_visual)
+# Simulated sequences (core/sim in memory): LiDAR depth and degradation on dark_room/white_wall.
+superodom_add_test(test_vio_sim SOURCES test_vio_sim.cpp
+  LIBS superodom_visual_core superodom_imu superodom_sim)

@@ -1,5 +1,6 @@
-// Analytic Jacobians of the back end against central differences: PoseManifold Plus/Minus and
-// the relative-pose Jacobian used to map the window covariance onto T_B0_B1.
+// Analytic Jacobians of the back end against central differences: PoseManifold Plus/Minus, the
+// relative-pose Jacobian used to map the window covariance onto T_B0_B1, and the analytic
+// reprojection cost (tangent Jacobians, and the ambient ones Ceres sees).
 #include <gtest/gtest.h>
 
 #include <random>
@@ -83,6 +84,84 @@ TEST(VioJacobians, RelativePoseJacobian) {
       num = (out[0] - out[1]) / (2 * h);
       EXPECT_LT((num - J.col(k)).norm(), 1e-6) << "column " << k;
     }
+  }
+}
+
+TEST(VioJacobians, ReprojectionCostMatchesNumericAndAutoDiffReference) {
+  std::mt19937 rng(13);
+  std::normal_distribution<double> n(0, 1);
+  PoseManifold M;
+  Eigen::Isometry3d T_B_C = Eigen::Isometry3d::Identity();
+  T_B_C.linear() = (Eigen::AngleAxisd(-M_PI / 2, Eigen::Vector3d::UnitZ()) *
+                    Eigen::AngleAxisd(-M_PI / 2, Eigen::Vector3d::UnitX()) *
+                    Eigen::AngleAxisd(0.03, Eigen::Vector3d(1, 2, 3).normalized()))
+                       .toRotationMatrix();
+  T_B_C.translation() = Eigen::Vector3d(0.12, -0.03, 0.05);
+  for (int trial = 0; trial < 20; ++trial) {
+    auto xa = randomPose(rng);
+    // Keyframe k close to a (a small motion), so that the landmark stays in front of both.
+    Eigen::Matrix<double, 6, 1> d;
+    for (int i = 0; i < 6; ++i) d(i) = 0.1 * n(rng);
+    Eigen::Matrix<double, 7, 1> xk;
+    M.Plus(xa.data(), d.data(), xk.data());
+    const Eigen::Vector2d m_a(0.3 * n(rng), 0.3 * n(rng)), m_k(0.3 * n(rng), 0.3 * n(rng));
+    double rho = 1.0 / (3.0 + std::abs(n(rng)));
+    const double w = 330.0;
+    ReprojectionCost cost(m_a, m_k, T_B_C, T_B_C, w);
+    const double* x[3] = {xa.data(), xk.data(), &rho};
+    Eigen::Vector2d r;
+    Eigen::Matrix<double, 2, 6> Ja, Jk;
+    Eigen::Vector2d Jr;
+    ASSERT_TRUE(cost.evaluateTangent(x, r.data(), &Ja, &Jk, &Jr));
+    // Residual equals the templated (AutoDiff-able) reference functor.
+    ReprojectionFactor ref(m_a, m_k, T_B_C, T_B_C, w);
+    Eigen::Vector2d r_ref;
+    ref(xa.data(), xk.data(), &rho, r_ref.data());
+    EXPECT_LT((r - r_ref).norm(), 1e-9);
+    // Tangent Jacobians against central differences through PoseManifold::Plus.
+    const double h = 1e-6;
+    for (int b = 0; b < 2; ++b) {
+      for (int k = 0; k < 6; ++k) {
+        Eigen::Vector2d out[2];
+        for (int s = 0; s < 2; ++s) {
+          Eigen::Matrix<double, 6, 1> dd = Eigen::Matrix<double, 6, 1>::Zero();
+          dd(k) = s ? -h : h;
+          Eigen::Matrix<double, 7, 1> a = xa, kk = xk;
+          if (b == 0)
+            M.Plus(xa.data(), dd.data(), a.data());
+          else
+            M.Plus(xk.data(), dd.data(), kk.data());
+          const double* xp[3] = {a.data(), kk.data(), &rho};
+          cost.evaluateTangent(xp, out[s].data(), nullptr, nullptr, nullptr);
+        }
+        const Eigen::Vector2d num = (out[0] - out[1]) / (2 * h);
+        const Eigen::Vector2d ana =
+            b == 0 ? Eigen::Vector2d(Ja.col(k)) : Eigen::Vector2d(Jk.col(k));
+        EXPECT_LT((num - ana).norm(), 1e-5 * std::max(1.0, ana.norm()))
+            << "block " << b << " col " << k;
+      }
+    }
+    {
+      Eigen::Vector2d out[2];
+      for (int s = 0; s < 2; ++s) {
+        double rr = rho + (s ? -h : h);
+        const double* xp[3] = {xa.data(), xk.data(), &rr};
+        cost.evaluateTangent(xp, out[s].data(), nullptr, nullptr, nullptr);
+      }
+      EXPECT_LT(((out[0] - out[1]) / (2 * h) - Jr).norm(), 1e-5 * std::max(1.0, Jr.norm()));
+    }
+    // Ambient Jacobians (what Ceres gets) times PlusJacobian reproduce the tangent ones.
+    Eigen::Matrix<double, 2, 7, Eigen::RowMajor> Aa, Ak;
+    Eigen::Vector2d Ar, r2;
+    double* jac[3] = {Aa.data(), Ak.data(), Ar.data()};
+    ASSERT_TRUE(cost.Evaluate(x, r2.data(), jac));
+    Eigen::Matrix<double, 7, 6, Eigen::RowMajor> Pa, Pk;
+    M.PlusJacobian(xa.data(), Pa.data());
+    M.PlusJacobian(xk.data(), Pk.data());
+    EXPECT_LT((Aa * Pa - Ja).norm(), 1e-9 * std::max(1.0, Ja.norm()));
+    EXPECT_LT((Ak * Pk - Jk).norm(), 1e-9 * std::max(1.0, Jk.norm()));
+    EXPECT_LT((Ar - Jr).norm(), 1e-12 * std::max(1.0, Jr.norm()));
+    EXPECT_LT((r2 - r).norm(), 1e-12);
   }
 }
 

@@ -37,7 +37,7 @@ void feed(const sod_plugin_descriptor* d, void* inst, sod_time_ns t, const cv::M
 TEST(VioPlugin, DegradesOnDarkAndTexturelessAndRecovers) {
   Module mod;
   EXPECT_STREQ(mod.d->id, "visual");
-  EXPECT_EQ(mod.d->consumes, static_cast<uint32_t>(SOD_MEAS_IMAGE));
+  EXPECT_EQ(mod.d->consumes, static_cast<uint32_t>(SOD_MEAS_IMAGE | SOD_MEAS_POINT_CLOUD));
   test::VioFakeHost fh;
   fh.loadEuroc();
   void* inst = nullptr;

@@ -1,0 +1,145 @@
+// The visual plugin's pipeline on simulated sequences (core/sim, fixed seeds, 320x256 camera to
+// keep the test fast):
+//  - LiDAR depth: with the VLP-16 sweeps deskewed into the depth map, the monocular window's
+//    emitted (visual-only) information observes the translation scale (without depth the scale
+//    direction sits at the "no information" ceiling), and the relative translations are no
+//    worse than without depth (in this solve the IMU already fixes them: the fake host's
+//    preintegration uses the true biases);
+//  - degradation: in dark_room and in front of white_wall the plugin reports FAILED with the
+//    reason and emits nothing.
+#include <gtest/gtest.h>
+
+#include <superodom/plugin.hpp>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstring>
+
+#include "sim_fake_host.h"
+#include "visual_odometry.h"
+
+namespace superodom::visual {
+namespace {
+
+sim::SimulatedRun simulate(const std::string& scenario, double duration_s, bool lidar) {
+  sim::SimulateOptions o;
+  o.scenario = scenario;
+  o.seed = 1;
+  o.duration_s = duration_s;
+  o.enable_lidar = lidar;
+  o.enable_wheel = o.enable_gnss = false;
+  o.camera_width = 320;
+  o.camera_height = 256;
+  return sim::simulateInMemory(o);
+}
+
+struct RunStats {
+  size_t factors = 0;
+  int depth_priors = 0;
+  double median_scale_sigma = 0;  // emitted sigma along the true motion direction [m]
+  double translation_error = 0;   // sum over factors of |t_est - t_true| [m]
+  double path = 0;                // sum of |t_true| [m]
+};
+
+RunStats runVio(const sim::SimulatedRun& run, bool feed_lidar) {
+  test::SimFakeHost fh(run);
+  Host host(&fh.api);
+  VisualOdometry vo(host, parseVisualParams(test::simVisualParams(run.info, feed_lidar)));
+  const sod_time_ns cam_offset = std::llround(run.info.rig.camera.time_offset_s * 1e9);
+  for (const auto& m : run.measurements) {
+    if (m.kind == SOD_MEAS_IMAGE) {
+      const auto& im = m.images.front();
+      sod_image_frame f;
+      std::memset(&f, 0, sizeof(f));
+      f.struct_size = sizeof(f);
+      f.t = m.t + cam_offset;  // the deployment's time offset: sensor clock -> host clock
+      f.num_views = 1;
+      f.views[0] = {sizeof(sod_image_view), im.width, im.height, im.stride, im.encoding,
+                    im.data.data()};
+      vo.onImage("camera", f);
+    } else if (m.kind == SOD_MEAS_POINT_CLOUD && feed_lidar) {
+      MeasurementView v(m);
+      vo.onPointCloud("lidar", *static_cast<const sod_point_cloud*>(v.get()->payload));
+    }
+  }
+  EXPECT_EQ(fh.rejections, 0);
+  RunStats s;
+  s.factors = fh.factors.size();
+  s.depth_priors = vo.counters().depth_priors;
+  std::vector<double> sig;
+  for (const auto& f : fh.factors) {
+    const Eigen::Isometry3d G = fh.truthPose(f.t0).inverse() * fh.truthPose(f.t1);
+    const Eigen::Vector3d t_est(f.translation[0], f.translation[1], f.translation[2]);
+    s.translation_error += (t_est - G.translation()).norm();
+    s.path += G.translation().norm();
+    if (G.translation().norm() < 0.02) continue;  // at rest the direction is undefined
+    const Eigen::Vector3d u = G.translation().normalized();
+    Eigen::Map<const Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> C(f.covariance);
+    sig.push_back(std::sqrt(u.dot(C.topLeftCorner<3, 3>() * u)));
+  }
+  if (!sig.empty()) {
+    std::nth_element(sig.begin(), sig.begin() + sig.size() / 2, sig.end());
+    s.median_scale_sigma = sig[sig.size() / 2];
+  }
+  return s;
+}
+
+TEST(VioSim, LidarDepthFixesScale) {
+  const auto run = simulate("courtyard", 6.0, true);
+  const RunStats mono = runVio(run, false);
+  const RunStats depth = runVio(run, true);
+  std::printf(
+      "courtyard 6 s, 320x256 mono: %zu / %zu factors; sigma along the motion %.4f m (mono) vs "
+      "%.4f m (LiDAR depth, %d feature depths); summed relative translation error %.4f m vs "
+      "%.4f m over %.2f m\n",
+      mono.factors, depth.factors, mono.median_scale_sigma, depth.median_scale_sigma,
+      depth.depth_priors, mono.translation_error, depth.translation_error, depth.path);
+  ASSERT_GE(mono.factors, 20u);
+  ASSERT_GE(depth.factors, 20u);
+  EXPECT_EQ(mono.depth_priors, 0);
+  EXPECT_GT(depth.depth_priors, 200);
+  // Monocular images alone do not observe the scale: the emitted sigma along the motion is at
+  // the ceiling (max_output_sigma_translation); with LiDAR depth it is observed.
+  EXPECT_GT(mono.median_scale_sigma, 0.5);
+  EXPECT_LT(depth.median_scale_sigma, 0.05);
+  EXPECT_LT(depth.translation_error, 1.05 * mono.translation_error);
+}
+
+TEST(VioSim, FailsInDarkRoomAndInFrontOfWhiteWall) {
+  struct Case {
+    const char* scenario;
+    std::vector<std::string> reasons;  // accepted reason prefixes
+  };
+  for (const Case& c :
+       {Case{"dark_room", {"too dark"}}, Case{"white_wall", {"textureless", "too few features"}}}) {
+    SCOPED_TRACE(c.scenario);
+    const auto run = simulate(c.scenario, 3.0, false);
+    test::SimFakeHost fh(run);
+    Host host(&fh.api);
+    VisualOdometry vo(host, parseVisualParams(test::simVisualParams(run.info, false)));
+    for (const auto& m : run.measurements) {
+      if (m.kind != SOD_MEAS_IMAGE) continue;
+      const auto& im = m.images.front();
+      sod_image_frame f;
+      std::memset(&f, 0, sizeof(f));
+      f.struct_size = sizeof(f);
+      f.t = m.t;
+      f.num_views = 1;
+      f.views[0] = {sizeof(sod_image_view), im.width, im.height, im.stride, im.encoding,
+                    im.data.data()};
+      vo.onImage("camera", f);
+    }
+    EXPECT_EQ(fh.factors.size(), 0u);
+    EXPECT_EQ(vo.health(), SOD_HEALTH_FAILED);
+    ASSERT_FALSE(fh.health.empty());
+    const std::string& reason = fh.health.back().reason;
+    bool known = false;
+    for (const auto& r : c.reasons) known = known || reason.rfind(r, 0) == 0;
+    EXPECT_TRUE(known) << reason;
+    std::printf("%s: health FAILED, \"%s\" (%d frames, %d failed)\n", c.scenario, reason.c_str(),
+                vo.counters().frames, vo.counters().failed_frames);
+  }
+}
+
+}  // namespace
+}  // namespace superodom::visual
