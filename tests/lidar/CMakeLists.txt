@@ -11,3 +11,6 @@ superodom_add_test(test_lidar_odometry SOURCES test_lidar_odometry.cpp LIBS supe
 add_dependencies(test_lidar_odometry superodom-lidar-align)
 # NEES of the emitted factors against the simulator's ground truth (core/sim, fixed seed).
 superodom_add_test(test_lidar_consistency SOURCES test_lidar_consistency.cpp LIBS superodom_lidar_core superodom_sim)
+# 10 simulated minutes of the LiDAR pipeline on on-the-fly VLP-16 sweeps: RSS and map size flat.
+superodom_add_test(test_lidar_memory SOURCES test_lidar_memory.cpp
+  LIBS superodom_lidar_core superodom_sim LABELS long TIMEOUT 900)
