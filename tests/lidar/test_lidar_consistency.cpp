@@ -96,6 +96,9 @@ ConsistencyRun runScenario(const std::string& scenario, double duration_s, uint6
   ConsistencyRun result;
   LidarOdometry odom(parseLidarParams(params_json), T_B_L);
   const bool verbose = std::getenv("LIDAR_TEST_VERBOSE") != nullptr;
+  if (verbose && !run.ground_truth.empty())
+    std::cout << scenario << ": true b_a " << run.ground_truth.front().b_a.transpose() << " b_g "
+              << run.ground_truth.front().b_g.transpose() << "\n";
   for (const auto& m : run.measurements) {
     if (m.kind != SOD_MEAS_POINT_CLOUD) continue;
     ScanInput scan;
