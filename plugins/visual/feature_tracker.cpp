@@ -45,7 +45,8 @@ const std::vector<TrackedFeature>& FeatureTracker::track(const cv::Mat& gray) {
     for (const auto& f : features_) prev_pts.emplace_back(f.px.x(), f.px.y());
     std::vector<uchar> st, st_back;
     std::vector<float> err;
-    const cv::TermCriteria crit(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01);
+    // 20 iterations to 0.03 px: the forward-backward check (1 px) catches what does not converge.
+    const cv::TermCriteria crit(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 0.03);
     cv::calcOpticalFlowPyrLK(prev_pyramid_, pyramid, prev_pts, cur_pts, st, err, win,
                              p_.klt_pyramid_levels, crit);
     back_pts = prev_pts;
