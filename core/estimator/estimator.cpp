@@ -189,11 +189,23 @@ void Estimator::tryInitialize() {
     const double n = std::max<double>(1.0, static_cast<double>(samples.size()));
     const double tilt_sigma = std::max(0.005, r->acc_std.norm() / gravity_ / std::sqrt(n) * 3.0);
     P.block<3, 3>(0, 0) = Eigen::Matrix3d::Identity() * 1e-6;
-    P.block<3, 3>(3, 3) = Eigen::Vector3d(tilt_sigma * tilt_sigma, tilt_sigma * tilt_sigma, 1e-6)
-                              .asDiagonal();
+    // At rest the accelerometer reads f_B = R^T g_up + b_a, and the start takes R from f_B as
+    // if b_a were 0. A bias b_a therefore shows up as a tilt: [u]x dtheta_B = -b_a,perp with
+    // u = R^T g_up (|u| = g). The prior says so: dtheta_B = A (b_a - e), A = [u]x / |u|^2,
+    // with e the noise of the mean specific force (tilt_sigma * g), and the yaw about u is
+    // the gauge. Without the correlation a tilt that is really an accelerometer bias stays a
+    // tilt for good and leaks gravity along whatever the odometry cannot observe (the
+    // simulated corridor: 0.36 deg, constant for the whole run).
+    const Eigen::Vector3d u = x0.q_WB.conjugate() * Eigen::Vector3d(0, 0, gravity_);
+    const Eigen::Matrix3d A = so3::hat(u) / u.squaredNorm();
+    const double sb2 = ec.initial_acc_bias_sigma * ec.initial_acc_bias_sigma;
+    const double se2 = std::pow(tilt_sigma * gravity_, 2);
+    const Eigen::Vector3d up = u.normalized();
+    P.block<3, 3>(3, 3) = A * (sb2 + se2) * A.transpose() + 1e-6 * up * up.transpose();
+    P.block<3, 3>(3, 9) = sb2 * A;
+    P.block<3, 3>(9, 3) = sb2 * A.transpose();
     P.block<3, 3>(6, 6) = Eigen::Matrix3d::Identity() * 1e-4;
-    P.block<3, 3>(9, 9) = Eigen::Matrix3d::Identity() * ec.initial_acc_bias_sigma *
-                          ec.initial_acc_bias_sigma;
+    P.block<3, 3>(9, 9) = Eigen::Matrix3d::Identity() * sb2;
     const double sg = std::max(1e-3, r->gyro_std.maxCoeff() / std::sqrt(n) * 3.0);
     P.block<3, 3>(12, 12) = Eigen::Matrix3d::Identity() * sg * sg;
     initializeAt(x0, P, "static start: roll/pitch and gyro bias from " +
@@ -219,8 +231,13 @@ void Estimator::tryInitialize() {
   x0.q_WB = StaticInitializer::gravityAlignedRotation(mean);
   const double tilt_sigma = 5.0 * M_PI / 180.0;
   P.block<3, 3>(0, 0) = Eigen::Matrix3d::Identity() * 1e-6;
+  // Tilt about the world's horizontal axes, yaw (the gauge) about z_W, carried into the body
+  // frame of dtheta_B: Sigma_B = R^T Sigma_W R (the body's z need not point up, e.g. an IMU
+  // mounted with gravity on its y axis).
+  const Eigen::Matrix3d R0 = x0.q_WB.toRotationMatrix();
   P.block<3, 3>(3, 3) =
-      Eigen::Vector3d(tilt_sigma * tilt_sigma, tilt_sigma * tilt_sigma, 1e-6).asDiagonal();
+      R0.transpose() *
+      Eigen::Vector3d(tilt_sigma * tilt_sigma, tilt_sigma * tilt_sigma, 1e-6).asDiagonal() * R0;
   P.block<3, 3>(6, 6) = Eigen::Matrix3d::Identity() * ec.moving_init_velocity_sigma *
                         ec.moving_init_velocity_sigma;
   P.block<3, 3>(9, 9) =
