@@ -10,6 +10,8 @@
 #include <fstream>
 #include <sstream>
 
+#include "run_command.h"
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -18,20 +20,10 @@ const std::string kBin = std::string(SUPERODOM_BINARY_DIR) + "/bin/superodom";
 const std::string kTestPlugins = std::string(SUPERODOM_BINARY_DIR) + "/lib/superodom/test_plugins";
 const std::string kData = std::string(SUPERODOM_SOURCE_DIR) + "/../shared/data";
 
-struct Result {
-  int status;
-  std::string output;
-};
+using Result = superodom::test::CommandResult;
 
 Result run(const std::string& args) {
-  const std::string cmd = "SUPERODOM_DATA='" + kData + "' " + kBin + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  const int st = pclose(p);
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+  return superodom::test::runCommand("SUPERODOM_DATA='" + kData + "' " + kBin + " " + args);
 }
 
 std::string tempDir(const std::string& name) {

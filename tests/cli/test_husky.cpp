@@ -15,6 +15,8 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "run_command.h"
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -24,14 +26,8 @@ const std::string kSrc = std::string(SUPERODOM_SOURCE_DIR);
 const std::string kData = kSrc + "/../shared/data";
 
 std::pair<int, std::string> sh(const std::string& args) {
-  const std::string cmd = "SUPERODOM_DATA='" + kData + "' " + kBin + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  const int st = pclose(p);
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+  const auto r = superodom::test::runCommand("SUPERODOM_DATA='" + kData + "' " + kBin + " " + args);
+  return {r.status, r.output};
 }
 
 TEST(HuskyDrive, WheelInertialHorizontalAteAgainstGpsTrack) {

@@ -21,6 +21,7 @@
 
 #include "core/eval/trajectory_eval.h"
 #include "core/io/trajectory_io.h"
+#include "tests/cli/run_command.h"
 
 namespace {
 
@@ -37,21 +38,9 @@ constexpr double kDurationS = 16.0;
 constexpr double kSlipT0 = 6.0, kSlipT1 = 9.0, kSlipFactor = 2.5;
 constexpr int64_t kRunStartNs = 1600000000000000000LL;  // the simulator's time zero
 
-struct Result {
-  int status;
-  std::string output;
-};
+using Result = superodom::test::CommandResult;
 
-Result run(const std::string& args) {
-  const std::string cmd = kBin + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  const int st = pclose(p);
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
-}
+Result run(const std::string& args) { return superodom::test::runCommand(kBin + " " + args); }
 
 double stampS(double t_traj) { return (kRunStartNs + static_cast<int64_t>(t_traj * 1e9)) * 1e-9; }
 
