@@ -265,8 +265,7 @@ void SlidingWindowGraph::resetAnchor() {
                                                 options_.anchor_sigma_yaw);
 }
 
-std::unique_ptr<ceres::Problem> SlidingWindowGraph::buildProblem(bool hold_constant,
-                                                                 bool with_anchor) const {
+std::unique_ptr<ceres::Problem> SlidingWindowGraph::buildProblem(bool for_solve) const {
   ceres::Problem::Options po;
   po.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -279,7 +278,7 @@ std::unique_ptr<ceres::Problem> SlidingWindowGraph::buildProblem(bool hold_const
   if (enu_used_ && !options_.estimate_enu_alignment) {
     problem->SetParameterBlockConstant(const_cast<double*>(enu_));
   }
-  if (hold_constant && !options_.imu_factors) {
+  if (for_solve && !options_.imu_factors) {
     for (const auto& n : nodes_) {
       problem->SetParameterBlockConstant(n->velocity);
       problem->SetParameterBlockConstant(n->bias);
@@ -291,7 +290,7 @@ std::unique_ptr<ceres::Problem> SlidingWindowGraph::buildProblem(bool hold_const
     problem->AddResidualBlock(f.cost.get(), f.loss.get(), ptrs);
   }
   for (const auto& p : priors_) problem->AddResidualBlock(p.get(), nullptr, p->parameterPointers());
-  if (with_anchor && options_.anchor_gauge && !world_absolute_ && anchor_) {
+  if (for_solve && options_.anchor_gauge && !world_absolute_ && anchor_) {
     problem->AddResidualBlock(anchor_.get(), nullptr, nodes_.front()->pose);
   }
   return problem;
@@ -301,7 +300,7 @@ SlidingWindowGraph::SolveReport SlidingWindowGraph::solve() {
   SolveReport report;
   if (nodes_.empty()) throw std::logic_error("SlidingWindowGraph::solve before initialize()");
   rebias();
-  auto problem = buildProblem(true, true);
+  auto problem = buildProblem(true);
   ceres::Solver::Options so;
   // The window's Hessian is block-tridiagonal (IMU factors link consecutive nodes): sparse
   // Cholesky is ~10x faster than dense at 10 nodes.
@@ -371,7 +370,7 @@ Eigen::Matrix<double, 15, 15> SlidingWindowGraph::covariance(size_t i) const {
                             " >= size " + std::to_string(nodes_.size()));
   }
   // Nothing held constant, so every block keeps its columns in the Jacobian (15 per node).
-  auto problem = buildProblem(false, false);
+  auto problem = buildProblem(false);
   const std::vector<BlockInfo> blocks = allBlocks();
   ceres::Problem::EvaluateOptions eo;
   eo.num_threads = 1;

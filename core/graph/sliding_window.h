@@ -150,9 +150,10 @@ class SlidingWindowGraph {
   int addFactor(std::unique_ptr<ceres::CostFunction> cost, RobustLoss loss, double loss_param,
                 std::vector<BlockInfo> blocks, const char* who);
   void rebias();
-  // hold_constant: velocity/bias blocks constant without imu_factors; with_anchor: the gauge
-  // anchor (solves only -- the covariance and marginalisation never see it).
-  std::unique_ptr<ceres::Problem> buildProblem(bool hold_constant, bool with_anchor) const;
+  // for_solve: the problem the solver sees, with velocity/bias blocks constant without
+  // imu_factors and with the gauge anchor. Otherwise (the covariance) every block keeps its
+  // Jacobian columns and the anchor is left out.
+  std::unique_ptr<ceres::Problem> buildProblem(bool for_solve) const;
   void resetAnchor();
   std::vector<BlockInfo> allBlocks() const;
   static void writeNode(const NavState& x, Node* n);
