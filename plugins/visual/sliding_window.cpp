@@ -459,19 +459,32 @@ WindowResult SlidingWindow::addKeyframe(const KeyframeInput& in) {
     res.t1 = last.t;
     res.T_B0_B1 = Eigen::Translation3d(qi.conjugate() * (pOf(last.pose) - pOf(prev.pose))) *
                   (qi.conjugate() * qj);
-    res.covariance = relativeCovariance(terms);
+    res.T_B0_B1_fused = res.T_B0_B1;
+    Eigen::Matrix<double, 6, 1> step;
+    res.covariance = relativeCovariance(terms, &step);
+    if (p_.visual_only_estimate && step.allFinite()) {
+      // The ABI's tangent of T_B0_B1: translation additive in B0, rotation on the right.
+      const Eigen::Vector3d t = res.T_B0_B1.translation() + step.head<3>();
+      const Eigen::Quaterniond q =
+          (Eigen::Quaterniond(res.T_B0_B1.linear()) * expQuat<double>(step.tail<3>())).normalized();
+      res.T_B0_B1 = Eigen::Translation3d(t) * q;
+    }
   }
   if (static_cast<int>(kfs_.size()) > p_.window_size) marginaliseOldest(terms);
   return res;
 }
 
-Matrix6d SlidingWindow::relativeCovariance(const std::vector<Term>& terms) {
+Matrix6d SlidingWindow::relativeCovariance(const std::vector<Term>& terms,
+                                           Eigen::Matrix<double, 6, 1>* step) {
   // Only the landmark terms (reprojection, stereo, LiDAR depth prior) count: the emitted factor
   // must not carry the IMU's information a second time. Their information has a gauge freedom
   // (a rigid motion of the whole window, and the scale too for a monocular window without
   // depth), under which T_i^-1 T_j is invariant; fixing keyframe i (the older of the pair)
   // removes the rigid gauge exactly, and the remaining unobserved directions are bounded by
   // max_output_sigma_* below.
+  // The same reduction applied to the visual gradient gives the visual-only Gauss-Newton step
+  // from the window's solution (at the visual-only optimum the reduced gradient vanishes):
+  // Hj dx_j = -(g_j - H_jl D g_l - H_jo H_oo^+ g_o'), mapped onto T_ij like the information.
   const int nk = static_cast<int>(kfs_.size());
   const int ki = nk - 2, kj = nk - 1;
   std::unordered_map<const double*, std::pair<int, int>> index;
@@ -495,25 +508,30 @@ Matrix6d SlidingWindow::relativeCovariance(const std::vector<Term>& terms) {
   // diagonal; an inverse depth without information is left out (pseudo-inverse).
   const int nl = dim - nx;
   Eigen::MatrixXd Hxx = H.topLeftCorner(nx, nx);
+  Eigen::VectorXd gx = g.head(nx);
   if (nl > 0) {
     const Eigen::ArrayXd hll = H.bottomRightCorner(nl, nl).diagonal().array();
     const Eigen::VectorXd d = (hll > 1e-12).select(hll.inverse(), 0.0).matrix();
-    const Eigen::MatrixXd Hxl = H.topRightCorner(nx, nl);
-    Hxx.noalias() -= Hxl * d.asDiagonal() * Hxl.transpose();
+    const Eigen::MatrixXd HxlD = H.topRightCorner(nx, nl) * d.asDiagonal();
+    Hxx.noalias() -= HxlD * H.topRightCorner(nx, nl).transpose();
+    gx.noalias() -= HxlD * g.tail(nl);
   }
   // Marginal information of keyframe j: the other free keyframes eliminated by Schur
   // complement (pseudo-inverse: a keyframe may see no landmark at all).
   const int j = (kj > ki ? kj - 1 : kj) * 6;
   Eigen::Matrix<double, 6, 6> Hj = Hxx.block<6, 6>(j, j);
+  Eigen::Matrix<double, 6, 1> gj = gx.segment<6>(j);
   const int no = nx - 6;
   if (no > 0) {
     Eigen::MatrixXd Hoo(no, no), Hjo(6, no);
+    Eigen::VectorXd go(no);
     std::vector<int> rows;
     for (int r = 0; r < nx; ++r)
       if (r < j || r >= j + 6) rows.push_back(r);
     for (int a2 = 0; a2 < no; ++a2) {
       for (int b2 = 0; b2 < no; ++b2) Hoo(a2, b2) = Hxx(rows[a2], rows[b2]);
       Hjo.col(a2) = Hxx.block<6, 1>(j, rows[a2]);
+      go(a2) = gx(rows[a2]);
     }
     Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (Hoo + Hoo.transpose()));
     const Eigen::VectorXd ev = es.eigenvalues();
@@ -521,6 +539,7 @@ Matrix6d SlidingWindow::relativeCovariance(const std::vector<Term>& terms) {
     const Eigen::VectorXd inv = (ev.array() > floor).select(ev.array().inverse(), 0.0).matrix();
     const Eigen::MatrixXd B = Hjo * es.eigenvectors();
     Hj.noalias() -= B * inv.asDiagonal() * B.transpose();
+    gj.noalias() -= B * (inv.asDiagonal() * (es.eigenvectors().transpose() * go));
   }
   Hj = 0.5 * (Hj + Hj.transpose()).eval();
   // T_ij's tangent from keyframe j's (keyframe i fixed): dxi_ij = Jj dxi_j, so the information
@@ -531,6 +550,7 @@ Matrix6d SlidingWindow::relativeCovariance(const std::vector<Term>& terms) {
       relativePoseJacobian(pOf(a.pose), qOf(a.pose), pOf(b.pose), qOf(b.pose));
   const Matrix6d Jj_inv = Jr.rightCols<6>().inverse();
   Matrix6d Hrel = Jj_inv.transpose() * Hj * Jj_inv;
+  const Eigen::Matrix<double, 6, 1> grel = Jj_inv.transpose() * gj;
   // Bound the unobserved directions: in units of the ceilings (D), every eigenvalue of the
   // information is raised to at least 1, i.e. no direction is less certain than the ceiling.
   Eigen::Matrix<double, 6, 1> dsig;
@@ -542,6 +562,9 @@ Matrix6d SlidingWindow::relativeCovariance(const std::vector<Term>& terms) {
   const Matrix6d Sinv =
       e6.eigenvectors() * lam.cwiseInverse().asDiagonal() * e6.eigenvectors().transpose();
   Matrix6d C = dsig.asDiagonal() * Sinv * dsig.asDiagonal();
+  // The step in the same units: (S with the floor) z = -D grel, dxi_ij = D z. Along the
+  // unobserved directions the visual gradient vanishes, so the step keeps the window's value.
+  *step = -(C * grel);
   return 0.5 * (C + C.transpose());
 }
 

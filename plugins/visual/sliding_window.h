@@ -38,6 +38,12 @@ struct BackEndParams {
   // information is zero, and the factor says "no information" with this much uncertainty.
   double max_output_sigma_translation = 1.0;  // [m]
   double max_output_sigma_rotation = 0.5;     // [rad]
+  // Emit the visual-only estimate of T_B0_B1 (one Gauss-Newton step of the visual terms alone
+  // from the window's solution) rather than the window's fused estimate. The fused estimate's
+  // accuracy comes from the IMU terms and the host's pose priors, which the core already has;
+  // emitted with the visual-only covariance it would hand the core its own IMU information a
+  // second time (tests/visual/test_vio_consistency.cpp: mean NEES 0.3 instead of ~2.6).
+  bool visual_only_estimate = true;
   // Used when the host's predicted covariance is not positive definite.
   double fallback_position_sigma = 0.1;   // [m]
   double fallback_rotation_sigma = 0.05;  // [rad]
@@ -69,7 +75,9 @@ struct KeyframeInput {
 struct WindowResult {
   bool has_relative_pose = false;
   int64_t t0 = 0, t1 = 0;
+  // Visual-only estimate (BackEndParams::visual_only_estimate) or the window's fused one.
   Eigen::Isometry3d T_B0_B1 = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d T_B0_B1_fused = Eigen::Isometry3d::Identity();  // the window's solution
   // Covariance of T_B0_B1 over [dp_B0, dtheta] from the visual (and LiDAR-depth) information of
   // the window only: the IMU terms, the IMU pose priors and the marginalisation prior (which
   // mixes IMU information in) help the solve but are not counted, since the core fuses the IMU
@@ -138,8 +146,10 @@ class SlidingWindow {
   std::vector<Term> buildTerms(bool with_marginal_prior);
   // `terms`: the window's terms at the current estimate (as solved, outliers removed).
   void marginaliseOldest(const std::vector<Term>& terms);
-  // Visual-only covariance of the two newest keyframes' relative pose (see WindowResult).
-  Eigen::Matrix<double, 6, 6> relativeCovariance(const std::vector<Term>& terms);
+  // Visual-only covariance of the two newest keyframes' relative pose (see WindowResult), and
+  // in *step the visual-only Gauss-Newton correction of T_B0_B1 over [dp_B0, dtheta].
+  Eigen::Matrix<double, 6, 6> relativeCovariance(const std::vector<Term>& terms,
+                                                 Eigen::Matrix<double, 6, 1>* step);
   // linearise() over a list of terms.
   static void lineariseTerms(const std::vector<Term>& terms,
                              const std::unordered_map<const double*, std::pair<int, int>>& index,

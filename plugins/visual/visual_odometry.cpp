@@ -76,6 +76,7 @@ VisualOdometryParams parseVisualParams(const std::string& params_json) {
     q.acc_random_walk = b.get<double>("acc_random_walk", q.acc_random_walk, pos);
     q.gyro_random_walk = b.get<double>("gyro_random_walk", q.gyro_random_walk, pos);
     q.outlier_px = b.get<double>("outlier_px", q.outlier_px, pos);
+    q.visual_only_estimate = b.get<bool>("visual_only_estimate", q.visual_only_estimate);
     b.finish();
   }
   {

@@ -14,3 +14,5 @@ add_dependencies(test_vio_plugin superodom_plugin_visual)
 # Simulated sequences (core/sim in memory): LiDAR depth and degradation on dark_room/white_wall.
 superodom_add_test(test_vio_sim SOURCES test_vio_sim.cpp
   LIBS superodom_visual_core superodom_imu superodom_sim)
+superodom_add_test(test_vio_consistency SOURCES test_vio_consistency.cpp
+  LIBS superodom_visual_core superodom_imu superodom_sim)
