@@ -12,6 +12,38 @@ namespace lidar {
 
 namespace {
 
+// Packed keys hold 21 bits per axis: |index| <= kIndexLimit keeps index +- 1 (a query's
+// neighbouring voxels) inside the range.
+constexpr int32_t kIndexLimit = (1 << 20) - 2;
+constexpr int32_t kIndexBias = 1 << 20;
+// Coordinate of an unused block slot [m]: its squared float distance (~3e30) never passes a bound.
+constexpr float kFarSentinel = 1e15f;
+// Fibonacci hashing multiplier (2^64 / golden ratio).
+constexpr uint64_t kHashMultiplier = 0x9E3779B97F4A7C15ull;
+
+inline double square(double x) { return x * x; }
+
+// Float threshold that is conservative for the exact double bound b on squared distances: a
+// stored point with exact distance <= sqrt(b) has its float distance (offsets from the voxel
+// centre, query rounded to float) within eps of it [m], so it passes "float d2 <= threshold".
+// (sqrt(b) + eps)^2 <= b + 2 eps r + eps^2 for any r >= sqrt(b): no square root per update.
+inline float floatThreshold(double b, double eps, double r) {
+  if (b < 0.0) return -1.0f;
+  return static_cast<float>((b + eps * (2.0 * r + eps)) * (1.0 + 1e-6));
+}
+
+inline int octantOf(const Eigen::Vector3f& p, const Eigen::Vector3f& center) {
+  return (p.x() >= center.x() ? 1 : 0) | (p.y() >= center.y() ? 2 : 0) |
+         (p.z() >= center.z() ? 4 : 0);
+}
+
+// Centre of octant o of the cube (center, half); the child's half edge is half / 2.
+inline Eigen::Vector3f octantCenter(const Eigen::Vector3f& center, float half, int octant) {
+  const float q = 0.5f * half;
+  return center +
+         Eigen::Vector3f((octant & 1) ? q : -q, (octant & 2) ? q : -q, (octant & 4) ? q : -q);
+}
+
 // Squared distance from q to the axis-aligned cube (center, half) [m^2]; 0 inside.
 inline double boxSquaredDistance(const Eigen::Vector3d& q, const Eigen::Vector3d& center,
                                  double half) {
@@ -23,25 +55,16 @@ inline double boxSquaredDistance(const Eigen::Vector3d& q, const Eigen::Vector3d
   return d2;
 }
 
-inline int octantOf(const Eigen::Vector3f& p, const Eigen::Vector3f& center) {
-  return (p.x() >= center.x() ? 1 : 0) | (p.y() >= center.y() ? 2 : 0) |
-         (p.z() >= center.z() ? 4 : 0);
-}
-
-// Centre of octant o of the cube (center, half); the child's half edge is half / 2.
-template <class V, class S>
-inline V octantCenter(const V& center, S half, int octant) {
-  const S q = S(0.5) * half;
-  return center + V((octant & 1) ? q : -q, (octant & 2) ? q : -q, (octant & 4) ? q : -q);
-}
+// The collectors share one interface: `bound2` is the current squared search radius [m^2]
+// (a search prunes everything farther; it may only shrink), accept() sees every stored point
+// within the (float-conservative) bound with its exact squared distance.
 
 // The k best candidates, sorted by distance in a small vector (k is small: 1..20). Once k are
-// held, bound() is the k-th distance, which prunes every box farther than that.
+// held, bound2 is the k-th distance, which prunes every box farther than that.
 struct KnnCollector {
   size_t k;
-  double bound2;  // current squared search radius
+  double bound2;
   std::vector<Neighbor>* best;
-  double bound() const { return bound2; }
   void accept(const Eigen::Vector3d& p, double d2) {
     if (d2 > bound2) return;
     std::vector<Neighbor>& b = *best;
@@ -61,19 +84,28 @@ struct KnnCollector {
 struct RadiusCollector {
   double bound2;
   std::vector<Neighbor>* found;
-  double bound() const { return bound2; }
   void accept(const Eigen::Vector3d& p, double d2) {
     if (d2 <= bound2) found->push_back(Neighbor{p, d2});
   }
 };
 
-// Stops at the first point within the bound (density check).
+// Stops at the first point within the bound (density check): the bound drops below zero.
 struct AnyCollector {
   double bound2;
   bool found = false;
-  double bound() const { return found ? -1.0 : bound2; }
-  void accept(const Eigen::Vector3d&, double d2) { found = found || d2 <= bound2; }
+  void accept(const Eigen::Vector3d&, double d2) {
+    if (d2 <= bound2) {
+      found = true;
+      bound2 = -1.0;
+    }
+  }
 };
+
+void resetBlock(float* x, float* y, float* z) {
+  std::fill(x, x + DynamicOctreeMap::kBlockPoints, kFarSentinel);
+  std::fill(y, y + DynamicOctreeMap::kBlockPoints, kFarSentinel);
+  std::fill(z, z + DynamicOctreeMap::kBlockPoints, kFarSentinel);
+}
 
 }  // namespace
 
@@ -88,44 +120,152 @@ DynamicOctreeMap::DynamicOctreeMap(const DynamicOctreeMapParams& params) : param
         "voxel_size=" +
         std::to_string(params.voxel_size) +
         ", min_leaf_size=" + std::to_string(params.min_leaf_size) + ")");
+  rehash(16);
 }
 
-DynamicOctreeMap::Key DynamicOctreeMap::keyOf(const Eigen::Vector3d& p) const {
-  const Eigen::Vector3d s = p / params_.voxel_size;
-  return Key{static_cast<int32_t>(std::floor(s.x())), static_cast<int32_t>(std::floor(s.y())),
-             static_cast<int32_t>(std::floor(s.z()))};
+// ---------------------------------------------------------------------------------------------
+// Hash table of voxels.
+
+bool DynamicOctreeMap::indexOf(const Eigen::Vector3d& p, Index* idx) const {
+  if (!p.allFinite()) return false;
+  const Eigen::Vector3d s = (p / params_.voxel_size).array().floor();
+  if (s.cwiseAbs().maxCoeff() > kIndexLimit) return false;
+  *idx =
+      Index{static_cast<int32_t>(s.x()), static_cast<int32_t>(s.y()), static_cast<int32_t>(s.z())};
+  return true;
 }
 
-Eigen::Vector3d DynamicOctreeMap::voxelCenter(const Key& k) const {
-  return (Eigen::Vector3d(k.x, k.y, k.z) + Eigen::Vector3d::Constant(0.5)) * params_.voxel_size;
+uint64_t DynamicOctreeMap::pack(const Index& i) {
+  return (static_cast<uint64_t>(i.x + kIndexBias) << 42) |
+         (static_cast<uint64_t>(i.y + kIndexBias) << 21) | static_cast<uint64_t>(i.z + kIndexBias);
 }
+
+Eigen::Vector3d DynamicOctreeMap::voxelCenter(const Index& i) const {
+  return (Eigen::Vector3d(i.x, i.y, i.z) + Eigen::Vector3d::Constant(0.5)) * params_.voxel_size;
+}
+
+size_t DynamicOctreeMap::slotOf(uint64_t key) const {
+  return static_cast<size_t>((key * kHashMultiplier) >> hash_shift_);
+}
+
+int32_t DynamicOctreeMap::findVoxel(uint64_t key) const {
+  const size_t mask = slots_.size() - 1;
+  for (size_t i = slotOf(key);; i = (i + 1) & mask) {
+    const Slot& s = slots_[i];
+    if (s.voxel < 0) return -1;
+    if (s.key == key) return s.voxel;
+  }
+}
+
+void DynamicOctreeMap::rehash(size_t capacity) {
+  int bits = 0;
+  while ((size_t{1} << bits) < capacity) ++bits;
+  slots_.assign(size_t{1} << bits, Slot{0, -1});
+  hash_shift_ = 64 - bits;
+  const size_t mask = slots_.size() - 1;
+  for (size_t v = 0; v < voxels_.size(); ++v) {
+    size_t i = slotOf(voxels_[v].key);
+    while (slots_[i].voxel >= 0) i = (i + 1) & mask;
+    slots_[i] = Slot{voxels_[v].key, static_cast<int32_t>(v)};
+  }
+}
+
+int32_t DynamicOctreeMap::findOrAddVoxel(const Index& idx) {
+  const uint64_t key = pack(idx);
+  const int32_t found = findVoxel(key);
+  if (found >= 0) return found;
+  if (2 * (voxels_.size() + 1) > slots_.size()) rehash(2 * slots_.size());
+  const size_t mask = slots_.size() - 1;
+  size_t i = slotOf(key);
+  while (slots_[i].voxel >= 0) i = (i + 1) & mask;
+  const int32_t v = static_cast<int32_t>(voxels_.size());
+  slots_[i] = Slot{key, v};
+  voxels_.emplace_back();
+  Voxel& voxel = voxels_.back();
+  voxel.center = voxelCenter(idx);
+  voxel.key = key;
+  voxel.nodes.emplace_back();  // the root leaf, empty
+  return v;
+}
+
+void DynamicOctreeMap::eraseVoxel(int32_t voxel) {
+  const size_t mask = slots_.size() - 1;
+  size_t i = slotOf(voxels_[voxel].key);
+  while (slots_[i].voxel != voxel) i = (i + 1) & mask;
+  // Backward-shift deletion (linear probing without tombstones): an entry after the hole moves
+  // into it unless its home slot lies cyclically in (hole, entry].
+  for (size_t j = (i + 1) & mask; slots_[j].voxel >= 0; j = (j + 1) & mask) {
+    const size_t home = slotOf(slots_[j].key);
+    const bool stays = i <= j ? (i < home && home <= j) : (i < home || home <= j);
+    if (!stays) {
+      slots_[i] = slots_[j];
+      i = j;
+    }
+  }
+  slots_[i].voxel = -1;
+  // Keep the voxel array dense: the last voxel moves into the freed index.
+  const int32_t last = static_cast<int32_t>(voxels_.size()) - 1;
+  if (voxel != last) {
+    voxels_[voxel] = std::move(voxels_[last]);
+    size_t s = slotOf(voxels_[voxel].key);
+    while (slots_[s].voxel != last) s = (s + 1) & mask;
+    slots_[s].voxel = voxel;
+  }
+  voxels_.pop_back();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Insertion.
 
 size_t DynamicOctreeMap::insert(const std::vector<Eigen::Vector3d>& points) {
   size_t stored = 0;
-  // Voxel coordinates beyond int32 would alias; such points are as invalid as NaNs here.
-  const double limit = 1e9 * params_.voxel_size;
-  // Consecutive scan points mostly fall in the same voxel: remember the last one (the map's
-  // node-based hash table keeps element addresses stable across inserts).
-  Key last_key{0, 0, 0};
-  Voxel* last = nullptr;
+  // Consecutive scan points mostly fall in the same voxel: remember the last one (by index:
+  // adding a voxel may move the voxel array).
+  uint64_t last_key = 0;
+  int32_t last = -1;
   for (const auto& p : points) {
-    if (!p.allFinite() || p.cwiseAbs().maxCoeff() > limit) continue;
-    const Key key = keyOf(p);
-    if (!last || !(key == last_key)) {
-      auto it = voxels_.find(key);
-      if (it == voxels_.end()) {
-        Voxel v;
-        v.center = voxelCenter(key);
-        v.nodes.emplace_back();  // the root leaf, empty
-        it = voxels_.emplace(key, std::move(v)).first;
-      }
-      last = &it->second;
+    Index idx;
+    if (!indexOf(p, &idx)) continue;
+    const uint64_t key = pack(idx);
+    if (last < 0 || key != last_key) {
+      last = findOrAddVoxel(idx);
       last_key = key;
     }
-    if (insertIntoVoxel(*last, p)) ++stored;
+    if (insertIntoVoxel(voxels_[last], p)) ++stored;
   }
   num_points_ += stored;
   return stored;
+}
+
+int32_t DynamicOctreeMap::newBlock(Voxel& v) {
+  int32_t b = v.free_blocks;
+  if (b >= 0) {
+    v.free_blocks = v.blocks[b].next;
+  } else {
+    b = static_cast<int32_t>(v.blocks.size());
+    v.blocks.emplace_back();
+  }
+  Block& bl = v.blocks[b];
+  resetBlock(bl.x, bl.y, bl.z);
+  bl.count = 0;
+  bl.next = -1;
+  return b;
+}
+
+void DynamicOctreeMap::appendToLeaf(Voxel& v, int32_t node, float x, float y, float z) {
+  int32_t b = v.nodes[node].block;
+  if (b < 0 || v.blocks[b].count == kBlockPoints) {
+    // The head block of a leaf is the one with room; full blocks follow it.
+    const int32_t fresh = newBlock(v);
+    v.blocks[fresh].next = b;
+    v.nodes[node].block = fresh;
+    b = fresh;
+  }
+  Block& bl = v.blocks[b];
+  bl.x[bl.count] = x;
+  bl.y[bl.count] = y;
+  bl.z[bl.count] = z;
+  ++bl.count;
 }
 
 bool DynamicOctreeMap::insertIntoVoxel(Voxel& v, const Eigen::Vector3d& p) {
@@ -147,144 +287,226 @@ bool DynamicOctreeMap::insertIntoVoxel(Voxel& v, const Eigen::Vector3d& p) {
     half *= 0.5f;
     n = v.nodes[n].first_child + o;
   }
-  if (v.nodes[n].bucket < 0) {
-    v.nodes[n].bucket = static_cast<int32_t>(v.buckets.size());
-    v.buckets.emplace_back();
-  }
-  std::vector<Eigen::Vector3f>& bucket = v.buckets[v.nodes[n].bucket];
-  bucket.push_back(off);
+  appendToLeaf(v, n, off.x(), off.y(), off.z());
   ++v.num_points;
-  if (static_cast<int>(bucket.size()) > params_.leaf_capacity && half >= params_.min_leaf_size)
-    splitLeaf(v, n, c);
+  if (half >= params_.min_leaf_size) {
+    int leaf_points = 0;
+    for (int32_t b = v.nodes[n].block; b >= 0; b = v.blocks[b].next)
+      leaf_points += v.blocks[b].count;
+    if (leaf_points > params_.leaf_capacity) splitLeaf(v, n, c);
+  }
   return true;
 }
 
 void DynamicOctreeMap::splitLeaf(Voxel& v, int32_t node, const Eigen::Vector3f& center) {
+  // Take the leaf's points out and release its blocks (the children reuse them).
+  std::array<Eigen::Vector3f, 4 * kBlockPoints> local;
+  std::vector<Eigen::Vector3f> spill;  // only for leaf_capacity > 63
+  int m = 0;
+  for (int32_t b = v.nodes[node].block; b >= 0;) {
+    Block& bl = v.blocks[b];
+    for (int i = 0; i < bl.count; ++i) {
+      const Eigen::Vector3f p(bl.x[i], bl.y[i], bl.z[i]);
+      if (m < static_cast<int>(local.size()))
+        local[m++] = p;
+      else
+        spill.push_back(p);
+    }
+    const int32_t next = bl.next;
+    bl.count = 0;
+    bl.next = v.free_blocks;
+    v.free_blocks = b;
+    b = next;
+  }
   const int32_t first = static_cast<int32_t>(v.nodes.size());
-  const int32_t old_bucket = v.nodes[node].bucket;
   v.nodes.resize(v.nodes.size() + 8);  // may reallocate: indices only, never references
   v.nodes[node].first_child = first;
-  v.nodes[node].bucket = -1;
-  std::vector<Eigen::Vector3f> pts;
-  pts.swap(v.buckets[old_bucket]);
-  // The parent's bucket slot is reused by the first non-empty child (no holes in buckets).
-  bool reused = false;
-  for (const auto& off : pts) {
-    Node& child = v.nodes[first + octantOf(off, center)];
-    if (child.bucket < 0) {
-      if (!reused) {
-        child.bucket = old_bucket;
-        reused = true;
-      } else {
-        child.bucket = static_cast<int32_t>(v.buckets.size());
-        v.buckets.emplace_back();
-      }
-    }
-    v.buckets[child.bucket].push_back(off);
-  }
+  v.nodes[node].block = -1;
+  auto place = [&](const Eigen::Vector3f& p) {
+    appendToLeaf(v, first + octantOf(p, center), p.x(), p.y(), p.z());
+  };
+  for (int i = 0; i < m; ++i) place(local[i]);
+  for (const auto& p : spill) place(p);
 }
 
-template <class Visitor>
-void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Visitor& visit) const {
+// ---------------------------------------------------------------------------------------------
+// Search.
+
+template <class Collector>
+void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Collector& c) const {
+  // Everything inside the voxel runs in float, relative to the voxel centre; eps bounds the
+  // float error of a distance [m] (query rounding ~6e-8 |q - centre|, offsets exact, the
+  // subtraction and squares a few ulps), so the float tests never reject a point or box the
+  // exact double test would keep. Accepted candidates get the exact double distance.
+  const Eigen::Vector3d qr = q - v.center;
+  const float qx = static_cast<float>(qr.x()), qy = static_cast<float>(qr.y()),
+              qz = static_cast<float>(qr.z());
+  const double eps = 1e-6 * (qr.cwiseAbs().maxCoeff() + params_.voxel_size);
+  double bound_seen = c.bound2;
+  const double r = bound_seen > 0.0 ? std::sqrt(bound_seen) : 0.0;  // the bound only shrinks
+  float threshold = floatThreshold(bound_seen, eps, r);
+  auto refresh = [&] {
+    if (c.bound2 != bound_seen) {
+      bound_seen = c.bound2;
+      threshold = floatThreshold(bound_seen, eps, r);
+    }
+  };
+  // A stored float offset may sit ~1e-7 voxel edges outside its node's box: boxes are grown by
+  // a margin that keeps the pruning conservative.
+  const float margin = static_cast<float>(1e-5 * params_.voxel_size);
+  auto boxDistance = [&](float cx, float cy, float cz, float half) {
+    const float h = half + margin;
+    const float dx = std::max(std::abs(qx - cx) - h, 0.0f);
+    const float dy = std::max(std::abs(qy - cy) - h, 0.0f);
+    const float dz = std::max(std::abs(qz - cz) - h, 0.0f);
+    return dx * dx + dy * dy + dz * dz;
+  };
   // Depth-first, children nearest first, each pruned by its box distance against the current
-  // bound (which a k-NN search shrinks as it goes). Depth <= log2(voxel/min_leaf) + 1 <= 21.
+  // bound (which a k-NN search shrinks as it goes). Depth <= log2(voxel/min_leaf) + 1 <= 21,
+  // and every level leaves at most 7 siblings on the stack.
   struct Entry {
     int32_t node;
-    double half;
-    Eigen::Vector3d center;  // relative to the voxel centre [m]
+    float cx, cy, cz, half, d2;
   };
   std::array<Entry, 8 * 24> stack;
   int top = 0;
-  // Offsets are floats: a stored point may sit up to ~1e-7 voxel edges outside its node's
-  // box, so boxes are grown by a margin that keeps the pruning conservative (exact results).
-  const double margin = 1e-5 * params_.voxel_size;
-  const Eigen::Vector3d qr = q - v.center;
-  stack[top++] = Entry{0, 0.5 * params_.voxel_size, Eigen::Vector3d::Zero()};
+  const float root_half = static_cast<float>(0.5 * params_.voxel_size);
+  const float root_d2 = boxDistance(0.0f, 0.0f, 0.0f, root_half);
+  if (root_d2 > threshold) return;
+  stack[top++] = Entry{0, 0.0f, 0.0f, 0.0f, root_half, root_d2};
   while (top > 0) {
     const Entry e = stack[--top];
-    if (boxSquaredDistance(qr, e.center, e.half + margin) > visit.bound()) continue;
+    if (e.d2 > threshold) continue;  // the bound shrank since it was pushed
     const Node& n = v.nodes[e.node];
     if (n.first_child < 0) {
-      if (n.bucket < 0) continue;
-      for (const auto& off : v.buckets[n.bucket]) {
-        // Reconstructed exactly as points() does, so distances match a brute-force search.
-        const Eigen::Vector3d p = v.center + off.cast<double>();
-        visit.accept(p, (p - q).squaredNorm());
+      for (int32_t b = n.block; b >= 0;) {
+        const Block& bl = v.blocks[b];
+        // All slots at once (vectorised; unused slots hold the far sentinel).
+        float d2[kBlockPoints];
+        for (int i = 0; i < kBlockPoints; ++i) {
+          const float dx = bl.x[i] - qx, dy = bl.y[i] - qy, dz = bl.z[i] - qz;
+          d2[i] = dx * dx + dy * dy + dz * dz;
+        }
+        for (int i = 0; i < bl.count; ++i) {
+          if (d2[i] > threshold) continue;
+          // Reconstructed exactly as points() does, so distances match a brute-force search.
+          const Eigen::Vector3d p =
+              v.center + Eigen::Vector3f(bl.x[i], bl.y[i], bl.z[i]).cast<double>();
+          c.accept(p, (p - q).squaredNorm());
+          refresh();
+        }
+        if (threshold < 0.0f) return;  // AnyCollector is done
+        b = bl.next;
       }
       continue;
     }
-    // Nearest octant first (pushed last): o ^ first visits the octant holding q, then its face
-    // neighbours, then the rest, a cheap stand-in for sorting by box distance.
-    const double h = 0.5 * e.half;
-    const int first = (qr.x() >= e.center.x() ? 1 : 0) | (qr.y() >= e.center.y() ? 2 : 0) |
-                      (qr.z() >= e.center.z() ? 4 : 0);
-    for (int i = 7; i >= 0; --i) {
-      const int o = i ^ first;
-      const Node& c = v.nodes[n.first_child + o];
-      if (c.first_child < 0 && c.bucket < 0) continue;  // empty octant
-      const Eigen::Vector3d cc = octantCenter(e.center, e.half, o);
-      if (boxSquaredDistance(qr, cc, h + margin) > visit.bound()) continue;
-      stack[top++] = Entry{n.first_child + o, h, cc};
+    // Children sorted by box distance, pushed farthest first so the nearest is searched first
+    // (the k-NN bound then shrinks early and prunes the rest).
+    const float h = 0.5f * e.half;
+    std::array<std::pair<float, int>, 8> order;
+    int m = 0;
+    for (int o = 0; o < 8; ++o) {
+      const Node& child = v.nodes[n.first_child + o];
+      if (child.first_child < 0 && child.block < 0) continue;  // empty octant
+      const float cx = e.cx + ((o & 1) ? h : -h), cy = e.cy + ((o & 2) ? h : -h),
+                  cz = e.cz + ((o & 4) ? h : -h);
+      const float d = boxDistance(cx, cy, cz, h);
+      if (d > threshold) continue;
+      int j = m++;
+      while (j > 0 && order[j - 1].first < d) {  // descending
+        order[j] = order[j - 1];
+        --j;
+      }
+      order[j] = {d, o};
+    }
+    for (int i = 0; i < m; ++i) {
+      const int o = order[i].second;
+      stack[top++] = Entry{n.first_child + o,
+                           e.cx + ((o & 1) ? h : -h),
+                           e.cy + ((o & 2) ? h : -h),
+                           e.cz + ((o & 4) ? h : -h),
+                           h,
+                           order[i].first};
     }
   }
 }
 
-template <class Visitor>
-void DynamicOctreeMap::searchSphere(const Eigen::Vector3d& q, double r, Visitor& visit) const {
+template <class Collector>
+void DynamicOctreeMap::searchSphere(const Eigen::Vector3d& q, double r, Collector& c) const {
+  if (voxels_.empty()) return;
   // The margin covers the float offsets' rounding (see searchVoxel).
-  const double margin = 1e-5 * params_.voxel_size;
-  const double half = 0.5 * params_.voxel_size + margin;
+  const double vs = params_.voxel_size;
+  const double margin = 1e-5 * vs;
+  const double half = 0.5 * vs + margin;
   const double r2 = r * r;
-  const Key lo = keyOf(q - Eigen::Vector3d::Constant(r + margin));
-  const Key hi = keyOf(q + Eigen::Vector3d::Constant(r + margin));
-  const int64_t span =
-      static_cast<int64_t>(hi.x - lo.x + 1) * (hi.y - lo.y + 1) * (hi.z - lo.z + 1);
-  // Usual case (r <= voxel_size / 2: at most 8 voxels): sort the candidate keys by their box
-  // distance (computed from the key alone) and look a voxel up only when it can still hold a
-  // better point, so a k-NN query whose bound has shrunk inside the first voxel skips the
-  // other lookups. Keys stay on the stack.
-  constexpr int64_t kSmall = 27;
-  if (span <= kSmall) {
-    std::array<std::pair<double, Key>, kSmall> cand;
+  // Index range of the sphere's bounding box, clamped to the key range (no integer overflow
+  // for huge radii; voxels outside the range do not exist).
+  std::array<int32_t, 3> lo, hi;
+  for (int a = 0; a < 3; ++a) {
+    const double l = std::max(std::floor((q[a] - r - margin) / vs), -double(kIndexLimit));
+    const double h = std::min(std::floor((q[a] + r + margin) / vs), double(kIndexLimit));
+    if (!(l <= h)) return;
+    lo[a] = static_cast<int32_t>(l);
+    hi[a] = static_cast<int32_t>(h);
+  }
+  const double span =
+      double(hi[0] - lo[0] + 1) * double(hi[1] - lo[1] + 1) * double(hi[2] - lo[2] + 1);
+  // Usual case (r <= voxel_size / 2: at most 27 voxels): sort the candidate indices by their
+  // box distance (computed from the index alone) and look a voxel up only when it can still
+  // hold a better point, so a k-NN query whose bound has shrunk inside the first voxel skips the
+  // other lookups. Candidates stay on the stack.
+  constexpr int kSmall = 27;
+  // (The bounding box is a cube: with at most 27 indices no axis spans more than 3.)
+  if (span <= kSmall && hi[0] - lo[0] < 3 && hi[1] - lo[1] < 3 && hi[2] - lo[2] < 3) {
+    // Per axis: the squared gap from q to each index's slab (the box distance is their sum).
+    std::array<std::array<double, 3>, 3> gap;
+    for (int a = 0; a < 3; ++a)
+      for (int32_t i = lo[a]; i <= hi[a]; ++i) {
+        const double d = std::abs(q[a] - (i + 0.5) * vs) - half;
+        gap[a][i - lo[a]] = d > 0.0 ? d * d : 0.0;
+      }
+    std::array<std::pair<double, uint64_t>, kSmall> cand;
     int m = 0;
-    for (int32_t x = lo.x; x <= hi.x; ++x)
-      for (int32_t y = lo.y; y <= hi.y; ++y)
-        for (int32_t z = lo.z; z <= hi.z; ++z) {
-          const Key k{x, y, z};
-          const double d2 = boxSquaredDistance(q, voxelCenter(k), half);
-          if (d2 <= r2) cand[m++] = {d2, k};
+    for (int32_t x = lo[0]; x <= hi[0]; ++x)
+      for (int32_t y = lo[1]; y <= hi[1]; ++y)
+        for (int32_t z = lo[2]; z <= hi[2]; ++z) {
+          const double d2 = gap[0][x - lo[0]] + gap[1][y - lo[1]] + gap[2][z - lo[2]];
+          if (d2 > r2) continue;
+          int j = m++;
+          while (j > 0 && cand[j - 1].first > d2) {
+            cand[j] = cand[j - 1];
+            --j;
+          }
+          cand[j] = {d2, pack(Index{x, y, z})};
         }
-    std::sort(cand.begin(), cand.begin() + m,
-              [](const auto& a, const auto& b) { return a.first < b.first; });
     for (int i = 0; i < m; ++i) {
-      if (cand[i].first > visit.bound()) break;
-      const auto it = voxels_.find(cand[i].second);
-      if (it != voxels_.end()) searchVoxel(it->second, q, visit);
+      if (cand[i].first > c.bound2) break;
+      const int32_t v = findVoxel(cand[i].second);
+      if (v >= 0) searchVoxel(voxels_[v], q, c);
     }
     return;
   }
-  // Large spheres: collect the occupied voxels (by lookup, or by scanning the table when the
-  // sphere's key range exceeds the number of voxels), nearest first.
-  std::vector<std::pair<double, const Voxel*>> order;
-  auto consider = [&](const Voxel& v) {
-    const double d2 = boxSquaredDistance(q, v.center, half);
-    if (d2 <= r2) order.emplace_back(d2, &v);
+  // Large spheres: collect the occupied voxels (by lookup, or by scanning the voxel array when
+  // the sphere's index range exceeds the number of voxels), nearest first.
+  std::vector<std::pair<double, int32_t>> order;
+  auto consider = [&](int32_t v) {
+    const double d2 = boxSquaredDistance(q, voxels_[v].center, half);
+    if (d2 <= r2) order.emplace_back(d2, v);
   };
-  if (static_cast<double>(span) <= 2.0 * static_cast<double>(voxels_.size())) {
-    for (int32_t x = lo.x; x <= hi.x; ++x)
-      for (int32_t y = lo.y; y <= hi.y; ++y)
-        for (int32_t z = lo.z; z <= hi.z; ++z) {
-          const auto it = voxels_.find(Key{x, y, z});
-          if (it != voxels_.end()) consider(it->second);
+  if (span <= 2.0 * static_cast<double>(voxels_.size())) {
+    for (int32_t x = lo[0]; x <= hi[0]; ++x)
+      for (int32_t y = lo[1]; y <= hi[1]; ++y)
+        for (int32_t z = lo[2]; z <= hi[2]; ++z) {
+          const int32_t v = findVoxel(pack(Index{x, y, z}));
+          if (v >= 0) consider(v);
         }
   } else {
-    for (const auto& kv : voxels_) consider(kv.second);
+    for (size_t v = 0; v < voxels_.size(); ++v) consider(static_cast<int32_t>(v));
   }
-  std::sort(order.begin(), order.end(),
-            [](const auto& a, const auto& b) { return a.first < b.first; });
-  for (const auto& [d2, voxel] : order) {
-    if (d2 > visit.bound()) break;
-    searchVoxel(*voxel, q, visit);
+  std::sort(order.begin(), order.end());
+  for (const auto& [d2, v] : order) {
+    if (d2 > c.bound2) break;
+    searchVoxel(voxels_[v], q, c);
   }
 }
 
@@ -304,13 +526,18 @@ std::vector<Neighbor> DynamicOctreeMap::knn(const Eigen::Vector3d& q, int k,
   return out;
 }
 
-void DynamicOctreeMap::radius(const Eigen::Vector3d& q, double r,
-                              std::vector<Neighbor>* out) const {
+void DynamicOctreeMap::radiusUnordered(const Eigen::Vector3d& q, double r,
+                                       std::vector<Neighbor>* out) const {
   out->clear();
   if (!(r > 0.0) || !q.allFinite()) return;
   RadiusCollector c{r * r, out};
   searchSphere(q, r, c);
-  std::stable_sort(out->begin(), out->end(), [](const Neighbor& a, const Neighbor& b) {
+}
+
+void DynamicOctreeMap::radius(const Eigen::Vector3d& q, double r,
+                              std::vector<Neighbor>* out) const {
+  radiusUnordered(q, r, out);
+  std::sort(out->begin(), out->end(), [](const Neighbor& a, const Neighbor& b) {
     return a.squared_distance < b.squared_distance;
   });
 }
@@ -321,16 +548,18 @@ std::vector<Neighbor> DynamicOctreeMap::radius(const Eigen::Vector3d& q, double 
   return out;
 }
 
+// ---------------------------------------------------------------------------------------------
+// Bookkeeping.
+
 size_t DynamicOctreeMap::removeFarVoxels(const Eigen::Vector3d& center, double max_distance) {
   size_t removed = 0;
   const double m2 = max_distance * max_distance;
-  for (auto it = voxels_.begin(); it != voxels_.end();) {
-    if ((it->second.center - center).squaredNorm() > m2) {
-      num_points_ -= it->second.num_points;
-      it = voxels_.erase(it);
+  // Backwards: eraseVoxel moves the last voxel (already visited) into the freed index.
+  for (int32_t v = static_cast<int32_t>(voxels_.size()) - 1; v >= 0; --v) {
+    if ((voxels_[v].center - center).squaredNorm() > m2) {
+      num_points_ -= voxels_[v].num_points;
+      eraseVoxel(v);
       ++removed;
-    } else {
-      ++it;
     }
   }
   return removed;
@@ -338,35 +567,30 @@ size_t DynamicOctreeMap::removeFarVoxels(const Eigen::Vector3d& center, double m
 
 size_t DynamicOctreeMap::numNodes() const {
   size_t n = 0;
-  for (const auto& kv : voxels_) n += kv.second.nodes.size();
+  for (const auto& v : voxels_) n += v.nodes.size();
   return n;
 }
 
 size_t DynamicOctreeMap::memoryBytes() const {
-  // Hash table: one bucket pointer per slot plus one node (key, voxel, next pointer, hash) per
-  // voxel; each voxel: its nodes, its bucket headers and the bucket contents.
-  size_t bytes = voxels_.bucket_count() * sizeof(void*);
-  for (const auto& kv : voxels_) {
-    const Voxel& v = kv.second;
-    bytes += sizeof(Key) + sizeof(Voxel) + 2 * sizeof(void*);
-    bytes += v.nodes.capacity() * sizeof(Node);
-    bytes += v.buckets.capacity() * sizeof(std::vector<Eigen::Vector3f>);
-    for (const auto& b : v.buckets) bytes += b.capacity() * sizeof(Eigen::Vector3f);
-  }
+  size_t bytes = slots_.capacity() * sizeof(Slot) + voxels_.capacity() * sizeof(Voxel);
+  for (const auto& v : voxels_)
+    bytes += v.nodes.capacity() * sizeof(Node) + v.blocks.capacity() * sizeof(Block);
   return bytes;
 }
 
 std::vector<Eigen::Vector3d> DynamicOctreeMap::points() const {
   std::vector<Eigen::Vector3d> out;
   out.reserve(num_points_);
-  for (const auto& kv : voxels_)
-    for (const auto& b : kv.second.buckets)
-      for (const auto& off : b) out.push_back(kv.second.center + off.cast<double>());
+  for (const auto& v : voxels_)
+    for (const auto& b : v.blocks)  // released blocks have count 0
+      for (int i = 0; i < b.count; ++i)
+        out.push_back(v.center + Eigen::Vector3f(b.x[i], b.y[i], b.z[i]).cast<double>());
   return out;
 }
 
 void DynamicOctreeMap::clear() {
   voxels_.clear();
+  rehash(16);
   num_points_ = 0;
 }
 

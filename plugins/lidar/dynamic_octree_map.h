@@ -7,13 +7,17 @@
 // the voxels overlapping the query sphere, nearest first, and prune octree nodes by their box
 // distance, children nearest first.
 //
-// Layout (why it is fast): a query's cost is cache misses, not arithmetic. An octree node is 8
-// bytes (first child of a block of 8 siblings, or the leaf's bucket); node boxes are recomputed
-// while descending instead of stored. A leaf's points sit contiguously in one bucket as float
-// offsets from the voxel centre (12 bytes, exact to ~1e-7 m in a voxel of a few metres, and
-// independent of how far the voxel is from the origin); returned points are
-// voxel_centre + offset in double, the same values points() returns, so query results are
-// bit-equal to a brute-force search over points().
+// Layout (why it is fast): a query's cost is cache misses and branches, not arithmetic.
+// - The hash table is open addressing (linear probing) over packed 64-bit keys, pointing into one
+//   contiguous array of voxels: a lookup is one multiply and usually one cache line.
+// - An octree node is 8 bytes (first child of a block of 8 siblings, or the leaf's first point
+//   block); node boxes are recomputed while descending instead of stored.
+// - A leaf's points sit in fixed blocks of 16 (structure of arrays, float offsets from the voxel
+//   centre: 12 bytes a point, exact to ~1e-7 m in a voxel of a few metres and independent of the
+//   distance from the origin). A block's 16 squared distances are computed at once in float
+//   (vectorised), and only candidates that pass a conservative float bound get the exact double
+//   distance. Returned points are voxel_centre + offset in double, the same values points()
+//   returns, so query results are bit-equal to a brute-force search over points().
 //
 // Memory is bounded three ways: a point closer than `min_point_spacing` to a stored point of the
 // same voxel is not added, at most `max_points_per_voxel` are kept per voxel, and
@@ -23,7 +27,6 @@
 #include <Eigen/Core>
 
 #include <cstdint>
-#include <unordered_map>
 #include <vector>
 
 namespace superodom {
@@ -47,7 +50,8 @@ class DynamicOctreeMap {
   explicit DynamicOctreeMap(const DynamicOctreeMapParams& params = {});
 
   // Inserts points (map frame [m]); returns how many were stored (the others fell under the
-  // density bound). Non-finite points are skipped. Touches only the voxels the points fall in.
+  // density bound). Non-finite points and points farther than ~1e6 voxel edges from the origin
+  // (beyond the packed key range) are skipped. Touches only the voxels the points fall in.
   size_t insert(const std::vector<Eigen::Vector3d>& points);
 
   // The k nearest stored points within max_radius of q, nearest first (fewer if not found).
@@ -57,6 +61,9 @@ class DynamicOctreeMap {
   // Every stored point within radius of q, nearest first.
   std::vector<Neighbor> radius(const Eigen::Vector3d& q, double radius) const;
   void radius(const Eigen::Vector3d& q, double radius, std::vector<Neighbor>* out) const;
+  // The same points as radius(), in no particular order (deterministic for a given map): for
+  // callers that only need the set (e.g. its PCA), it saves the sort.
+  void radiusUnordered(const Eigen::Vector3d& q, double radius, std::vector<Neighbor>* out) const;
 
   // Drops every voxel whose centre is farther than max_distance from center [m]; returns the
   // number of voxels removed.
@@ -74,43 +81,62 @@ class DynamicOctreeMap {
   void clear();
   const DynamicOctreeMapParams& params() const { return params_; }
 
+  // Points per leaf block (the unit of the vectorised distance computation).
+  static constexpr int kBlockPoints = 16;
+
  private:
-  struct Key {
+  struct Index {
     int32_t x, y, z;
-    bool operator==(const Key& o) const { return x == o.x && y == o.y && z == o.z; }
-  };
-  struct KeyHash {
-    size_t operator()(const Key& k) const {
-      // Large primes of Teschner et al. 2003 ("Optimized Spatial Hashing").
-      return (static_cast<size_t>(static_cast<uint32_t>(k.x)) * 73856093u) ^
-             (static_cast<size_t>(static_cast<uint32_t>(k.y)) * 19349669u) ^
-             (static_cast<size_t>(static_cast<uint32_t>(k.z)) * 83492791u);
-    }
   };
   // Inner node: first_child >= 0 indexes 8 consecutive siblings (octant o = x | y<<1 | z<<2).
-  // Leaf: first_child < 0, bucket indexes Voxel::buckets (or -1 while empty).
+  // Leaf: first_child < 0, block indexes the first of its chained Voxel::blocks (-1 while empty).
   struct Node {
     int32_t first_child = -1;
-    int32_t bucket = -1;
+    int32_t block = -1;
+  };
+  // Up to kBlockPoints leaf points as offsets from the voxel centre [m], structure of arrays.
+  // Unused slots hold a far sentinel so that a whole block is scanned without a bounds test.
+  struct Block {
+    float x[kBlockPoints], y[kBlockPoints], z[kBlockPoints];
+    int32_t count = 0;
+    int32_t next = -1;  // next block of the same leaf, or of the free list
   };
   struct Voxel {
-    Eigen::Vector3d center;
-    std::vector<Node> nodes;                            // nodes[0]: the root (the voxel cube)
-    std::vector<std::vector<Eigen::Vector3f>> buckets;  // leaf points, offsets from center [m]
+    Eigen::Vector3d center;  // map frame [m]
+    uint64_t key = 0;
     uint32_t num_points = 0;
+    int32_t free_blocks = -1;  // head of the list of blocks released by leaf splits
+    std::vector<Node> nodes;   // nodes[0]: the root (the voxel cube)
+    std::vector<Block> blocks;
+  };
+  // Open-addressing slot: voxel < 0 marks an empty slot.
+  struct Slot {
+    uint64_t key;
+    int32_t voxel;
   };
 
-  Key keyOf(const Eigen::Vector3d& p) const;
-  Eigen::Vector3d voxelCenter(const Key& k) const;
+  bool indexOf(const Eigen::Vector3d& p, Index* idx) const;
+  static uint64_t pack(const Index& i);
+  Eigen::Vector3d voxelCenter(const Index& i) const;
+  size_t slotOf(uint64_t key) const;
+  int32_t findVoxel(uint64_t key) const;
+  int32_t findOrAddVoxel(const Index& idx);
+  void eraseVoxel(int32_t voxel);
+  void rehash(size_t capacity);
+
   bool insertIntoVoxel(Voxel& v, const Eigen::Vector3d& p);
+  int32_t newBlock(Voxel& v);
+  void appendToLeaf(Voxel& v, int32_t node, float x, float y, float z);
   void splitLeaf(Voxel& v, int32_t node, const Eigen::Vector3f& center);
-  template <class Visitor>
-  void searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Visitor& visit) const;
-  template <class Visitor>
-  void searchSphere(const Eigen::Vector3d& q, double r, Visitor& visit) const;
+  template <class Collector>
+  void searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Collector& c) const;
+  template <class Collector>
+  void searchSphere(const Eigen::Vector3d& q, double r, Collector& c) const;
 
   DynamicOctreeMapParams params_;
-  std::unordered_map<Key, Voxel, KeyHash> voxels_;
+  std::vector<Voxel> voxels_;
+  std::vector<Slot> slots_;  // power-of-two size, load factor <= 1/2
+  int hash_shift_ = 64;      // 64 - log2(slots_.size())
   size_t num_points_ = 0;
 };
 

@@ -45,6 +45,16 @@ void expectQueriesEqualBruteForce(const DynamicOctreeMap& map,
       const auto rad = map.radius(q, r);
       ASSERT_EQ(rad.size(), ref.size()) << "query " << q.transpose() << " r=" << r;
       for (size_t i = 0; i < ref.size(); ++i) ASSERT_EQ(rad[i].squared_distance, ref[i]);
+      // The unordered variant returns the same set (same points, same exact distances).
+      map.radiusUnordered(q, r, &buffer);
+      ASSERT_EQ(buffer.size(), ref.size());
+      std::vector<double> unordered;
+      for (const auto& n : buffer) {
+        ASSERT_EQ((n.point - q).squaredNorm(), n.squared_distance);
+        unordered.push_back(n.squared_distance);
+      }
+      std::sort(unordered.begin(), unordered.end());
+      ASSERT_EQ(unordered, ref);
       for (int k : ks) {
         const auto nn = map.knn(q, k, r);
         map.knn(q, k, r, &buffer);
@@ -192,6 +202,68 @@ TEST(DynamicOctreeMap, MaxPointsPerVoxelAndFarVoxelRemoval) {
   for (const auto& p : map.points()) EXPECT_LT(p.norm(), 8.0 + 1.0);
   size_t count = map.points().size();
   EXPECT_EQ(count, map.numPoints());
+}
+
+// Leaves that cannot split (half edge below min_leaf_size) chain several point blocks; leaves
+// with a capacity beyond the split buffer, several block chains per split: both still answer
+// like brute force.
+TEST(DynamicOctreeMap, ChainedBlocksAndLargeLeavesEqualBruteForce) {
+  std::mt19937 rng(17);
+  for (const auto& [capacity, min_leaf] :
+       std::vector<std::pair<int, double>>{{4, 2.0}, {100, 0.05}}) {
+    DynamicOctreeMapParams params;
+    params.voxel_size = 1.0;
+    params.min_point_spacing = 0.0;
+    params.max_points_per_voxel = 1 << 20;
+    params.leaf_capacity = capacity;
+    params.min_leaf_size = min_leaf;  // 2.0: the root (half edge 0.5) never splits
+    DynamicOctreeMap map(params);
+    const auto pts = randomPoints(6000, 2.0, rng);
+    map.insert(pts);
+    ASSERT_EQ(map.numPoints(), pts.size());
+    if (min_leaf > 1.0) {
+      EXPECT_EQ(map.numNodes(), map.numVoxels());  // one leaf per voxel
+    }
+    std::uniform_real_distribution<double> u(-2.2, 2.2);
+    std::vector<Eigen::Vector3d> queries(60);
+    for (auto& q : queries) q = Eigen::Vector3d(u(rng), u(rng), 0.3 * u(rng));
+    expectQueriesEqualBruteForce(map, queries, {0.15, 0.6}, {1, 8});
+  }
+}
+
+// Dropping voxels rearranges the hash table (backward-shift deletion, the last voxel moved into
+// the hole): after many removals and re-insertions every query still equals brute force, and
+// points() holds exactly the surviving voxels.
+TEST(DynamicOctreeMap, QueriesStayExactAcrossRemovalsAndReinsertion) {
+  std::mt19937 rng(23);
+  DynamicOctreeMapParams params;
+  params.voxel_size = 0.5;  // many voxels: long probe sequences in the table
+  params.min_point_spacing = 0.02;
+  DynamicOctreeMap map(params);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Eigen::Vector3d sensor = Eigen::Vector3d::Zero();
+  for (int step = 0; step < 12; ++step) {
+    // A "scan" around a sensor walking along x; the map keeps 4 m around it.
+    std::vector<Eigen::Vector3d> scan(3000);
+    for (auto& p : scan) p = sensor + Eigen::Vector3d(4.0 * u(rng), 4.0 * u(rng), 0.5 * u(rng));
+    map.insert(scan);
+    map.removeFarVoxels(sensor, 4.0);
+    for (const auto& p : map.points()) EXPECT_LE((p - sensor).norm(), 4.0 + 0.5);
+    sensor.x() += 0.7;
+  }
+  EXPECT_EQ(map.points().size(), map.numPoints());
+  std::vector<Eigen::Vector3d> queries(80);
+  for (auto& q : queries) q = sensor + Eigen::Vector3d(4.0 * u(rng), 4.0 * u(rng), 0.5 * u(rng));
+  expectQueriesEqualBruteForce(map, queries, {0.3, 1.2}, {1, 8});
+  // A copy answers alike; clear() empties and the map is reusable.
+  const DynamicOctreeMap copy = map;
+  expectQueriesEqualBruteForce(copy, {queries[0], queries[1]}, {1.0}, {5});
+  map.clear();
+  EXPECT_TRUE(map.empty());
+  EXPECT_EQ(map.numVoxels(), 0u);
+  EXPECT_TRUE(map.knn(queries[0], 3, 10.0).empty());
+  map.insert({Eigen::Vector3d(1.0, 2.0, 3.0)});
+  EXPECT_EQ(map.knn(Eigen::Vector3d(1.0, 2.0, 3.1), 3, 1.0).size(), 1u);
 }
 
 TEST(DynamicOctreeMap, RejectsBadInputAndParams) {
