@@ -343,6 +343,8 @@ EstimatorConfig readEstimator(Reader r) {
   e.max_iterations = r.get<int>("max_iterations", e.max_iterations, Range{1, 1000});
   e.max_solve_time_s = r.get<double>("max_solve_time_s", e.max_solve_time_s, positive);
   e.estimate_enu_alignment = r.get<bool>("estimate_enu_alignment", e.estimate_enu_alignment);
+  e.enu_alignment_baseline_m =
+      r.get<double>("enu_alignment_baseline_m", e.enu_alignment_baseline_m, non_negative);
   e.use_imu_for_bias_feedback =
       r.get<bool>("use_imu_for_bias_feedback", e.use_imu_for_bias_feedback);
   e.factor_commit_lag_s = r.get<double>("factor_commit_lag_s", e.factor_commit_lag_s, non_negative);

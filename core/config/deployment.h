@@ -86,9 +86,9 @@ struct SourceConfig {
 };
 
 struct EstimatorConfig {
-  std::string mode = "replay";       // "replay" (deterministic, single thread) | "realtime"
-  int window_size = 10;              // keyframes in the sliding window
-  double imu_only_warning_s = 1.0;   // warn when no factor arrived for this long
+  std::string mode = "replay";      // "replay" (deterministic, single thread) | "realtime"
+  int window_size = 10;             // keyframes in the sliding window
+  double imu_only_warning_s = 1.0;  // warn when no factor arrived for this long
   double static_init_duration_s = 1.0;
   double static_init_max_gyro = 0.05;    // [rad/s] std-dev threshold for a static start
   double static_init_max_acc_std = 0.2;  // [m/s^2]
@@ -96,8 +96,9 @@ struct EstimatorConfig {
   double rebias_threshold_acc = 0.1;     // [m/s^2]
   int max_iterations = 10;
   double max_solve_time_s = 0.05;
-  bool estimate_enu_alignment = true;     // W-to-ENU yaw + translation when ENU factors arrive
-  bool use_imu_for_bias_feedback = true;  // false: IMU only seeds the plugins (LOAM-like)
+  bool estimate_enu_alignment = true;      // W-to-ENU yaw + translation when ENU factors arrive
+  double enu_alignment_baseline_m = 30.0;  // then held once the fixes span this distance (0: never)
+  bool use_imu_for_bias_feedback = true;   // false: IMU only seeds the plugins (LOAM-like)
   // Node commitment: factors wait this much IMU time so that every plugin's factors for a time
   // span are in before its nodes are created in time order [s].
   double factor_commit_lag_s = 0.3;

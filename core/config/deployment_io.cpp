@@ -95,6 +95,7 @@ std::string deploymentToJson(const Deployment& d) {
                     {"max_iterations", e.max_iterations},
                     {"max_solve_time_s", e.max_solve_time_s},
                     {"estimate_enu_alignment", e.estimate_enu_alignment},
+                    {"enu_alignment_baseline_m", e.enu_alignment_baseline_m},
                     {"use_imu_for_bias_feedback", e.use_imu_for_bias_feedback},
                     {"factor_commit_lag_s", e.factor_commit_lag_s},
                     {"node_snap_s", e.node_snap_s},

@@ -82,6 +82,7 @@ Estimator::Estimator(const Deployment& d)
   wo.gravity = d.imu.gravity;
   wo.noise = d.imu.noise;
   wo.estimate_enu_alignment = d.estimator.estimate_enu_alignment;
+  wo.enu_freeze_baseline = d.estimator.enu_alignment_baseline_m;
   wo.rebias_threshold_acc = d.estimator.rebias_threshold_acc;
   wo.rebias_threshold_gyro = d.estimator.rebias_threshold_gyro;
   wo.imu_factors = d.estimator.use_imu_for_bias_feedback;

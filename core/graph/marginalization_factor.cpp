@@ -1,6 +1,6 @@
 #include "core/graph/marginalization_factor.h"
 
-#include <Eigen/Eigenvalues>
+#include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
 #include <map>
@@ -97,32 +97,10 @@ bool MarginalizationFactor::Evaluate(double const* const* parameters, double* re
   return true;
 }
 
-namespace {
-
-// Pseudo-inverse square roots of a symmetric PSD matrix with a relative eigenvalue floor.
-struct PsdDecomposition {
-  Eigen::VectorXd s;  // eigenvalues, zeroed below the floor
-  Eigen::MatrixXd V;
-};
-PsdDecomposition decompose(const Eigen::MatrixXd& A) {
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (A + A.transpose()));
-  PsdDecomposition d;
-  d.V = es.eigenvectors();
-  d.s = es.eigenvalues();
-  const double floor = std::max(1e-14, 1e-12 * std::max(0.0, d.s.maxCoeff()));
-  for (int i = 0; i < d.s.size(); ++i) {
-    if (d.s(i) < floor) d.s(i) = 0.0;
-  }
-  return d;
-}
-
-}  // namespace
-
 std::unique_ptr<MarginalizationFactor> marginalize(const std::vector<MarginalizationTerm>& terms,
                                                    const std::vector<double*>& marginalized) {
   // Order: removed blocks first, then kept blocks in order of first appearance.
   std::vector<BlockInfo> order_m, order_r;
-  std::map<double*, int> index;  // ptr -> position in combined order (filled below)
   auto is_marg = [&](double* p) {
     return std::find(marginalized.begin(), marginalized.end(), p) != marginalized.end();
   };
@@ -141,8 +119,11 @@ std::unique_ptr<MarginalizationFactor> marginalize(const std::vector<Marginaliza
   n_m = n;
   for (const BlockInfo& b : order_r) offset[b.ptr] = n, n += b.tangent;
 
-  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(n, n);
-  Eigen::VectorXd g = Eigen::VectorXd::Zero(n);
+  // The whitened, linearised terms stacked as [A | b] (tangent columns, removed blocks first).
+  int rows = 0;
+  for (const MarginalizationTerm& t : terms) rows += t.cost->num_residuals();
+  Eigen::MatrixXd Ab = Eigen::MatrixXd::Zero(std::max(rows, n + 1), n + 1);
+  int row = 0;
   for (const MarginalizationTerm& t : terms) {
     const int m = t.cost->num_residuals();
     const auto& sizes = t.cost->parameter_block_sizes();
@@ -165,42 +146,29 @@ std::unique_ptr<MarginalizationFactor> marginalize(const std::vector<Marginaliza
       t.loss->Evaluate(r.squaredNorm(), rho);
       scale = std::sqrt(std::max(rho[1], 0.0));
     }
-    r *= scale;
-    // Tangent Jacobians: the first `tangent` columns (lifted convention for poses).
-    std::vector<Eigen::MatrixXd> Jt;
     for (size_t k = 0; k < t.blocks.size(); ++k) {
-      Jt.push_back(scale * jac[k].leftCols(t.blocks[k].tangent));
+      // Tangent Jacobians: the first `tangent` columns (lifted convention for poses). A block
+      // listed twice in one term adds up.
+      Ab.block(row, offset[t.blocks[k].ptr], m, t.blocks[k].tangent) +=
+          scale * jac[k].leftCols(t.blocks[k].tangent);
     }
-    for (size_t a = 0; a < t.blocks.size(); ++a) {
-      const int oa = offset[t.blocks[a].ptr];
-      const int na = t.blocks[a].tangent;
-      g.segment(oa, na) += Jt[a].transpose() * r;
-      for (size_t b = 0; b < t.blocks.size(); ++b) {
-        const int ob = offset[t.blocks[b].ptr];
-        H.block(oa, ob, na, t.blocks[b].tangent) += Jt[a].transpose() * Jt[b];
-      }
-    }
+    Ab.block(row, n, m, 1) = scale * r;
+    row += m;
   }
+  if (!Ab.allFinite()) throw std::runtime_error("marginalize: non-finite Jacobian");
+  // Square-root marginalisation: Q^T [A_m A_r b] = [R_mm R_mr c_m; 0 R_rr c_r; 0 0 e]. The rows
+  // [R_rr | c_r] are the information on the kept blocks once the removed ones are eliminated,
+  // H* = R_rr^T R_rr and g* = R_rr^T c_r: the Schur complement H_rr - H_rm H_mm^+ H_mr, computed
+  // without forming H. Forming H squares the condition number: two nodes a few ms apart put
+  // ~1e12 of bias random-walk information next to metre-level position terms, and the
+  // eigenvalue floor that H then needs discarded (or, in H_mm, kept) the weak directions. QR
+  // works at the square root's conditioning, and a rank-deficient A_m (a removed direction no
+  // term observes) needs no floor: R_rr is then A_r projected off the range of A_m.
+  Eigen::HouseholderQR<Eigen::MatrixXd> qr(Ab);
+  const Eigen::MatrixXd R = qr.matrixQR().topRows(n + 1).triangularView<Eigen::Upper>();
   const int n_r = n - n_m;
-  Eigen::MatrixXd H_star;
-  Eigen::VectorXd g_star;
-  if (n_m > 0) {
-    const PsdDecomposition dm = decompose(H.topLeftCorner(n_m, n_m));
-    Eigen::VectorXd s_inv = dm.s;
-    for (int i = 0; i < s_inv.size(); ++i) s_inv(i) = s_inv(i) > 0 ? 1.0 / s_inv(i) : 0.0;
-    const Eigen::MatrixXd H_mm_inv = dm.V * s_inv.asDiagonal() * dm.V.transpose();
-    const Eigen::MatrixXd H_rm = H.block(n_m, 0, n_r, n_m);
-    H_star = H.bottomRightCorner(n_r, n_r) - H_rm * H_mm_inv * H_rm.transpose();
-    g_star = g.tail(n_r) - H_rm * H_mm_inv * g.head(n_m);
-  } else {
-    H_star = H;
-    g_star = g;
-  }
-  const PsdDecomposition dr = decompose(H_star);
-  Eigen::VectorXd sq = dr.s.cwiseSqrt(), sq_inv(n_r);
-  for (int i = 0; i < n_r; ++i) sq_inv(i) = sq(i) > 0 ? 1.0 / sq(i) : 0.0;
-  const Eigen::MatrixXd J = sq.asDiagonal() * dr.V.transpose();
-  const Eigen::VectorXd r0 = sq_inv.asDiagonal() * dr.V.transpose() * g_star;
+  const Eigen::MatrixXd J = R.block(n_m, n_m, n_r, n_r);
+  const Eigen::VectorXd r0 = R.block(n_m, n, n_r, 1);
   return std::make_unique<MarginalizationFactor>(order_r, J, r0);
 }
 

@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+
+#include <Eigen/QR>
 #include <stdexcept>
 #include <string>
 
@@ -85,6 +87,7 @@ void SlidingWindowGraph::initialize(const NavState& x0,
   priors_.clear();
   enu_used_ = false;
   world_absolute_ = false;
+  enu_held_ = false;
   std::fill(enu_, enu_ + 4, 0.0);
   auto node = std::make_unique<Node>();
   writeNode(x0, node.get());
@@ -212,6 +215,12 @@ int SlidingWindowGraph::addAbsolutePosition(int64_t t, const Eigen::Vector3d& p,
       for (int i = 0; i < 3; ++i) enu_[1 + i] = p[i] - x_W[i];
     }
     enu_used_ = true;
+    enu_first_fix_[0] = p.x();
+    enu_first_fix_[1] = p.y();
+  } else if (!enu_held_ && options_.enu_freeze_baseline > 0.0 &&
+             std::hypot(p.x() - enu_first_fix_[0], p.y() - enu_first_fix_[1]) >=
+                 options_.enu_freeze_baseline) {
+    enu_held_ = true;  // at the estimate of the last solve, which saw a baseline just short of it
   }
   return addFactor(std::move(cost), loss, loss_param, {poseBlock(n.pose), euclideanBlock(enu_, 4)},
                    "addAbsolutePosition");
@@ -275,7 +284,7 @@ std::unique_ptr<ceres::Problem> SlidingWindowGraph::buildProblem(bool for_solve)
   for (const BlockInfo& b : allBlocks()) {
     problem->AddParameterBlock(b.ptr, b.ambient, b.kind == BlockKind::kPose ? manifold : nullptr);
   }
-  if (enu_used_ && !options_.estimate_enu_alignment) {
+  if (enu_used_ && (!options_.estimate_enu_alignment || enu_held_)) {
     problem->SetParameterBlockConstant(const_cast<double*>(enu_));
   }
   if (for_solve && !options_.imu_factors) {
@@ -290,7 +299,7 @@ std::unique_ptr<ceres::Problem> SlidingWindowGraph::buildProblem(bool for_solve)
     problem->AddResidualBlock(f.cost.get(), f.loss.get(), ptrs);
   }
   for (const auto& p : priors_) problem->AddResidualBlock(p.get(), nullptr, p->parameterPointers());
-  if (for_solve && options_.anchor_gauge && !world_absolute_ && anchor_) {
+  if (for_solve && options_.anchor_gauge && !world_absolute_ && !enu_held_ && anchor_) {
     problem->AddResidualBlock(anchor_.get(), nullptr, nodes_.front()->pose);
   }
   return problem;
@@ -379,24 +388,37 @@ Eigen::Matrix<double, 15, 15> SlidingWindowGraph::covariance(size_t i) const {
   double cost = 0.0;
   problem->Evaluate(eo, &cost, nullptr, nullptr, &crs);
   const int n = crs.num_cols;
-  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(n, n);
-  // H = J^T J, row by row of the sparse Jacobian (tangent columns).
+  // Dense whitened Jacobian (tangent columns), scaled to unit column norms, with a ridge of
+  // kRidge per scaled column below it. The covariance comes from its QR factor, not from
+  // H = J^T J: the window's information spans ~1e18 (bias random walk between nodes a few ms
+  // apart against metre-level GNSS terms), and forming H squares that condition number so that
+  // any regularisation H needs swamps the weak directions. (A ridge relative to H's largest
+  // entry capped every variance at ~1e-6: sd 1 mm on a GNSS-driven window.) The ridge keeps
+  // unobservable directions (ENU yaw from one fix, held blocks without columns) finite and huge;
+  // its square (1e-24) must stay below the weakest observed direction of the scaled Jacobian,
+  // ~1e-20 with nodes 1 ms apart (tests/graph: CloseNodesKeepTheCovarianceOfWeakDirections).
+  constexpr double kRidge = 1e-12;
+  Eigen::MatrixXd J = Eigen::MatrixXd::Zero(crs.num_rows + n, n);
   for (int r = 0; r < crs.num_rows; ++r) {
-    for (int a = crs.rows[r]; a < crs.rows[r + 1]; ++a) {
-      for (int b = crs.rows[r]; b < crs.rows[r + 1]; ++b) {
-        H(crs.cols[a], crs.cols[b]) += crs.values[a] * crs.values[b];
-      }
-    }
+    for (int a = crs.rows[r]; a < crs.rows[r + 1]; ++a) J(r, crs.cols[a]) += crs.values[a];
   }
-  // Unobservable directions (e.g. ENU yaw from a single fix) get a tiny regularisation so that
-  // the solve stays finite; they do not couple into the node's block.
-  const double reg = 1e-12 * std::max(1.0, H.diagonal().maxCoeff());
-  H.diagonal().array() += reg;
+  Eigen::VectorXd d(n);
+  for (int k = 0; k < n; ++k) {
+    const double norm = J.col(k).norm();
+    d[k] = norm > 0.0 ? 1.0 / norm : 1.0;
+  }
+  J = J * d.asDiagonal();
+  J.bottomRows(n).diagonal().setConstant(kRidge);
+  Eigen::HouseholderQR<Eigen::MatrixXd> qr(J);
+  const Eigen::MatrixXd R = qr.matrixQR().topRows(n).triangularView<Eigen::Upper>();
+  // Scaled covariance block of node i: (R^-T E)^T (R^-T E), E selecting its 15 columns.
   const int offset = static_cast<int>(15 * i);
-  Eigen::MatrixXd E = Eigen::MatrixXd::Zero(n, 15);
-  E.block(offset, 0, 15, 15).setIdentity();
-  const Eigen::MatrixXd X = H.ldlt().solve(E);
-  Eigen::Matrix<double, 15, 15> P = X.block(offset, 0, 15, 15);
+  Eigen::MatrixXd Y = Eigen::MatrixXd::Zero(n, 15);
+  Y.block(offset, 0, 15, 15).setIdentity();
+  R.transpose().triangularView<Eigen::Lower>().solveInPlace(Y);
+  const Eigen::Matrix<double, 15, 15> Ps = Y.transpose() * Y;
+  Eigen::Matrix<double, 15, 15> P =
+      d.segment(offset, 15).asDiagonal() * Ps * d.segment(offset, 15).asDiagonal();
   if (!options_.imu_factors) {
     // Velocity and biases are not estimated here: report what the initial prior said of them,
     // uncorrelated with the pose.

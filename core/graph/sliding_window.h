@@ -48,6 +48,11 @@ struct WindowOptions {
   double gravity = 9.81;               // [m/s^2], g_W = (0, 0, -gravity)
   ImuNoise noise;                      // for reference; factors use each preintegration's noise
   bool estimate_enu_alignment = true;  // false: T_E_W is held at its initial value
+  // T_E_W is estimated until the ENU fixes span this horizontal baseline [m], then held for
+  // good (0: never held). While it is free, W's position and yaw and T_E_W share a gauge that
+  // only the gauge anchor holds, and the anchor then also holds back the fixes' corrections;
+  // once it is held, every fix observes the pose in W directly and the anchor is dropped.
+  double enu_freeze_baseline = 0.0;
   double rebias_threshold_acc = 0.1, rebias_threshold_gyro = 0.01;  // [m/s^2], [rad/s]
   bool deterministic = true;  // no wall-clock limit (byte-identical replay)
   // false: the LOAM-like baseline (paper's "without IMU bias feedback"). No IMU factors enter
@@ -59,8 +64,8 @@ struct WindowOptions {
   // solve, see gauge_anchor_factor.h. Off for good once a factor observes the pose in W
   // (absolute pose, or absolute position not in ENU).
   bool anchor_gauge = true;
-  double anchor_sigma_position = 0.05;  // [m]
-  double anchor_sigma_yaw = 0.005;      // [rad]
+  double anchor_sigma_position = 0.05;         // [m]
+  double anchor_sigma_yaw = 0.005;             // [rad]
   double weak_link_sigma_translation = 100.0;  // [m]
   double weak_link_sigma_rotation = 10.0;      // [rad]
 };
@@ -124,6 +129,7 @@ class SlidingWindowGraph {
 
   // (yaw [rad], t_E [m]) of T_E_W once an ENU factor has been added.
   std::optional<std::pair<double, Eigen::Vector3d>> enuAlignment() const;
+  bool enuAlignmentHeld() const { return enu_held_; }  // see WindowOptions::enu_freeze_baseline
 
   // Introspection (tests, diagnostics).
   size_t numFactors() const { return factors_.size(); }
@@ -170,6 +176,8 @@ class SlidingWindowGraph {
   Eigen::Matrix<double, 9, 9> held_covariance_ = Eigen::Matrix<double, 9, 9>::Identity();
   bool enu_used_ = false;
   bool world_absolute_ = false;  // a factor observes the pose in W: no gauge to anchor
+  bool enu_held_ = false;  // T_E_W held constant (ENU fixes then observe W, like world_absolute_)
+  double enu_first_fix_[2] = {0, 0};  // first ENU fix, x-y [m], for the baseline
   std::unique_ptr<GaugeAnchorFactor> anchor_;
   int next_id_ = 1;
 };

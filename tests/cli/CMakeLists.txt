@@ -3,4 +3,4 @@ add_dependencies(test_cli superodom superodom_plugin_zupt superodom_plugin_wrong
   superodom_plugin_bad_factor)
 
 superodom_add_test(test_husky SOURCES test_husky.cpp LIBS nlohmann_json::nlohmann_json LABELS long)
-add_dependencies(test_husky superodom superodom_plugin_wheel)
+add_dependencies(test_husky superodom superodom_plugin_wheel superodom_plugin_gps)

@@ -10,10 +10,14 @@
 #include <sys/wait.h>
 
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 #include <string>
+#include <vector>
 
 #include "run_command.h"
 
@@ -36,13 +40,13 @@ TEST(HuskyDrive, WheelInertialHorizontalAteAgainstGpsTrack) {
   fs::create_directories(dir);
   const auto [rc, out] = sh("run " + kSrc + "/configs/husky.json --quiet --out " + dir.string());
   ASSERT_EQ(rc, 0) << out;
-  const auto [rc2, out2] = sh("gnss-track " + kData +
-                              "/robot_localization_husky_test1/test1.bag --topic /fix --out " +
-                              (dir / "gps.tum").string());
+  const auto [rc2, out2] =
+      sh("gnss-track " + kData + "/robot_localization_husky_test1/test1.bag --topic /fix --out " +
+         (dir / "gps.tum").string());
   ASSERT_EQ(rc2, 0) << out2;
-  const auto [rc3, js] = sh("eval --est " + (dir / "keyframes.tum").string() + " --gt " +
-                            (dir / "gps.tum").string() +
-                            " --align posyaw --horizontal --max-time-diff 0.1 --json");
+  const auto [rc3, js] =
+      sh("eval --est " + (dir / "keyframes.tum").string() + " --gt " + (dir / "gps.tum").string() +
+         " --align posyaw --horizontal --max-time-diff 0.1 --json");
   ASSERT_EQ(rc3, 0) << js;
   const auto j = nlohmann::json::parse(js);
   const double ate = j["ate"]["translation_m"]["rmse"].get<double>();
@@ -50,6 +54,108 @@ TEST(HuskyDrive, WheelInertialHorizontalAteAgainstGpsTrack) {
             << j["matched"].get<int>() << " fixes\n";
   EXPECT_GT(j["matched"].get<int>(), 900);
   EXPECT_LT(ate, 3.2);
+}
+
+// Horizontal error of trajectory_enu.tum against the GPS track, split at the given times
+// (seconds after the first fix): rmse per interval and the error at `at_s`.
+struct EnuErrors {
+  std::vector<double> rmse;  // per interval [edges[i], edges[i+1])
+  double at = -1.0;          // error at the estimate nearest to at_s [m]
+  size_t matched = 0;
+};
+
+std::vector<std::array<double, 3>> readTumXy(const fs::path& p) {
+  std::vector<std::array<double, 3>> out;
+  std::ifstream in(p);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ls(line);
+    std::array<double, 3> v{};
+    ls >> v[0] >> v[1] >> v[2];
+    out.push_back(v);
+  }
+  return out;
+}
+
+EnuErrors enuErrors(const fs::path& est_file, const fs::path& gps_file,
+                    const std::vector<double>& edges, double at_s) {
+  const auto est = readTumXy(est_file), gps = readTumXy(gps_file);
+  EnuErrors e;
+  e.rmse.assign(edges.size() - 1, 0.0);
+  std::vector<size_t> count(edges.size() - 1, 0);
+  if (gps.size() < 2) return e;
+  const double t0 = gps.front()[0];
+  double best_dt = 1e9;
+  size_t j = 1;
+  for (const auto& x : est) {
+    if (x[0] < gps.front()[0] || x[0] > gps.back()[0]) continue;
+    while (j + 1 < gps.size() && gps[j][0] < x[0]) ++j;
+    const auto &a = gps[j - 1], &b = gps[j];
+    const double u = b[0] > a[0] ? (x[0] - a[0]) / (b[0] - a[0]) : 0.0;
+    const double err =
+        std::hypot(x[1] - (a[1] + u * (b[1] - a[1])), x[2] - (a[2] + u * (b[2] - a[2])));
+    const double rel = x[0] - t0;
+    ++e.matched;
+    if (std::abs(rel - at_s) < best_dt) best_dt = std::abs(rel - at_s), e.at = err;
+    for (size_t k = 0; k + 1 < edges.size(); ++k) {
+      if (rel >= edges[k] && rel < edges[k + 1]) e.rmse[k] += err * err, ++count[k];
+    }
+  }
+  for (size_t k = 0; k < e.rmse.size(); ++k) {
+    e.rmse[k] = count[k] ? std::sqrt(e.rmse[k] / count[k]) : -1.0;
+  }
+  return e;
+}
+
+// configs/husky_gps.json (IMU + wheel + GPS), trajectory_enu.tum against the GPS track with no
+// alignment, and again with the fixes of 60 s in the middle of the drive withheld by the gps
+// plugin's outage parameters. Measured (session 3): 1.13 m over the drive; with the outage the
+// error at its end is 8.9 m (wheel + IMU dead reckoning over that stretch: husky.json itself
+// drifts 6.9 m over it) and the error after the fixes return is back to the no-outage level.
+TEST(HuskyDrive, GpsFusedEnuAteAndOutageRecovery) {
+  const fs::path dir = fs::path(::testing::TempDir()) / "superodom_husky_gps";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const auto [rc0, out0] =
+      sh("gnss-track " + kData + "/robot_localization_husky_test1/test1.bag --topic /fix --out " +
+         (dir / "gps.tum").string());
+  ASSERT_EQ(rc0, 0) << out0;
+  // The outage variant: the same deployment with outage_start_s / outage_end_s set.
+  nlohmann::json d;
+  {
+    std::ifstream in(kSrc + "/configs/husky_gps.json");
+    d = nlohmann::json::parse(in);
+  }
+  for (auto& p : d["plugins"]) {
+    if (p["name"] == "gps") {
+      p["params"]["outage_start_s"] = 167.6;
+      p["params"]["outage_end_s"] = 227.6;
+    }
+  }
+  {
+    std::ofstream out(dir / "husky_gps_outage.json");
+    out << d.dump(2);
+  }
+  const auto [rc1, out1] =
+      sh("run " + kSrc + "/configs/husky_gps.json --quiet --out " + (dir / "full").string());
+  ASSERT_EQ(rc1, 0) << out1;
+  const auto [rc2, out2] = sh("run " + (dir / "husky_gps_outage.json").string() +
+                              " --quiet --out " + (dir / "outage").string());
+  ASSERT_EQ(rc2, 0) << out2;
+
+  const std::vector<double> edges = {0.0, 167.6, 227.6, 257.6, 1e9};
+  const EnuErrors full = enuErrors(dir / "full/trajectory_enu.tum", dir / "gps.tum", {0.0, 1e9}, 0);
+  const EnuErrors cut = enuErrors(dir / "outage/trajectory_enu.tum", dir / "gps.tum", edges, 227.6);
+  std::cout << "husky_gps.json ENU horizontal rmse " << full.rmse[0] << " m over " << full.matched
+            << " poses; outage run: before " << cut.rmse[0] << ", during " << cut.rmse[1]
+            << ", 30 s after " << cut.rmse[2] << ", later " << cut.rmse[3]
+            << " m; at the outage end " << cut.at << " m\n";
+  EXPECT_GT(full.matched, 4000u);
+  EXPECT_LT(full.rmse[0], 1.2);  // issue #6's target
+  // Converges back: once the fixes return, the error falls to the no-outage level.
+  EXPECT_LT(cut.rmse[3], 1.5);
+  EXPECT_LT(cut.rmse[3], 0.5 * cut.rmse[1]);
 }
 
 }  // namespace

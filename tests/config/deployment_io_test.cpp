@@ -65,6 +65,7 @@ void expectSame(const Deployment& a, const Deployment& b) {
   EXPECT_EQ(a.estimator.max_iterations, b.estimator.max_iterations);
   EXPECT_EQ(a.estimator.max_solve_time_s, b.estimator.max_solve_time_s);
   EXPECT_EQ(a.estimator.estimate_enu_alignment, b.estimator.estimate_enu_alignment);
+  EXPECT_EQ(a.estimator.enu_alignment_baseline_m, b.estimator.enu_alignment_baseline_m);
   EXPECT_EQ(a.estimator.use_imu_for_bias_feedback, b.estimator.use_imu_for_bias_feedback);
   EXPECT_EQ(a.estimator.factor_commit_lag_s, b.estimator.factor_commit_lag_s);
   EXPECT_EQ(a.estimator.node_snap_s, b.estimator.node_snap_s);

@@ -160,7 +160,8 @@ TEST(SlidingWindowGraph, GaugeAnchorHoldsOldestPositionAndYawOnly) {
     const NavState x = g.state(0);
     if (have && x.t == oldest_before.t) {
       max_dp = std::max(max_dp, (x.p_W - oldest_before.p_W).norm());
-      const Eigen::Vector3d phi = so3::Log(Eigen::Quaterniond(oldest_before.q_WB.inverse() * x.q_WB));
+      const Eigen::Vector3d phi =
+          so3::Log(Eigen::Quaterniond(oldest_before.q_WB.inverse() * x.q_WB));
       max_dyaw = std::max(max_dyaw, std::abs((oldest_before.q_WB * phi).z()));
       max_dv = std::max(max_dv, (x.v_W - oldest_before.v_W).norm());
     }
@@ -232,6 +233,47 @@ TEST(SlidingWindowGraph, EnuAlignmentAndOtherFactors) {
   EXPECT_NEAR(enu->first, yaw, 0.02);
   EXPECT_LT((enu->second - t_E).norm(), 0.1);
   EXPECT_LT((g.newest().p_W - s.truth.back().p_W).norm(), 0.05);
+}
+
+// A node a millisecond after another (a GNSS fix next to a wheel factor) carries ~1e12 of bias
+// random-walk information against metre-level position terms. The reported covariance and the
+// marginalisation prior must not lose the weak directions to that dynamic range: the newest
+// node's position sd must match the run without the extra nodes. (A floor relative to the
+// largest eigenvalue gave sd ~1 mm here, against ~0.3 m.)
+TEST(SlidingWindowGraph, CloseNodesKeepTheCovarianceOfWeakDirections) {
+  const auto s = test::makeScenario(30, 61);
+  auto run = [&](bool extra_nodes) {
+    WindowOptions wo;
+    wo.window_size = 8;
+    SlidingWindowGraph g(wo);
+    g.initialize(s.x0_est, s.prior_cov);
+    auto add_node = [&](int64_t t) {
+      const NavState prev = g.newest();
+      auto pre = std::make_shared<ImuPreintegration>(
+          ImuPreintegration::fromSamples(s.imu.samples, prev.t, t, prev.b_a, prev.b_g, s.noise));
+      NavState guess = pre->predict(prev, Eigen::Vector3d(0, 0, -wo.gravity));
+      guess.t = t;
+      g.addNode(guess, pre);
+    };
+    for (size_t k = 1; k < s.node_t.size(); ++k) {
+      add_node(s.node_t[k]);
+      const NavState& x = s.truth[k];
+      // Weak W positions (1 m): the directions the test is about.
+      g.addAbsolutePosition(s.node_t[k], x.p_W, Eigen::Vector3d::Zero(), false,
+                            Eigen::Matrix3d::Identity(), RobustLoss::kNone, 1.0);
+      if (extra_nodes) add_node(s.node_t[k] + 1000000);  // 1 ms later, IMU factor only
+      EXPECT_TRUE(g.solve().usable);
+      while (g.size() > wo.window_size) g.marginalizeOldest();
+    }
+    const Matrix15d P = g.covariance(extra_nodes ? g.size() - 2 : g.size() - 1);
+    return Eigen::Vector3d(P.diagonal().head<3>().cwiseSqrt());
+  };
+  const Eigen::Vector3d sd_plain = run(false), sd_close = run(true);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_GT(sd_plain[i], 0.05) << i;  // the fixes, not the IMU, set it
+    EXPECT_NEAR(sd_close[i] / sd_plain[i], 1.0, 0.1)
+        << i << ": " << sd_close.transpose() << " vs " << sd_plain.transpose();
+  }
 }
 
 TEST(SlidingWindowGraph, RejectsBadCalls) {
