@@ -1,21 +1,33 @@
 // The paper's map claim (Super Odometry sec. IV-B-d): updating the dynamic octree with each scan
-// and answering the scan's k-NN queries costs a fraction of rebuilding a KD-tree on the local
-// map every scan and answering the same queries.
+// and answering the scan's queries costs a fraction of rebuilding a KD-tree on the local map
+// every scan and answering the same queries.
 //
 // One simulated 300-scan run (courtyard, walk, 30 s of VLP-16 sweeps at 10 Hz, seed 1), each
 // sweep deskewed with the exact truth and downsampled as the pipeline does (0.3 m, <= 6000
-// points), generated once and shared by both benchmarks. Per scan k, as in the LiDAR pipeline:
-//   queries: every point of scan k asks for its 8 nearest map points within 1 m (the ICP's
-//            icp.map_neighbors and icp.max_correspondence_distance), against the map of scans
-//            0..k-1;
-//   update:  scan k enters the map; voxels beyond map_radius = 150 m from the sensor are dropped.
+// points), generated once and shared by both benchmarks. Per scan k, against the map of scans
+// 0..k-1, the queries the LiDAR odometry makes (plugins/lidar/multi_metric_icp.cpp):
+//   `passes` association passes (the ICP re-associates after every solve and once more for the
+//   covariance); pass j looks at the scan moved by a pose error that shrinks as the ICP
+//   converges (2 cm / 0.2 deg, then / 4 per pass, the last pass at the solution), and every
+//   point asks for its 8 nearest map points within 1 m (icp.map_neighbors,
+//   icp.max_correspondence_distance); every `radius_every`-th point of a pass also asks for
+//   all map points within 1.5 m (icp.ring_arc_radius, the ring-arc re-fit; any order).
+//   Args {1, 0}: one pass at the truth, k-NN only (the load these benchmarks had before).
+//   Args {4, 16}: the pipeline at commit c4bd9d8 on simulated courtyard sweeps, counted by
+//   instrumenting the map: 3 ICP iterations + the final association = 4 passes of ~5300 k = 8
+//   queries and ~370 radius queries per pass (6000 / 16 = 375).
+// Then the update: scan k enters the map; voxels beyond map_radius = 150 m are dropped.
 //   BM_OctreeMapUpdateQuery  DynamicOctreeMap (pipeline defaults): queries + insert + drop.
 //   BM_KdTreeRebuildQuery    PCL KdTreeFLANN rebuilt on the same local map (the octree's points
 //                            after the update, copied outside the timed section) + the same
-//                            queries (nearestKSearch k = 8, hits beyond 1 m discarded).
+//                            queries (nearestKSearch k = 8, hits beyond 1 m discarded;
+//                            radiusSearch unsorted).
 // The reported time is the thread CPU time of the timed sections summed over the 300 scans
-// (manual time, robust to other processes on the machine); counters give the per-scan median.
-// Run both side by side: superodom_bench --benchmark_filter='OctreeMapUpdateQuery|KdTreeRebuild'
+// (manual time, robust to other processes on the machine); counters split it into queries and
+// update and give the per-scan median; the neighbour counts must agree between the two.
+// Run both side by side:
+//   superodom_bench --benchmark_filter='OctreeMapUpdateQuery|KdTreeRebuild'
+//   --benchmark_repetitions=3
 #include "bench/bm_lidar_sim.h"
 #include "dynamic_octree_map.h"
 
@@ -23,7 +35,10 @@
 #include <pcl/kdtree/kdtree_flann.h>
 #include <pcl/point_types.h>
 
+#include <Eigen/Geometry>
+
 #include <algorithm>
+#include <cmath>
 #include <ctime>
 #include <vector>
 
@@ -35,8 +50,9 @@ namespace {
 
 constexpr int kScans = 300;
 constexpr int kNeighbors = 8;
-constexpr double kMaxDistance = 1.0;  // [m]
-constexpr double kMapRadius = 150.0;  // [m]
+constexpr double kMaxDistance = 1.0;    // [m]
+constexpr double kRingArcRadius = 1.5;  // [m]
+constexpr double kMapRadius = 150.0;    // [m]
 
 struct MapRun {
   std::vector<std::vector<sl::Vec3>> scans;  // map frame (= W) [m]
@@ -72,61 +88,110 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
-void report(benchmark::State& state, const std::vector<double>& per_scan, size_t found,
-            size_t map_points) {
-  double total = 0.0;
-  for (double t : per_scan) total += t;
+// The query points of association pass j of scan k (map frame [m]): the scan rotated about the
+// sensor and shifted by the pass's pose error (deterministic, changing from scan to scan).
+void passQueries(const MapRun& run, int k, int pass, int passes, std::vector<sl::Vec3>* out) {
+  const double e = pass == passes - 1 ? 0.0 : 0.02 / std::pow(4.0, pass);  // [m]
+  const Eigen::AngleAxisd R(0.17 * e * std::sin(0.9 * k + pass),           // 0.2 deg at 2 cm
+                            sl::Vec3(std::sin(1.1 * k), std::cos(0.7 * k), 1.0).normalized());
+  const sl::Vec3 t(e * std::sin(1.3 * k + pass), e * std::cos(0.7 * k), 0.5 * e * std::sin(k));
+  const sl::Vec3& c = run.sensor[k];
+  out->clear();
+  for (const auto& p : run.scans[k]) out->push_back(R * (p - c) + c + t);
+}
+
+struct Totals {
+  std::vector<double> per_scan;  // [s]
+  double query = 0.0, update = 0.0;
+  size_t knn_found = 0, radius_found = 0;
+};
+
+void report(benchmark::State& state, const Totals& t, size_t map_points) {
+  const double total = t.query + t.update;
   state.SetIterationTime(total);
-  state.counters["per_scan_median_ms"] = 1e3 * median(per_scan);
+  state.counters["per_scan_median_ms"] = 1e3 * median(t.per_scan);
   state.counters["total_ms"] = 1e3 * total;
-  state.counters["neighbors_found"] = static_cast<double>(found);
+  state.counters["query_ms"] = 1e3 * t.query;
+  state.counters["update_ms"] = 1e3 * t.update;
+  state.counters["knn_found"] = static_cast<double>(t.knn_found);
+  state.counters["radius_found"] = static_cast<double>(t.radius_found);
   state.counters["final_map_points"] = static_cast<double>(map_points);
 }
 
 void BM_OctreeMapUpdateQuery(benchmark::State& state) {
   const MapRun& run = mapRun();
+  const int passes = static_cast<int>(state.range(0));
+  const int radius_every = static_cast<int>(state.range(1));
   for (auto _ : state) {
     sl::DynamicOctreeMap map;
     std::vector<sl::Neighbor> nn;
-    std::vector<double> per_scan;
-    size_t found = 0;
+    std::vector<sl::Vec3> queries;
+    Totals t;
     for (int k = 0; k < kScans; ++k) {
-      const double a = threadCpuSeconds();
-      if (k > 0)
-        for (const auto& q : run.scans[k]) {
-          map.knn(q, kNeighbors, kMaxDistance, &nn);
-          found += nn.size();
+      double scan_time = 0.0;
+      for (int j = 0; k > 0 && j < passes; ++j) {
+        passQueries(run, k, j, passes, &queries);  // untimed
+        const double a = threadCpuSeconds();
+        for (size_t i = 0; i < queries.size(); ++i) {
+          map.knn(queries[i], kNeighbors, kMaxDistance, &nn);
+          t.knn_found += nn.size();
+          if (radius_every > 0 && i % radius_every == 0) {
+            map.radiusUnordered(queries[i], kRingArcRadius, &nn);
+            t.radius_found += nn.size();
+          }
         }
+        const double dt = threadCpuSeconds() - a;
+        t.query += dt;
+        scan_time += dt;
+      }
+      const double a = threadCpuSeconds();
       map.insert(run.scans[k]);
       map.removeFarVoxels(run.sensor[k], kMapRadius);
-      per_scan.push_back(threadCpuSeconds() - a);
+      const double dt = threadCpuSeconds() - a;
+      t.update += dt;
+      t.per_scan.push_back(scan_time + dt);
     }
-    report(state, per_scan, found, map.numPoints());
+    report(state, t, map.numPoints());
   }
 }
-BENCHMARK(BM_OctreeMapUpdateQuery)->Iterations(1)->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_OctreeMapUpdateQuery)
+    ->ArgNames({"passes", "radius_every"})
+    ->Args({1, 0})
+    ->Args({4, 16})
+    ->Iterations(1)
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
 
 void BM_KdTreeRebuildQuery(benchmark::State& state) {
   const MapRun& run = mapRun();
+  const int passes = static_cast<int>(state.range(0));
+  const int radius_every = static_cast<int>(state.range(1));
   for (auto _ : state) {
     sl::DynamicOctreeMap local_map;  // defines the local map's content (untimed)
     pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
-    pcl::KdTreeFLANN<pcl::PointXYZ> tree;
+    pcl::KdTreeFLANN<pcl::PointXYZ> tree(/*sorted=*/false);  // the radius hits in any order
     std::vector<int> idx(kNeighbors);
     std::vector<float> d2(kNeighbors);
-    std::vector<double> per_scan;
-    size_t found = 0;
+    std::vector<sl::Vec3> queries;
+    Totals t;
     for (int k = 0; k < kScans; ++k) {
-      double timed = 0.0;
-      double a = threadCpuSeconds();
-      if (k > 0)
-        for (const auto& q : run.scans[k]) {
-          const pcl::PointXYZ p(static_cast<float>(q.x()), static_cast<float>(q.y()),
-                                static_cast<float>(q.z()));
+      double scan_time = 0.0;
+      for (int j = 0; k > 0 && j < passes; ++j) {
+        passQueries(run, k, j, passes, &queries);  // untimed
+        const double a = threadCpuSeconds();
+        for (size_t i = 0; i < queries.size(); ++i) {
+          const pcl::PointXYZ p(static_cast<float>(queries[i].x()),
+                                static_cast<float>(queries[i].y()),
+                                static_cast<float>(queries[i].z()));
           const int n = tree.nearestKSearch(p, kNeighbors, idx, d2);
-          for (int i = 0; i < n; ++i) found += d2[i] <= kMaxDistance * kMaxDistance;
+          for (int m = 0; m < n; ++m) t.knn_found += d2[m] <= kMaxDistance * kMaxDistance;
+          if (radius_every > 0 && i % radius_every == 0)
+            t.radius_found += tree.radiusSearch(p, kRingArcRadius, idx, d2);
         }
-      timed += threadCpuSeconds() - a;
+        const double dt = threadCpuSeconds() - a;
+        t.query += dt;
+        scan_time += dt;
+      }
       // The same local map as the octree holds after this scan's update, copied untimed.
       local_map.insert(run.scans[k]);
       local_map.removeFarVoxels(run.sensor[k], kMapRadius);
@@ -135,14 +200,21 @@ void BM_KdTreeRebuildQuery(benchmark::State& state) {
       for (size_t i = 0; i < pts.size(); ++i)
         (*cloud)[i] = pcl::PointXYZ(static_cast<float>(pts[i].x()), static_cast<float>(pts[i].y()),
                                     static_cast<float>(pts[i].z()));
-      a = threadCpuSeconds();
+      const double a = threadCpuSeconds();
       tree.setInputCloud(cloud);  // the full rebuild the octree avoids
-      timed += threadCpuSeconds() - a;
-      per_scan.push_back(timed);
+      const double dt = threadCpuSeconds() - a;
+      t.update += dt;
+      t.per_scan.push_back(scan_time + dt);
     }
-    report(state, per_scan, found, cloud->size());
+    report(state, t, cloud->size());
   }
 }
-BENCHMARK(BM_KdTreeRebuildQuery)->Iterations(1)->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_KdTreeRebuildQuery)
+    ->ArgNames({"passes", "radius_every"})
+    ->Args({1, 0})
+    ->Args({4, 16})
+    ->Iterations(1)
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace

@@ -101,12 +101,6 @@ struct AnyCollector {
   }
 };
 
-void resetBlock(float* x, float* y, float* z) {
-  std::fill(x, x + DynamicOctreeMap::kBlockPoints, kFarSentinel);
-  std::fill(y, y + DynamicOctreeMap::kBlockPoints, kFarSentinel);
-  std::fill(z, z + DynamicOctreeMap::kBlockPoints, kFarSentinel);
-}
-
 }  // namespace
 
 DynamicOctreeMap::DynamicOctreeMap(const DynamicOctreeMapParams& params) : params_(params) {
@@ -246,7 +240,7 @@ int32_t DynamicOctreeMap::newBlock(Voxel& v) {
     v.blocks.emplace_back();
   }
   Block& bl = v.blocks[b];
-  resetBlock(bl.x, bl.y, bl.z);
+  std::fill(&bl.xyz[0][0][0], &bl.xyz[0][0][0] + 3 * kBlockPoints, kFarSentinel);
   bl.count = 0;
   bl.next = -1;
   return b;
@@ -262,9 +256,11 @@ void DynamicOctreeMap::appendToLeaf(Voxel& v, int32_t node, float x, float y, fl
     b = fresh;
   }
   Block& bl = v.blocks[b];
-  bl.x[bl.count] = x;
-  bl.y[bl.count] = y;
-  bl.z[bl.count] = z;
+  float(&group)[3][kLanes] = bl.xyz[bl.count / kLanes];
+  const int lane = bl.count % kLanes;
+  group[0][lane] = x;
+  group[1][lane] = y;
+  group[2][lane] = z;
   ++bl.count;
 }
 
@@ -306,7 +302,7 @@ void DynamicOctreeMap::splitLeaf(Voxel& v, int32_t node, const Eigen::Vector3f& 
   for (int32_t b = v.nodes[node].block; b >= 0;) {
     Block& bl = v.blocks[b];
     for (int i = 0; i < bl.count; ++i) {
-      const Eigen::Vector3f p(bl.x[i], bl.y[i], bl.z[i]);
+      const Eigen::Vector3f p = bl.point(i);
       if (m < static_cast<int>(local.size()))
         local[m++] = p;
       else
@@ -381,17 +377,26 @@ void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Col
     if (n.first_child < 0) {
       for (int32_t b = n.block; b >= 0;) {
         const Block& bl = v.blocks[b];
-        // All slots at once (vectorised; unused slots hold the far sentinel).
+        // Whole groups at once (vectorised; unused slots hold the far sentinel).
         float d2[kBlockPoints];
-        for (int i = 0; i < kBlockPoints; ++i) {
-          const float dx = bl.x[i] - qx, dy = bl.y[i] - qy, dz = bl.z[i] - qz;
-          d2[i] = dx * dx + dy * dy + dz * dz;
-        }
-        for (int i = 0; i < bl.count; ++i) {
-          if (d2[i] > threshold) continue;
+        const int groups = (bl.count + kLanes - 1) / kLanes;
+        for (int g = 0; g < groups; ++g)
+          for (int l = 0; l < kLanes; ++l) {
+            const float dx = bl.xyz[g][0][l] - qx, dy = bl.xyz[g][1][l] - qy,
+                        dz = bl.xyz[g][2][l] - qz;
+            d2[g * kLanes + l] = dx * dx + dy * dy + dz * dz;
+          }
+        // The candidates as a bit mask (no branch per point), visited in slot order.
+        uint32_t mask = 0;
+        for (int i = 0; i < groups * kLanes; ++i)
+          mask |= static_cast<uint32_t>(d2[i] <= threshold) << i;
+        mask &= (1u << bl.count) - 1u;
+        while (mask != 0) {
+          const int i = __builtin_ctz(mask);
+          mask &= mask - 1;
+          if (d2[i] > threshold) continue;  // the bound shrank since the mask was taken
           // Reconstructed exactly as points() does, so distances match a brute-force search.
-          const Eigen::Vector3d p =
-              v.center + Eigen::Vector3f(bl.x[i], bl.y[i], bl.z[i]).cast<double>();
+          const Eigen::Vector3d p = v.center + bl.point(i).cast<double>();
           c.accept(p, (p - q).squaredNorm());
           refresh();
         }
@@ -583,8 +588,7 @@ std::vector<Eigen::Vector3d> DynamicOctreeMap::points() const {
   out.reserve(num_points_);
   for (const auto& v : voxels_)
     for (const auto& b : v.blocks)  // released blocks have count 0
-      for (int i = 0; i < b.count; ++i)
-        out.push_back(v.center + Eigen::Vector3f(b.x[i], b.y[i], b.z[i]).cast<double>());
+      for (int i = 0; i < b.count; ++i) out.push_back(v.center + b.point(i).cast<double>());
   return out;
 }
 

@@ -94,12 +94,17 @@ class DynamicOctreeMap {
     int32_t first_child = -1;
     int32_t block = -1;
   };
-  // Up to kBlockPoints leaf points as offsets from the voxel centre [m], structure of arrays.
-  // Unused slots hold a far sentinel so that a whole block is scanned without a bounds test.
+  // Up to kBlockPoints leaf points as offsets from the voxel centre [m], in groups of kLanes
+  // (xyz[group][axis][lane]): a leaf of n points reads its count and ceil(n / 4) groups of
+  // 48 bytes, contiguous, and every group is one 4-wide vector operation per axis. Unused slots
+  // hold a far sentinel so that whole groups are scanned without a bounds test.
+  static constexpr int kLanes = 4;
   struct Block {
-    float x[kBlockPoints], y[kBlockPoints], z[kBlockPoints];
     int32_t count = 0;
     int32_t next = -1;  // next block of the same leaf, or of the free list
+    float xyz[kBlockPoints / kLanes][3][kLanes];
+    float coord(int i, int axis) const { return xyz[i / kLanes][axis][i % kLanes]; }
+    Eigen::Vector3f point(int i) const { return {coord(i, 0), coord(i, 1), coord(i, 2)}; }
   };
   struct Voxel {
     Eigen::Vector3d center;  // map frame [m]
