@@ -469,6 +469,10 @@ WindowResult SlidingWindow::addKeyframe(const KeyframeInput& in) {
           (Eigen::Quaterniond(res.T_B0_B1.linear()) * expQuat<double>(step.tail<3>())).normalized();
       res.T_B0_B1 = Eigen::Translation3d(t) * q;
     }
+    if (p_.share_track_information) {
+      res.information_reuse = informationReuse(terms);
+      res.covariance *= res.information_reuse;
+    }
   }
   if (static_cast<int>(kfs_.size()) > p_.window_size) marginaliseOldest(terms);
   return res;
@@ -566,6 +570,20 @@ Matrix6d SlidingWindow::relativeCovariance(const std::vector<Term>& terms,
   // unobserved directions the visual gradient vanishes, so the step keeps the window's value.
   *step = -(C * grel);
   return 0.5 * (C + C.transpose());
+}
+
+double SlidingWindow::informationReuse(const std::vector<Term>& terms) const {
+  double sum = 0;
+  int n = 0;
+  for (const auto& t : terms) {
+    if (!t.visual || t.blocks.size() != 3) continue;  // reprojection terms (anchor, k, rho)
+    const auto it = lms_.find(t.landmark);
+    if (it == lms_.end()) continue;
+    // Keyframes observing the landmark: the anchor and every other observation in the window.
+    sum += static_cast<double>(it->second.obs.size());
+    ++n;
+  }
+  return n ? std::max(1.0, sum / n) : 1.0;
 }
 
 void SlidingWindow::marginaliseOldest(const std::vector<Term>& all) {

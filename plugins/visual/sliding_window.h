@@ -44,6 +44,12 @@ struct BackEndParams {
   // emitted with the visual-only covariance it would hand the core its own IMU information a
   // second time (tests/visual/test_vio_consistency.cpp: mean NEES 0.3 instead of ~2.6).
   bool visual_only_estimate = true;
+  // Consecutive factors are computed from overlapping windows: a landmark tracked over n
+  // keyframes of the window informs every one of the n - 1 relative poses between them, and
+  // the core, which treats the factors as independent, would add its information n - 1 times.
+  // With this on the emitted covariance is multiplied by the window's mean (n - 1) over the
+  // reprojection terms (the information each factor may claim as its own share).
+  bool share_track_information = true;
   // Used when the host's predicted covariance is not positive definite.
   double fallback_position_sigma = 0.1;   // [m]
   double fallback_rotation_sigma = 0.05;  // [rad]
@@ -87,7 +93,8 @@ struct WindowResult {
   double reprojection_rms_px = 0;
   int num_landmarks = 0;  // landmarks in the solve
   int num_visual_residuals = 0;
-  std::vector<uint64_t> outliers;                 // landmark ids removed after the solve
+  double information_reuse = 1;    // the factor applied by share_track_information (>= 1)
+  std::vector<uint64_t> outliers;  // landmark ids removed after the solve
   Eigen::Vector3d p_W = Eigen::Vector3d::Zero();  // newest keyframe estimate
   Eigen::Quaterniond q_WB = Eigen::Quaterniond::Identity();
 };
@@ -150,6 +157,8 @@ class SlidingWindow {
   // in *step the visual-only Gauss-Newton correction of T_B0_B1 over [dp_B0, dtheta].
   Eigen::Matrix<double, 6, 6> relativeCovariance(const std::vector<Term>& terms,
                                                  Eigen::Matrix<double, 6, 1>* step);
+  // Mean over the reprojection terms of (keyframes observing the term's landmark - 1), >= 1.
+  double informationReuse(const std::vector<Term>& terms) const;
   // linearise() over a list of terms.
   static void lineariseTerms(const std::vector<Term>& terms,
                              const std::unordered_map<const double*, std::pair<int, int>>& index,

@@ -77,6 +77,7 @@ VisualOdometryParams parseVisualParams(const std::string& params_json) {
     q.gyro_random_walk = b.get<double>("gyro_random_walk", q.gyro_random_walk, pos);
     q.outlier_px = b.get<double>("outlier_px", q.outlier_px, pos);
     q.visual_only_estimate = b.get<bool>("visual_only_estimate", q.visual_only_estimate);
+    q.share_track_information = b.get<bool>("share_track_information", q.share_track_information);
     b.finish();
   }
   {
@@ -371,6 +372,7 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
   for (const auto& f : tracker_->features()) last_kf_px_[f.id] = f.px;
   counters_.last_reprojection_rms_px = res.reprojection_rms_px;
   counters_.last_depth_priors = res.num_depth_priors;
+  counters_.last_information_reuse = res.information_reuse;
 
   // Degradation: inflate the covariance for few features, low contrast, large residuals.
   double inflation = 1.0;

@@ -75,6 +75,7 @@ class VisualOdometry {
     int last_depth_priors = 0;  // landmarks with a depth prior in the newest solve
     double last_reprojection_rms_px = 0;
     double last_inflation = 1;
+    double last_information_reuse = 1;  // BackEndParams::share_track_information's factor
   };
   const Counters& counters() const { return counters_; }
   sod_health_state health() const { return health_; }

@@ -28,11 +28,13 @@ struct FactorError {
   double scale = 0;  // error along the true motion / |t_true|
   double sigma = 0;  // emitted sigma along the true motion [m]
   double error = 0;  // along the true motion [m]
+  double reuse = 1;  // the factor's BackEndParams::share_track_information multiplier
 };
 
 struct Consistency {
   size_t factors = 0;
-  double mean_nees = 0;
+  double mean_nees = 0;  // against the window's marginal (the emitted covariance / reuse)
+  double mean_reuse = 0;
   double rms_scale = 0;
 };
 
@@ -41,11 +43,13 @@ Consistency summarise(const std::vector<FactorError>& fs) {
   c.factors = fs.size();
   if (fs.empty()) return c;
   for (const auto& f : fs) {
-    c.mean_nees += f.nees;
+    c.mean_nees += f.nees * f.reuse;
+    c.mean_reuse += f.reuse;
     c.rms_scale += f.scale * f.scale;
   }
   const double n = static_cast<double>(fs.size());
   c.mean_nees /= n;
+  c.mean_reuse /= n;
   c.rms_scale = std::sqrt(c.rms_scale / n);
   return c;
 }
@@ -68,6 +72,7 @@ std::vector<FactorError> runCourtyard(double duration_s, int width, int height,
   params.back_end.visual_only_estimate = visual_only_estimate;
   VisualOdometry vo(host, params);
   const sod_time_ns cam_offset = std::llround(run.info.rig.camera.time_offset_s * 1e9);
+  std::vector<double> reuse;  // per emitted factor
   for (const auto& m : run.measurements) {
     if (m.kind == SOD_MEAS_IMAGE) {
       const auto& im = m.images.front();
@@ -79,6 +84,7 @@ std::vector<FactorError> runCourtyard(double duration_s, int width, int height,
       f.views[0] = {sizeof(sod_image_view), im.width, im.height, im.stride, im.encoding,
                     im.data.data()};
       vo.onImage("camera", f);
+      if (fh.factors.size() > reuse.size()) reuse.push_back(vo.counters().last_information_reuse);
     } else if (m.kind == SOD_MEAS_POINT_CLOUD) {
       MeasurementView v(m);
       vo.onPointCloud("lidar", *static_cast<const sod_point_cloud*>(v.get()->payload));
@@ -86,7 +92,8 @@ std::vector<FactorError> runCourtyard(double duration_s, int width, int height,
   }
   std::vector<FactorError> out;
   const bool verbose = std::getenv("SUPERODOM_TEST_VERBOSE") != nullptr;
-  for (const auto& f : fh.factors) {
+  for (size_t i = 0; i < fh.factors.size(); ++i) {
+    const sod_factor& f = fh.factors[i];
     const Eigen::Isometry3d G = fh.truthPose(f.t0).inverse() * fh.truthPose(f.t1);
     const Eigen::Vector3d t_est(f.translation[0], f.translation[1], f.translation[2]);
     const Eigen::Quaterniond q_est(f.rotation[3], f.rotation[0], f.rotation[1], f.rotation[2]);
@@ -98,6 +105,7 @@ std::vector<FactorError> runCourtyard(double duration_s, int width, int height,
     fe.t = (f.t1 - run.info.t0_ns) * 1e-9;
     if (fe.t < t_min) continue;
     fe.nees = e.dot(C.ldlt().solve(e));
+    fe.reuse = reuse[i];
     const double d = G.translation().norm();
     if (d < 0.05) continue;  // at rest the scale error is undefined
     const Eigen::Vector3d u = G.translation() / d;
@@ -105,31 +113,35 @@ std::vector<FactorError> runCourtyard(double duration_s, int width, int height,
     fe.sigma = std::sqrt(u.dot(C.topLeftCorner<3, 3>() * u));
     fe.error = e.head<3>().dot(u);
     if (verbose)
-      std::printf("t=%.2f nees=%.2f scale=%+.2f%% sigma_along=%.4f m error %+.4f m\n", fe.t,
-                  fe.nees, 100 * fe.scale, fe.sigma, fe.error);
+      std::printf("t=%.2f reuse=%.2f nees=%.2f scale=%+.2f%% sigma_along=%.4f m error %+.4f m\n",
+                  fe.t, fe.reuse, fe.nees, 100 * fe.scale, fe.sigma, fe.error);
     out.push_back(fe);
   }
   return out;
 }
 
 // The emitted relative pose is the visual(+LiDAR depth)-only estimate, consistent with the
-// visual-only covariance: mean NEES within [1, 8] (about the 6 observed degrees of freedom).
-// The window's fused estimate (visual_only_estimate false) scores ~0.3: its accuracy is the
-// IMU's, which the core integrates itself, so emitting it with the images' covariance hands
-// the core its own IMU information a second time, correlated with its own errors. In the core
-// (configs/sim_vio.json, sim_full.json) that made the courtyard 0.51 / 0.0070 m ATE instead of
-// 0.071 / 0.0052 m (plugins/visual/README.md).
+// window's visual-only marginal covariance: mean NEES against it (the emitted covariance divided
+// by the track-sharing factor) within [1, 8], about the 6 observed degrees of freedom. The
+// window's fused estimate (visual_only_estimate false) scores ~0.3: its accuracy is the IMU's,
+// which the core integrates itself, so emitting it with the images' covariance hands the core
+// its own IMU information a second time. The sharing factor lies between 2 and window_size - 1
+// in a walk with long tracks. In the core (configs/sim_vio.json, sim_full.json) the fused
+// estimate made the courtyard 0.51 / 0.0070 m ATE (plugins/visual/README.md).
 TEST(VioConsistency, CourtyardWithLidarDepth) {
   const Consistency v = summarise(runCourtyard(8.0, 320, 256, true, 4.0));
   const Consistency fused = summarise(runCourtyard(8.0, 320, 256, false, 4.0));
   std::printf(
       "courtyard 8 s, 320x256, LiDAR depth, factors after 4 s: visual-only estimate %zu "
-      "factors, mean NEES %.2f, scale error rms %.2f%%; window's fused estimate: mean "
-      "NEES %.2f, scale error rms %.2f%%\n",
-      v.factors, v.mean_nees, 100 * v.rms_scale, fused.mean_nees, 100 * fused.rms_scale);
+      "factors, mean NEES %.2f (emitted covariance / mean sharing factor %.2f), scale "
+      "error rms %.2f%%; window's fused estimate: mean NEES %.2f, scale error rms %.2f%%\n",
+      v.factors, v.mean_nees, v.mean_reuse, 100 * v.rms_scale, fused.mean_nees,
+      100 * fused.rms_scale);
   ASSERT_GE(v.factors, 12u);
   EXPECT_GT(v.mean_nees, 1.0);  // not pessimistic (the images' information would be wasted)
   EXPECT_LT(v.mean_nees, 8.0);  // not overconfident
+  EXPECT_GT(v.mean_reuse, 2.0);
+  EXPECT_LT(v.mean_reuse, 7.0);  // window_size 8
   // The fused estimate is far more accurate than the visual covariance says: the IMU's share.
   EXPECT_LT(fused.mean_nees, 1.0);
 }
