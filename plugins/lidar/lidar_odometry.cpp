@@ -79,7 +79,8 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
     out.deskewed = deskewScan(pts, offsets, scan.t, T_B_L_, at,
                               static_cast<int64_t>(params_.deskew_sample_interval * 1e9));
   }
-  pts = bodyBoxFilter(pts, T_B_L_, params_.body_box_min, params_.body_box_max);
+  if ((params_.body_box_min.array() < params_.body_box_max.array()).all())  // else no copy
+    pts = bodyBoxFilter(pts, T_B_L_, params_.body_box_min, params_.body_box_max);
   out.points_filtered = pts.size();
   const std::vector<Vec3> ds = voxelDownsample(pts, params_.voxel_size, params_.max_points);
   out.points_downsampled = ds.size();
@@ -147,8 +148,13 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
     T_init = T_M_L_prev_;
   }
 
-  // 4. PCA features and multi-metric ICP against the map.
-  const auto features = extractPcaFeatures(ds, params_.features);
+  // 4. PCA features and multi-metric ICP against the map. The registration uses at most
+  //    max_registration_points of the sweep (an even stride over the downsampled points, which
+  //    come in firing order, so every direction keeps its share); their PCA neighbourhoods are
+  //    taken among all downsampled points, and the map receives all of them (step 6).
+  const std::vector<Vec3> reg = evenSubset(ds, params_.max_registration_points);
+  const auto features =
+      extractPcaFeatures(reg, makeScanIndex(ds, params_.features), params_.features);
   out.icp = registerScan(features, map_, T_init, use_prior ? &prior : nullptr, params_.icp);
   if (!out.icp.valid) {
     out.problem = "too few correspondences (" +

@@ -45,6 +45,7 @@ LidarParams parseLidarParams(const std::string& json_text) {
   vec3(r, "body_box_max", p.body_box_max);
   number(r, "voxel_size", p.voxel_size, kPositive);
   integer(r, "max_points", p.max_points, 100, 1e7);
+  integer(r, "max_registration_points", p.max_registration_points, 100, 1e7);
   boolean(r, "deskew", p.deskew);
   number(r, "deskew_sample_interval", p.deskew_sample_interval, jp::Range{1e-4, 1.0});
   number(r, "map_radius", p.map_radius, kPositive);
@@ -76,6 +77,8 @@ LidarParams parseLidarParams(const std::string& json_text) {
     number(i, "min_weight", p.icp.min_weight, jp::Range{0.0, 1.0});
     number(i, "convergence_translation", p.icp.convergence_translation, kPositive);
     number(i, "convergence_rotation", p.icp.convergence_rotation, kPositive);
+    number(i, "reassociation_translation", p.icp.reassociation_translation, kNonNegative);
+    number(i, "reassociation_rotation", p.icp.reassociation_rotation, kNonNegative);
     integer(i, "min_correspondences", p.icp.min_correspondences, 6, 1e6);
     number(i, "min_residual_sigma", p.icp.min_residual_sigma, kPositive);
     boolean(i, "use_point", p.icp.use_point);

@@ -20,7 +20,11 @@ struct LidarParams {
   Vec3 body_box_min = Vec3::Zero();  // self-body box in B [m]; empty (min >= max) = off
   Vec3 body_box_max = Vec3::Zero();
   double voxel_size = 0.3;   // scan downsampling [m]
-  size_t max_points = 6000;  // bound after downsampling
+  size_t max_points = 6000;  // bound after downsampling (all of them go into the map)
+  // Bound on the points registered to the map (even stride over the downsampled ones): the cost
+  // of the ICP is linear in it, and ~1500 well-spread points constrain 6 DoF far beyond the
+  // scan-to-map bias (bias_sigma_*).
+  size_t max_registration_points = 1500;
   bool deskew = true;
   double deskew_sample_interval = 0.01;  // [s] between IMU pose samples across a sweep
   PcaFeatureParams features;

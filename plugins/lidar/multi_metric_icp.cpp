@@ -1,6 +1,6 @@
 #include "multi_metric_icp.h"
 
-#include <ceres/loss_function.h>
+#include <ceres/iteration_callback.h>
 #include <ceres/problem.h>
 #include <ceres/solver.h>
 
@@ -20,10 +20,12 @@ namespace {
 void checkParams(const IcpParams& p) {
   if (p.max_iterations < 1 || p.max_solver_iterations < 1 || !(p.max_correspondence_distance > 0) ||
       p.map_neighbors < 3 || !(p.point_sigma > 0) || !(p.robust_scale > 0) || !(p.d_max > 0) ||
-      !(p.sigma_3d_max > 0) || !(p.min_residual_sigma > 0) || p.min_correspondences < 6)
+      !(p.sigma_3d_max > 0) || !(p.min_residual_sigma > 0) || p.min_correspondences < 6 ||
+      !(p.convergence_translation > 0) || !(p.convergence_rotation > 0) ||
+      !(p.reassociation_translation >= 0) || !(p.reassociation_rotation >= 0))
     throw std::invalid_argument(
         "registerScan: invalid IcpParams (iterations >= 1, map_neighbors >= 3, "
-        "min_correspondences >= 6, distances/sigmas > 0)");
+        "min_correspondences >= 6, distances/sigmas/tolerances > 0, re-association >= 0)");
 }
 
 // The residual's A matrix of the file comment, padded to 3 rows (a plane uses row 0 only).
@@ -59,22 +61,24 @@ std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& feat
                                                 const IcpParams& params) {
   std::vector<Correspondence> out;
   out.reserve(features.size());
+  // Buffers reused across features: a query allocates nothing once they have grown.
   std::vector<Eigen::Vector3d> nb;
+  std::vector<Neighbor> found, wide;
   const double dmax2 = params.d_max * params.d_max;
   for (const auto& f : features) {
     if (f.type == FeatureType::kInvalid) continue;
     if (f.type == FeatureType::kPoint && !params.use_point) continue;
     const Vec3 pm = T_M_S * f.p;
     if (f.type == FeatureType::kPoint) {
-      const auto nn = map.knn(pm, 1, params.max_correspondence_distance);
-      if (nn.empty()) continue;
+      map.knn(pm, 1, params.max_correspondence_distance, &found);
+      if (found.empty()) continue;
       // Eq. w1: w = sigma_3D / sigma_3Dmax (clamped to 1).
       const double w = std::min(1.0, f.sigma_3d / params.sigma_3d_max);
       if (w < params.min_weight) continue;
-      out.push_back({FeatureType::kPoint, f.p, nn[0].point, Vec3::UnitZ(), w});
+      out.push_back({FeatureType::kPoint, f.p, found[0].point, Vec3::UnitZ(), w});
       continue;
     }
-    const auto found = map.knn(pm, params.map_neighbors, params.max_correspondence_distance);
+    map.knn(pm, params.map_neighbors, params.max_correspondence_distance, &found);
     if (static_cast<int>(found.size()) < params.map_neighbors) continue;
     nb.clear();
     for (const auto& n : found) nb.push_back(n.point);
@@ -100,7 +104,7 @@ std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& feat
       // and pulls the scan onto the previous sweeps' rings. The surface is found in a wider
       // neighbourhood that reaches the adjacent rings; it is matched point-to-plane if planar,
       // else not at all.
-      const auto wide = map.radius(pm, params.ring_arc_radius);
+      map.radiusUnordered(pm, params.ring_arc_radius, &wide);  // only its PCA is needed
       if (static_cast<int>(wide.size()) <= params.map_neighbors) continue;
       nb.clear();
       for (const auto& n : wide) nb.push_back(n.point);
@@ -158,6 +162,102 @@ bool PosePriorCost::Evaluate(double const* const* parameters, double* residuals,
   return true;
 }
 
+MultiMetricBatchCost::MultiMetricBatchCost(const Pose& T0,
+                                           const std::vector<Correspondence>& correspondences,
+                                           double point_sigma, double loss_scale)
+    : T0_(T0), c2_(loss_scale > 0 ? loss_scale * loss_scale : 0.0) {
+  if (correspondences.empty() || !(point_sigma > 0))
+    throw std::invalid_argument(
+        "MultiMetricBatchCost: need correspondences and point_sigma > 0 (got " +
+        std::to_string(correspondences.size()) + ", " + std::to_string(point_sigma) + ")");
+  rows_.reserve(correspondences.size());
+  int m = 0;
+  for (const auto& c : correspondences) {
+    // The paper's ||W_l e||^2: the residual is multiplied by its quality w, whitened by sigma.
+    rows_.push_back({(c.weight / point_sigma) * metricMatrix(c), c.p, c.q, residualDim(c.type)});
+    m += rows_.back().n;
+  }
+  set_num_residuals(m);
+  mutable_parameter_block_sizes()->push_back(6);
+}
+
+bool MultiMetricBatchCost::Evaluate(double const* const* parameters, double* residuals,
+                                    double** jacobians) const {
+  const Eigen::Map<const Vec6> x(parameters[0]);
+  const Vec3 dtheta = x.tail<3>();
+  const Mat3 R = T0_.R * expSO3(dtheta);
+  const Vec3 t = T0_.t + x.head<3>();
+  double* J = (jacobians && jacobians[0]) ? jacobians[0] : nullptr;
+  // d(R p)/d dtheta = -R [p]x J_r(dtheta) = -[R p]x R J_r(dtheta): R J_r once per evaluation.
+  const Mat3 RJr = J ? Mat3(R * rightJacobianSO3(dtheta)) : Mat3::Zero();
+  double* r = residuals;
+  for (const Row& row : rows_) {
+    const Vec3 Rp = R * row.p;
+    const Vec3 e = row.A * (row.q - Rp - t);  // rows beyond n are zero (plane)
+    const int n = row.n;
+    // Cauchy folded into the residual: with v = u / c^2 and h(v) = log(1 + v) / v = rho / u,
+    // g = sqrt(h) and k = 2 g'(u) / g = h'(v) / (h c^2). Series below v = 1e-3 (error < 1e-12).
+    double g = 1.0, k = 0.0;
+    if (c2_ > 0) {
+      const double v = e.squaredNorm() / c2_;
+      double h, dh;
+      if (v < 1e-3) {
+        h = 1.0 - v / 2.0 + v * v / 3.0 - v * v * v / 4.0;
+        dh = -0.5 + 2.0 * v / 3.0 - 0.75 * v * v;
+      } else {
+        const double L = std::log1p(v);
+        h = L / v;
+        dh = (v / (1.0 + v) - L) / (v * v);
+      }
+      g = std::sqrt(h);
+      k = dh / (h * c2_);
+    }
+    for (int i = 0; i < n; ++i) r[i] = g * e(i);
+    if (J) {
+      Eigen::Matrix<double, 3, 6> De;
+      De.leftCols<3>() = -row.A;
+      De.rightCols<3>() = row.A * skew(Rp) * RJr;
+      // dr/dx = g (De + k e (e^T De)).
+      const Eigen::Matrix<double, 1, 6> eDe = e.transpose() * De;
+      for (int i = 0; i < n; ++i) {
+        Eigen::Map<Eigen::Matrix<double, 1, 6>> Ji(J + 6 * i);
+        Ji = g * (De.row(i) + k * e(i) * eDe);
+      }
+      J += 6 * n;
+    }
+    r += n;
+  }
+  return true;
+}
+
+namespace {
+
+// Ends one LM solve once a successful step is shorter than the convergence tolerances
+// (translation [m], rotation [rad] parts of the step on x = [dp, dtheta]).
+class StepConvergence : public ceres::IterationCallback {
+ public:
+  StepConvergence(const double* x, double tol_t, double tol_r)
+      : x_(x), tol_t_(tol_t), tol_r_(tol_r) {
+    last_ = Eigen::Map<const Vec6>(x_);
+  }
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
+    const Vec6 now = Eigen::Map<const Vec6>(x_);
+    const Vec6 step = now - last_;
+    last_ = now;
+    if (s.iteration > 0 && s.step_is_successful && step.head<3>().norm() < tol_t_ &&
+        step.tail<3>().norm() < tol_r_)
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    return ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  const double* x_;
+  double tol_t_, tol_r_;
+  Vec6 last_;
+};
+
+}  // namespace
+
 IcpResult registerScan(const std::vector<Feature>& features, const DynamicOctreeMap& map,
                        const Pose& initial, const PosePrior* prior, const IcpParams& params) {
   checkParams(params);
@@ -165,31 +265,21 @@ IcpResult registerScan(const std::vector<Feature>& features, const DynamicOctree
   result.T = initial;
   // Cauchy on residuals whitened by point_sigma: scale in those units.
   const double loss_scale = params.robust_scale / params.point_sigma;
-  ceres::CauchyLoss loss(loss_scale);
   std::vector<Correspondence> corr;
+  Pose T_assoc = initial;  // where `corr` was found
   for (int it = 0; it < params.max_iterations; ++it) {
     corr = findCorrespondences(features, map, result.T, params);
+    T_assoc = result.T;
     result.iterations = it + 1;
     if (static_cast<int>(corr.size()) < params.min_correspondences) {
       result.valid = false;
       return result;
     }
-    ceres::Problem::Options po;
-    po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-    ceres::Problem problem(po);
+    ceres::Problem problem;
     double x[6] = {0, 0, 0, 0, 0, 0};
     problem.AddParameterBlock(x, 6);
-    const double scale0 = 1.0 / params.point_sigma;
-    for (const auto& c : corr) {
-      // The paper's ||W_l e||^2: the residual is multiplied by its quality w.
-      const double s = c.weight * scale0;
-      if (c.type == FeatureType::kPlane)
-        problem.AddResidualBlock(
-            new MultiMetricCost<1>(result.T, c.p, c.q, c.direction.transpose(), s), &loss, x);
-      else
-        problem.AddResidualBlock(new MultiMetricCost<3>(result.T, c.p, c.q, metricMatrix(c), s),
-                                 &loss, x);
-    }
+    problem.AddResidualBlock(
+        new MultiMetricBatchCost(result.T, corr, params.point_sigma, loss_scale), nullptr, x);
     if (prior) problem.AddResidualBlock(new PosePriorCost(result.T, *prior), nullptr, x);
     ceres::Solver::Options so;
     so.minimizer_type = ceres::TRUST_REGION;
@@ -198,6 +288,9 @@ IcpResult registerScan(const std::vector<Feature>& features, const DynamicOctree
     so.max_num_iterations = params.max_solver_iterations;
     so.num_threads = 1;  // deterministic replay
     so.logging_type = ceres::SILENT;
+    StepConvergence step_check(x, params.convergence_translation, params.convergence_rotation);
+    so.callbacks.push_back(&step_check);
+    so.update_state_every_iteration = true;  // the callback reads x
     ceres::Solver::Summary summary;
     ceres::Solve(so, &problem, &summary);
     const Vec6 xi = Eigen::Map<const Vec6>(x);
@@ -207,11 +300,23 @@ IcpResult registerScan(const std::vector<Feature>& features, const DynamicOctree
       result.converged = true;
       break;
     }
+    const bool solve_converged = summary.termination_type == ceres::CONVERGENCE ||
+                                 summary.termination_type == ceres::USER_SUCCESS;
+    if (solve_converged && xi.head<3>().norm() < params.reassociation_translation &&
+        xi.tail<3>().norm() < params.reassociation_rotation) {
+      result.converged = true;
+      break;
+    }
   }
 
-  // Normal matrix and residual variance of the geometric terms at the solution.
-  corr = findCorrespondences(features, map, result.T, params);
-  if (static_cast<int>(corr.size()) < params.min_correspondences) return result;
+  // Normal matrix and residual variance of the geometric terms at the solution, with the last
+  // correspondences unless the pose left their re-association neighbourhood.
+  const Pose dT = T_assoc.inverse() * result.T;
+  if (!(dT.t.norm() < params.reassociation_translation &&
+        logSO3(dT.R).norm() < params.reassociation_rotation)) {
+    corr = findCorrespondences(features, map, result.T, params);
+    if (static_cast<int>(corr.size()) < params.min_correspondences) return result;
+  }
   const double c2 = params.robust_scale * params.robust_scale;
   double weighted_sq = 0, rho_sum = 0;
   const double zero[6] = {0, 0, 0, 0, 0, 0};

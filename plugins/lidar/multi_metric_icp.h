@@ -11,10 +11,20 @@
 //   e_po->pl = n^T (q - (R p + t))      (1)
 // all of the form A (q - (R p + t)) with A = I, [v]x or n^T.
 //
-// Convergence (documented contract): correspondences are re-found after every solve; the loop
-// stops when one outer step moves the pose by less than convergence_translation [m] and
-// convergence_rotation [rad], or after max_iterations outer steps. Each solve runs at most
-// max_solver_iterations LM iterations.
+// Convergence (documented contract): one outer iteration finds the correspondences at the
+// current pose and solves with them fixed (LM, at most max_solver_iterations iterations; the solve
+// stops early once an LM step is shorter than convergence_translation/convergence_rotation). The
+// ICP has converged when the solve converged and moved the pose by less than
+// reassociation_translation [m] and reassociation_rotation [rad] since the correspondences were
+// found (re-finding them there would give the same planes, lines and points: the map is sampled
+// at 0.1 m and planes are fitted over ~0.3 m), or when an outer step moves the pose by less than
+// convergence_translation/convergence_rotation; else the correspondences are re-found, at most
+// max_iterations times. The covariance reuses the last correspondences unless the final pose is
+// farther than the re-association thresholds from where they were found.
+//
+// All geometric residuals are one Ceres cost function (MultiMetricBatchCost) with the Cauchy loss
+// folded into the residual, so one LM iteration is one tight loop over the correspondences with
+// one Exp/J_r evaluation instead of thousands of residual blocks.
 #pragma once
 
 #include "dynamic_octree_map.h"
@@ -31,7 +41,7 @@ namespace lidar {
 
 struct IcpParams {
   int max_iterations = 12;                   // outer (re-association) iterations
-  int max_solver_iterations = 5;             // LM iterations per outer iteration
+  int max_solver_iterations = 10;            // LM iterations per outer iteration
   double max_correspondence_distance = 1.0;  // [m] search radius in the map
   int map_neighbors = 8;                     // k of the map k-NN per feature
   double point_sigma = 0.05;                 // residual whitening in the solve [m]
@@ -41,8 +51,12 @@ struct IcpParams {
   double min_weight = 0.05;   // correspondences with w below this are dropped
   double convergence_translation = 1e-4;  // [m]
   double convergence_rotation = 1e-4;     // [rad]
-  int min_correspondences = 30;           // fewer -> result.valid = false
-  double min_residual_sigma = 0.01;       // floor of the residual std used in the covariance [m]
+  // A converged solve that moved the pose less than this since the correspondences were found
+  // ends the ICP (no re-association).
+  double reassociation_translation = 0.02;  // [m]
+  double reassociation_rotation = 0.002;    // [rad]
+  int min_correspondences = 30;             // fewer -> result.valid = false
+  double min_residual_sigma = 0.01;         // floor of the residual std used in the covariance [m]
   bool use_point = true, use_line = true, use_plane = true;
   // Map lines within asin(ring_arc_sin) of the cone the scan point's ring sweeps are ring arcs,
   // not edges, and are not matched (0.5 = 30 deg).
@@ -80,6 +94,7 @@ struct IcpResult {
 };
 
 // Finds the correspondence of every feature (transformed by T_M_S) in the map, with weights.
+// Features of type kInvalid are skipped.
 std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& features,
                                                 const DynamicOctreeMap& map, const Pose& T_M_S,
                                                 const IcpParams& params);
@@ -117,6 +132,35 @@ class MultiMetricCost : public ceres::SizedCostFunction<N, 6> {
   Pose T0_;
   Vec3 p_, q_;
   MatA A_;
+};
+
+// All geometric residuals of one association in one cost function over x = [dp, dtheta] around
+// T0. Correspondence i contributes n_i = 1 (plane) or 3 (line, point) rows
+//   e_i = s_i A_i (q_i - (R0 Exp(dtheta) p_i + t0 + dp)),  s_i = w_i / point_sigma,
+// and the Cauchy loss rho(u) = c^2 log(1 + u / c^2) of u = |e_i|^2 is folded into the residual,
+//   r_i = g(u) e_i  with  g(u) = sqrt(rho(u) / u),
+// so |r_i|^2 = rho(|e_i|^2) and Ceres minimises exactly sum_i rho(|e_i|^2) (the same objective as
+// one residual block with a CauchyLoss per correspondence). Analytic Jacobian:
+//   dr_i/dx = g (I + 2 (g'/g) e_i e_i^T) de_i/dx, de_i/dx = s_i A_i [-I, R [p_i]x J_r(dtheta)]
+// (Forster eq. 8 for d Exp). `loss_scale` c is in whitened units (robust_scale / point_sigma);
+// c <= 0 disables the loss (r_i = e_i).
+class MultiMetricBatchCost : public ceres::CostFunction {
+ public:
+  MultiMetricBatchCost(const Pose& T0, const std::vector<Correspondence>& correspondences,
+                       double point_sigma, double loss_scale);
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override;
+
+ private:
+  struct Row {
+    Mat3 A;  // s_i A_i, padded with zero rows for a plane
+    Vec3 p, q;
+    int n;
+  };
+  Pose T0_;
+  std::vector<Row> rows_;
+  double c2_;  // c^2, or <= 0 without loss
 };
 
 // Prior residual r = L [t(x) - t_p; Log(R_p^T R(x))], L^T L = Sigma^-1, with

@@ -36,7 +36,10 @@ PcaResult computePca(const std::vector<Eigen::Vector3d>& points) {
     C += d * d.transpose();
   }
   C /= static_cast<double>(points.size());
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);  // ascending eigenvalues
+  // Closed-form 3x3 eigen-decomposition (ascending eigenvalues): several times cheaper than the
+  // iterative QR solver, and C is centred and scaled by the spread, which keeps it accurate.
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+  es.computeDirect(C);
   const Eigen::Vector3d ev = es.eigenvalues().cwiseMax(0.0);
   r.eigenvalues = Eigen::Vector3d(ev(2), ev(1), ev(0));
   r.principal = es.eigenvectors().col(2);
@@ -61,10 +64,11 @@ std::vector<Feature> extractPcaFeatures(const std::vector<Eigen::Vector3d>& scan
         std::to_string(params.k) + ", min_neighbors=" + std::to_string(params.min_neighbors) + ")");
   std::vector<Feature> out(scan.size());
   std::vector<Eigen::Vector3d> nb;
+  std::vector<Neighbor> found;  // reused: the loop allocates nothing once it has grown
   for (size_t i = 0; i < scan.size(); ++i) {
     Feature& f = out[i];
     f.p = scan[i];
-    const auto found = scan_index.knn(scan[i], params.k, params.radius);
+    scan_index.knn(scan[i], params.k, params.radius, &found);
     if (static_cast<int>(found.size()) < params.min_neighbors) continue;
     nb.clear();
     for (const auto& n : found) nb.push_back(n.point);
@@ -86,15 +90,20 @@ std::vector<Feature> extractPcaFeatures(const std::vector<Eigen::Vector3d>& scan
   return out;
 }
 
-std::vector<Feature> extractPcaFeatures(const std::vector<Eigen::Vector3d>& scan,
-                                        const PcaFeatureParams& params) {
+DynamicOctreeMap makeScanIndex(const std::vector<Eigen::Vector3d>& scan,
+                               const PcaFeatureParams& params) {
   DynamicOctreeMapParams mp;
   mp.min_point_spacing = 0.0;  // index every point of the scan
   mp.voxel_size = std::max(1.0, 2.0 * params.radius);
   mp.max_points_per_voxel = 1 << 30;
   DynamicOctreeMap index(mp);
   index.insert(scan);
-  return extractPcaFeatures(scan, index, params);
+  return index;
+}
+
+std::vector<Feature> extractPcaFeatures(const std::vector<Eigen::Vector3d>& scan,
+                                        const PcaFeatureParams& params) {
+  return extractPcaFeatures(scan, makeScanIndex(scan, params), params);
 }
 
 }  // namespace lidar

@@ -11,14 +11,14 @@
 // Hackel et al. and Demantke et al. is used here because it makes the labels a partition.)
 #pragma once
 
+#include "dynamic_octree_map.h"
+
 #include <Eigen/Core>
 
 #include <vector>
 
 namespace superodom {
 namespace lidar {
-
-class DynamicOctreeMap;
 
 enum class FeatureType { kPoint = 0, kLine = 1, kPlane = 2, kInvalid = 3 };
 
@@ -51,10 +51,16 @@ struct Feature {
 };
 
 // Classifies every point of `scan` from its neighbours in `scan_index` (a map built from the
-// same scan). Points with too few neighbours come back as kInvalid.
+// same scan, or from a denser cloud that contains it: the registration points of a sweep are
+// classified among all of its downsampled points). Points with too few neighbours come back as
+// kInvalid.
 std::vector<Feature> extractPcaFeatures(const std::vector<Eigen::Vector3d>& scan,
                                         const DynamicOctreeMap& scan_index,
                                         const PcaFeatureParams& params);
+
+// The neighbour index of a scan for extractPcaFeatures: every point stored (no density bound).
+DynamicOctreeMap makeScanIndex(const std::vector<Eigen::Vector3d>& scan,
+                               const PcaFeatureParams& params);
 
 // Convenience overload that indexes the scan itself.
 std::vector<Feature> extractPcaFeatures(const std::vector<Eigen::Vector3d>& scan,

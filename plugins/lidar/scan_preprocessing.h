@@ -19,7 +19,8 @@ using BodyPoseAt = std::function<bool(sod_time_ns t, Pose* T_W_B)>;
 // Moves every point p_L(t_i) (measured at t_ref + time_offset[i]) into the LiDAR frame at t_ref:
 //   p_L(ref) = T_B_L^-1 * T_W_B(ref)^-1 * T_W_B(t_i) * T_B_L * p_L(t_i).
 // T_W_B is asked for at t_ref, the first and last point times and every sample_interval between;
-// each point interpolates between the two bracketing samples (linear in t, geodesic in R).
+// poses are interpolated between the bracketing samples (linear in t, geodesic in R) on a grid of
+// <= 0.25 ms and blended linearly per point (error < 1e-7 rad; see the .cpp).
 // Returns false (points untouched) when the predictor cannot answer for some sample.
 bool deskewScan(std::vector<Vec3>& points_L, const std::vector<int64_t>& time_offset_ns,
                 sod_time_ns t_ref, const Pose& T_B_L, const BodyPoseAt& T_W_B_at,
@@ -40,6 +41,10 @@ std::vector<Vec3> bodyBoxFilter(const std::vector<Vec3>& points_L, const Pose& T
 // keeps max_points of them.
 std::vector<Vec3> voxelDownsample(const std::vector<Vec3>& points, double voxel_size,
                                   size_t max_points);
+
+// At most max_points of `points` at an even stride, in order (all of them when max_points is 0
+// or not exceeded).
+std::vector<Vec3> evenSubset(const std::vector<Vec3>& points, size_t max_points);
 
 }  // namespace lidar
 }  // namespace superodom

@@ -87,14 +87,33 @@ TEST(LidarOdometry, FiltersAndDownsamplingBounds) {
   EXPECT_EQ(ds.size(), 8000u);  // every 1 m voxel of the 20 m cube is occupied
   EXPECT_EQ(voxelDownsample(cloud, 1.0, 3000).size(), 3000u);
   EXPECT_THROW(voxelDownsample(cloud, 0.0, 10), std::invalid_argument);
+  // First point per voxel, in order of first occurrence (the hash table must not reorder).
+  const std::vector<Vec3> few = {{0.1, 0.1, 0.1}, {5.2, 0, 0}, {0.2, 0.3, 0.4}, {-0.5, 0, 0}};
+  const auto kept1 = voxelDownsample(few, 1.0, 0);
+  ASSERT_EQ(kept1.size(), 3u);
+  EXPECT_EQ(kept1[0], few[0]);
+  EXPECT_EQ(kept1[1], few[1]);
+  EXPECT_EQ(kept1[2], few[3]);
+  // The registration subset: an even stride, in order, bounded.
+  const auto sub = evenSubset(ds, 1500);
+  ASSERT_EQ(sub.size(), 1500u);
+  EXPECT_EQ(sub.front(), ds.front());
+  EXPECT_EQ(sub[1], ds[5]);  // stride 8000 / 1500 = 5.33
+  EXPECT_EQ(evenSubset(ds, 0).size(), ds.size());
+  EXPECT_EQ(evenSubset(ds, 9000).size(), ds.size());
 }
 
 TEST(LidarOdometry, ParamsAreValidatedWithTheirJsonPath) {
   const LidarParams d = parseLidarParams("{}");
   EXPECT_DOUBLE_EQ(d.voxel_size, 0.3);
   const LidarParams p = parseLidarParams(
-      R"({"voxel_size": 0.5, "icp": {"max_iterations": 4}, "map": {"voxel_size": 3}})");
+      R"({"voxel_size": 0.5, "max_registration_points": 800, "icp": {"max_iterations": 4,
+          "reassociation_translation": 0.05, "reassociation_rotation": 0.004},
+          "map": {"voxel_size": 3}})");
   EXPECT_DOUBLE_EQ(p.voxel_size, 0.5);
+  EXPECT_EQ(p.max_registration_points, 800u);
+  EXPECT_DOUBLE_EQ(p.icp.reassociation_translation, 0.05);
+  EXPECT_DOUBLE_EQ(p.icp.reassociation_rotation, 0.004);
   EXPECT_EQ(p.icp.max_iterations, 4);
   EXPECT_DOUBLE_EQ(p.map.voxel_size, 3.0);
   auto message = [](const char* json) {

@@ -82,6 +82,92 @@ TEST(MultiMetricIcp, AnalyticJacobiansMatchNumericalDifferentiation) {
   }
 }
 
+// Central-difference Jacobian of a cost function with a run-time number of residuals.
+Eigen::MatrixXd numericJacobianX(const ceres::CostFunction& f, const Vec6& x) {
+  const int m = f.num_residuals();
+  Eigen::MatrixXd J(m, 6);
+  const double h = 1e-6;
+  for (int j = 0; j < 6; ++j) {
+    Vec6 xp = x, xm = x;
+    xp(j) += h;
+    xm(j) -= h;
+    Eigen::VectorXd rp(m), rm(m);
+    const double* pp[1] = {xp.data()};
+    const double* pm[1] = {xm.data()};
+    f.Evaluate(pp, rp.data(), nullptr);
+    f.Evaluate(pm, rm.data(), nullptr);
+    J.col(j) = (rp - rm) / (2 * h);
+  }
+  return J;
+}
+
+// The batched cost (all correspondences in one cost function, Cauchy folded into the residual):
+// analytic Jacobian vs central differences for residuals far inside, near and far beyond the
+// loss scale (both branches of the series/closed form), and its squared norm equals the Cauchy
+// objective sum_i c^2 log(1 + |e_i|^2 / c^2) of the per-correspondence residuals e_i, which are
+// exactly the MultiMetricCost residuals.
+TEST(MultiMetricIcp, BatchCostJacobianAndCauchyObjective) {
+  std::mt19937 rng(9);
+  std::normal_distribution<double> n(0.0, 1.0);
+  const double point_sigma = 0.05, c = 2.0;  // c in whitened units (0.1 m / 0.05 m)
+  for (int trial = 0; trial < 10; ++trial) {
+    const Pose T0 = randomPose(rng);
+    std::vector<Correspondence> corr;
+    for (int i = 0; i < 30; ++i) {
+      Correspondence k;
+      k.type = static_cast<FeatureType>(i % 3);
+      k.p = Vec3(n(rng) * 5, n(rng) * 5, n(rng));
+      // Residual sizes from 1e-4 m (series branch) to 1 m (deep in the Cauchy tail).
+      const double size = std::pow(10.0, -4.0 + 4.0 * (i % 10) / 9.0);
+      k.q = T0 * k.p + size * Vec3(n(rng), n(rng), n(rng));
+      k.direction = Vec3(n(rng), n(rng), n(rng)).normalized();
+      k.weight = 0.2 + 0.8 * std::abs(std::sin(i));
+      corr.push_back(k);
+    }
+    const MultiMetricBatchCost cost(T0, corr, point_sigma, c);
+    const MultiMetricBatchCost plain(T0, corr, point_sigma, 0.0);
+    ASSERT_EQ(cost.num_residuals(), 10 * 1 + 20 * 3);
+    for (const double scale : {0.0, 1e-3}) {  // at the linearisation point and away from it
+      Vec6 x;
+      for (int i = 0; i < 6; ++i) x(i) = scale * n(rng);
+      const int m = cost.num_residuals();
+      Eigen::Matrix<double, Eigen::Dynamic, 6, Eigen::RowMajor> Ja(m, 6);
+      Eigen::VectorXd r(m), e(m);
+      const double* p[1] = {x.data()};
+      double* jac[1] = {Ja.data()};
+      ASSERT_TRUE(cost.Evaluate(p, r.data(), jac));
+      ASSERT_TRUE(plain.Evaluate(p, e.data(), nullptr));
+      const Eigen::MatrixXd Jn = numericJacobianX(cost, x);
+      EXPECT_LT((Ja - Jn).norm(), 1e-6 * std::max(1.0, Jn.norm())) << "trial " << trial;
+      const Eigen::MatrixXd Jpn = numericJacobianX(plain, x);
+      Eigen::Matrix<double, Eigen::Dynamic, 6, Eigen::RowMajor> Jp(m, 6);
+      double* jacp[1] = {Jp.data()};
+      ASSERT_TRUE(plain.Evaluate(p, e.data(), jacp));
+      EXPECT_LT((Jp - Jpn).norm(), 1e-6 * std::max(1.0, Jpn.norm()));
+      // Objective and rows against the single-correspondence cost functions.
+      double cauchy = 0;
+      int row = 0;
+      for (const auto& k : corr) {
+        const int dim = k.type == FeatureType::kPlane ? 1 : 3;
+        Eigen::Vector3d ei = Eigen::Vector3d::Zero();
+        const double s = k.weight / point_sigma;
+        if (k.type == FeatureType::kPlane)
+          MultiMetricCost<1>(T0, k.p, k.q, k.direction.transpose(), s)
+              .Evaluate(p, ei.data(), nullptr);
+        else
+          MultiMetricCost<3>(T0, k.p, k.q,
+                             k.type == FeatureType::kLine ? skew(k.direction) : Mat3::Identity(), s)
+              .Evaluate(p, ei.data(), nullptr);
+        EXPECT_LT((ei.head(dim) - e.segment(row, dim)).norm(), 1e-12 * std::max(1.0, ei.norm()));
+        cauchy += c * c * std::log1p(ei.squaredNorm() / (c * c));
+        row += dim;
+      }
+      EXPECT_NEAR(r.squaredNorm(), cauchy, 1e-10 * std::max(1.0, cauchy));
+    }
+  }
+  EXPECT_THROW(MultiMetricBatchCost(Pose{}, {}, point_sigma, c), std::invalid_argument);
+}
+
 TEST(MultiMetricIcp, PriorRejectsNonPositiveDefiniteCovariance) {
   PosePrior prior;
   prior.covariance = -Mat6::Identity();
