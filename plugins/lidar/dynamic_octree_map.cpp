@@ -296,8 +296,8 @@ bool DynamicOctreeMap::insertIntoVoxel(Voxel& v, const Eigen::Vector3d& p) {
 
 void DynamicOctreeMap::splitLeaf(Voxel& v, int32_t node, const Eigen::Vector3f& center) {
   // Take the leaf's points out and release its blocks (the children reuse them).
-  std::array<Eigen::Vector3f, 4 * kBlockPoints> local;
-  std::vector<Eigen::Vector3f> spill;  // only for leaf_capacity > 63
+  std::array<Eigen::Vector3f, 128> local;
+  std::vector<Eigen::Vector3f> spill;  // only for leaf_capacity > 127
   int m = 0;
   for (int32_t b = v.nodes[node].block; b >= 0;) {
     Block& bl = v.blocks[b];
@@ -408,14 +408,22 @@ void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Col
     // Children sorted by box distance, pushed farthest first so the nearest is searched first
     // (the k-NN bound then shrinks early and prunes the rest).
     const float h = 0.5f * e.half;
+    // Per axis, the squared gap to the lower (index 0) and upper (1) child slab; a child's box
+    // distance is the sum over its three slabs.
+    const float hm = h + margin;
+    auto gap2 = [hm](float qa, float ca) {
+      const float d = std::max(std::abs(qa - ca) - hm, 0.0f);
+      return d * d;
+    };
+    const float gx[2] = {gap2(qx, e.cx - h), gap2(qx, e.cx + h)};
+    const float gy[2] = {gap2(qy, e.cy - h), gap2(qy, e.cy + h)};
+    const float gz[2] = {gap2(qz, e.cz - h), gap2(qz, e.cz + h)};
     std::array<std::pair<float, int>, 8> order;
     int m = 0;
     for (int o = 0; o < 8; ++o) {
       const Node& child = v.nodes[n.first_child + o];
       if (child.first_child < 0 && child.block < 0) continue;  // empty octant
-      const float cx = e.cx + ((o & 1) ? h : -h), cy = e.cy + ((o & 2) ? h : -h),
-                  cz = e.cz + ((o & 4) ? h : -h);
-      const float d = boxDistance(cx, cy, cz, h);
+      const float d = gx[o & 1] + gy[(o >> 1) & 1] + gz[(o >> 2) & 1];
       if (d > threshold) continue;
       int j = m++;
       while (j > 0 && order[j - 1].first < d) {  // descending
