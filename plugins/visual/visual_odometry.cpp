@@ -76,6 +76,10 @@ VisualOdometryParams parseVisualParams(const std::string& params_json) {
     q.acc_random_walk = b.get<double>("acc_random_walk", q.acc_random_walk, pos);
     q.gyro_random_walk = b.get<double>("gyro_random_walk", q.gyro_random_walk, pos);
     q.outlier_px = b.get<double>("outlier_px", q.outlier_px, pos);
+    q.max_output_sigma_translation =
+        b.get<double>("max_output_sigma_translation", q.max_output_sigma_translation, pos);
+    q.max_output_sigma_rotation =
+        b.get<double>("max_output_sigma_rotation", q.max_output_sigma_rotation, pos);
     q.visual_only_estimate = b.get<bool>("visual_only_estimate", q.visual_only_estimate);
     q.share_track_information = b.get<bool>("share_track_information", q.share_track_information);
     b.finish();
