@@ -12,10 +12,14 @@
 //   point asks for its 8 nearest map points within 1 m (icp.map_neighbors,
 //   icp.max_correspondence_distance); every `radius_every`-th point of a pass also asks for
 //   all map points within 1.5 m (icp.ring_arc_radius, the ring-arc re-fit; any order).
-//   Args {1, 0}: one pass at the truth, k-NN only (the load these benchmarks had before).
-//   Args {4, 16}: the pipeline at commit c4bd9d8 on simulated courtyard sweeps, counted by
-//   instrumenting the map: 3 ICP iterations + the final association = 4 passes of ~5300 k = 8
-//   queries and ~370 radius queries per pass (6000 / 16 = 375).
+//   Args {passes, radius_every, points}; a pass queries at most `points` of the scan (even
+//   stride). Query loads counted by instrumenting the map in the pipeline on simulated
+//   courtyard sweeps:
+//   {1, 0, 6000}: one pass at the truth, k-NN only (the load these benchmarks had before).
+//   {4, 16, 6000}: the pipeline at commit c4bd9d8: 3 ICP iterations + the final association =
+//   4 passes of ~5300 k = 8 queries and ~370 radius queries per pass (6000 / 16 = 375).
+//   {2, 16, 1500}: the pipeline at e08e564 (at most 1500 registration points, re-association
+//   only after large steps): ~2300 k = 8 and ~160 radius queries per scan.
 // Then the update: scan k enters the map; voxels beyond map_radius = 150 m are dropped.
 //   BM_OctreeMapUpdateQuery  DynamicOctreeMap (pipeline defaults): queries + insert + drop.
 //   BM_KdTreeRebuildQuery    PCL KdTreeFLANN rebuilt on the same local map (the octree's points
@@ -90,14 +94,21 @@ double median(std::vector<double> v) {
 
 // The query points of association pass j of scan k (map frame [m]): the scan rotated about the
 // sensor and shifted by the pass's pose error (deterministic, changing from scan to scan).
-void passQueries(const MapRun& run, int k, int pass, int passes, std::vector<sl::Vec3>* out) {
+void passQueries(const MapRun& run, int k, int pass, int passes, size_t max_points,
+                 std::vector<sl::Vec3>* out) {
   const double e = pass == passes - 1 ? 0.0 : 0.02 / std::pow(4.0, pass);  // [m]
   const Eigen::AngleAxisd R(0.17 * e * std::sin(0.9 * k + pass),           // 0.2 deg at 2 cm
                             sl::Vec3(std::sin(1.1 * k), std::cos(0.7 * k), 1.0).normalized());
   const sl::Vec3 t(e * std::sin(1.3 * k + pass), e * std::cos(0.7 * k), 0.5 * e * std::sin(k));
   const sl::Vec3& c = run.sensor[k];
   out->clear();
-  for (const auto& p : run.scans[k]) out->push_back(R * (p - c) + c + t);
+  // At most max_points of the scan, by even stride (as the pipeline picks registration points).
+  const std::vector<sl::Vec3>& scan = run.scans[k];
+  const size_t n = std::min(scan.size(), max_points);
+  for (size_t i = 0; i < n; ++i) {
+    const sl::Vec3& p = scan[i * scan.size() / n];
+    out->push_back(R * (p - c) + c + t);
+  }
 }
 
 struct Totals {
@@ -122,6 +133,7 @@ void BM_OctreeMapUpdateQuery(benchmark::State& state) {
   const MapRun& run = mapRun();
   const int passes = static_cast<int>(state.range(0));
   const int radius_every = static_cast<int>(state.range(1));
+  const size_t max_points = static_cast<size_t>(state.range(2));
   for (auto _ : state) {
     sl::DynamicOctreeMap map;
     std::vector<sl::Neighbor> nn;
@@ -130,7 +142,7 @@ void BM_OctreeMapUpdateQuery(benchmark::State& state) {
     for (int k = 0; k < kScans; ++k) {
       double scan_time = 0.0;
       for (int j = 0; k > 0 && j < passes; ++j) {
-        passQueries(run, k, j, passes, &queries);  // untimed
+        passQueries(run, k, j, passes, max_points, &queries);  // untimed
         const double a = threadCpuSeconds();
         for (size_t i = 0; i < queries.size(); ++i) {
           map.knn(queries[i], kNeighbors, kMaxDistance, &nn);
@@ -155,9 +167,10 @@ void BM_OctreeMapUpdateQuery(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_OctreeMapUpdateQuery)
-    ->ArgNames({"passes", "radius_every"})
-    ->Args({1, 0})
-    ->Args({4, 16})
+    ->ArgNames({"passes", "radius_every", "points"})
+    ->Args({1, 0, 6000})
+    ->Args({4, 16, 6000})
+    ->Args({2, 16, 1500})
     ->Iterations(1)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
@@ -166,6 +179,7 @@ void BM_KdTreeRebuildQuery(benchmark::State& state) {
   const MapRun& run = mapRun();
   const int passes = static_cast<int>(state.range(0));
   const int radius_every = static_cast<int>(state.range(1));
+  const size_t max_points = static_cast<size_t>(state.range(2));
   for (auto _ : state) {
     sl::DynamicOctreeMap local_map;  // defines the local map's content (untimed)
     pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
@@ -177,7 +191,7 @@ void BM_KdTreeRebuildQuery(benchmark::State& state) {
     for (int k = 0; k < kScans; ++k) {
       double scan_time = 0.0;
       for (int j = 0; k > 0 && j < passes; ++j) {
-        passQueries(run, k, j, passes, &queries);  // untimed
+        passQueries(run, k, j, passes, max_points, &queries);  // untimed
         const double a = threadCpuSeconds();
         for (size_t i = 0; i < queries.size(); ++i) {
           const pcl::PointXYZ p(static_cast<float>(queries[i].x()),
@@ -210,9 +224,10 @@ void BM_KdTreeRebuildQuery(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_KdTreeRebuildQuery)
-    ->ArgNames({"passes", "radius_every"})
-    ->Args({1, 0})
-    ->Args({4, 16})
+    ->ArgNames({"passes", "radius_every", "points"})
+    ->Args({1, 0, 6000})
+    ->Args({4, 16, 6000})
+    ->Args({2, 16, 1500})
     ->Iterations(1)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
