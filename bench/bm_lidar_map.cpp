@@ -129,6 +129,19 @@ void report(benchmark::State& state, const Totals& t, size_t map_points) {
   state.counters["final_map_points"] = static_cast<double>(map_points);
 }
 
+// The query loads both map benchmarks run, so the two sides always compare the same work:
+// {passes, radius_every, points} = the old 6000 k-NN queries, the pipeline's load at c4bd9d8,
+// and its load after the per-scan speed work (e08e564).
+void mapLoads(benchmark::internal::Benchmark* b) {
+  b->ArgNames({"passes", "radius_every", "points"})
+      ->Args({1, 0, 6000})
+      ->Args({4, 16, 6000})
+      ->Args({2, 16, 1500})
+      ->Iterations(1)
+      ->UseManualTime()
+      ->Unit(benchmark::kMillisecond);
+}
+
 void BM_OctreeMapUpdateQuery(benchmark::State& state) {
   const MapRun& run = mapRun();
   const int passes = static_cast<int>(state.range(0));
@@ -166,14 +179,7 @@ void BM_OctreeMapUpdateQuery(benchmark::State& state) {
     report(state, t, map.numPoints());
   }
 }
-BENCHMARK(BM_OctreeMapUpdateQuery)
-    ->ArgNames({"passes", "radius_every", "points"})
-    ->Args({1, 0, 6000})
-    ->Args({4, 16, 6000})
-    ->Args({2, 16, 1500})
-    ->Iterations(1)
-    ->UseManualTime()
-    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_OctreeMapUpdateQuery)->Apply(mapLoads);
 
 void BM_KdTreeRebuildQuery(benchmark::State& state) {
   const MapRun& run = mapRun();
@@ -223,13 +229,6 @@ void BM_KdTreeRebuildQuery(benchmark::State& state) {
     report(state, t, cloud->size());
   }
 }
-BENCHMARK(BM_KdTreeRebuildQuery)
-    ->ArgNames({"passes", "radius_every", "points"})
-    ->Args({1, 0, 6000})
-    ->Args({4, 16, 6000})
-    ->Args({2, 16, 1500})
-    ->Iterations(1)
-    ->UseManualTime()
-    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_KdTreeRebuildQuery)->Apply(mapLoads);
 
 }  // namespace

@@ -17,16 +17,16 @@ namespace {
 const std::string kData =
     std::string(SUPERODOM_SOURCE_DIR) + "/../shared/data/small_gicp_scan_pair";
 
-// Central-difference Jacobian of a 6-parameter cost function.
-template <int N>
-Eigen::Matrix<double, N, 6> numericJacobian(const ceres::CostFunction& f, const Vec6& x) {
-  Eigen::Matrix<double, N, 6> J;
+// Central-difference Jacobian of a 6-parameter cost function (any number of residuals).
+Eigen::MatrixXd numericJacobianX(const ceres::CostFunction& f, const Vec6& x) {
+  const int m = f.num_residuals();
+  Eigen::MatrixXd J(m, 6);
   const double h = 1e-6;
   for (int j = 0; j < 6; ++j) {
     Vec6 xp = x, xm = x;
     xp(j) += h;
     xm(j) -= h;
-    Eigen::Matrix<double, N, 1> rp, rm;
+    Eigen::VectorXd rp(m), rm(m);
     const double* pp[1] = {xp.data()};
     const double* pm[1] = {xm.data()};
     f.Evaluate(pp, rp.data(), nullptr);
@@ -34,6 +34,12 @@ Eigen::Matrix<double, N, 6> numericJacobian(const ceres::CostFunction& f, const 
     J.col(j) = (rp - rm) / (2 * h);
   }
   return J;
+}
+
+// The same with the residual count fixed at compile time (the single-row factors).
+template <int N>
+Eigen::Matrix<double, N, 6> numericJacobian(const ceres::CostFunction& f, const Vec6& x) {
+  return numericJacobianX(f, x);
 }
 
 template <int N>
@@ -80,25 +86,6 @@ TEST(MultiMetricIcp, AnalyticJacobiansMatchNumericalDifferentiation) {
     const Mat6 Ja = analyticJacobian<6>(pc, x), Jn = numericJacobian<6>(pc, x);
     EXPECT_LT((Ja - Jn).norm(), 1e-5 * std::max(1.0, Jn.norm())) << Ja << "\n\n" << Jn;
   }
-}
-
-// Central-difference Jacobian of a cost function with a run-time number of residuals.
-Eigen::MatrixXd numericJacobianX(const ceres::CostFunction& f, const Vec6& x) {
-  const int m = f.num_residuals();
-  Eigen::MatrixXd J(m, 6);
-  const double h = 1e-6;
-  for (int j = 0; j < 6; ++j) {
-    Vec6 xp = x, xm = x;
-    xp(j) += h;
-    xm(j) -= h;
-    Eigen::VectorXd rp(m), rm(m);
-    const double* pp[1] = {xp.data()};
-    const double* pm[1] = {xm.data()};
-    f.Evaluate(pp, rp.data(), nullptr);
-    f.Evaluate(pm, rm.data(), nullptr);
-    J.col(j) = (rp - rm) / (2 * h);
-  }
-  return J;
 }
 
 // The batched cost (all correspondences in one cost function, Cauchy folded into the residual):
