@@ -2,5 +2,5 @@ superodom_add_test(test_cli SOURCES test_cli.cpp LABELS integration)
 add_dependencies(test_cli superodom superodom_plugin_zupt superodom_plugin_wrong_abi
   superodom_plugin_bad_factor)
 
-superodom_add_test(test_husky SOURCES test_husky.cpp LIBS nlohmann_json::nlohmann_json LABELS long)
+superodom_add_test(test_husky SOURCES test_husky.cpp LIBS superodom_io nlohmann_json::nlohmann_json LABELS long)
 add_dependencies(test_husky superodom superodom_plugin_wheel superodom_plugin_gps)

@@ -15,10 +15,10 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <sstream>
 #include <string>
 #include <vector>
 
+#include "core/io/trajectory_io.h"
 #include "run_command.h"
 
 namespace {
@@ -64,38 +64,25 @@ struct EnuErrors {
   size_t matched = 0;
 };
 
-std::vector<std::array<double, 3>> readTumXy(const fs::path& p) {
-  std::vector<std::array<double, 3>> out;
-  std::ifstream in(p);
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.empty() || line[0] == '#') continue;
-    std::istringstream ls(line);
-    std::array<double, 3> v{};
-    ls >> v[0] >> v[1] >> v[2];
-    out.push_back(v);
-  }
-  return out;
-}
-
 EnuErrors enuErrors(const fs::path& est_file, const fs::path& gps_file,
                     const std::vector<double>& edges, double at_s) {
-  const auto est = readTumXy(est_file), gps = readTumXy(gps_file);
+  const auto est = superodom::readTumTrajectory(est_file.string());
+  const auto gps = superodom::readTumTrajectory(gps_file.string());
   EnuErrors e;
   e.rmse.assign(edges.size() - 1, 0.0);
   std::vector<size_t> count(edges.size() - 1, 0);
   if (gps.size() < 2) return e;
-  const double t0 = gps.front()[0];
   double best_dt = 1e9;
   size_t j = 1;
   for (const auto& x : est) {
-    if (x[0] < gps.front()[0] || x[0] > gps.back()[0]) continue;
-    while (j + 1 < gps.size() && gps[j][0] < x[0]) ++j;
+    if (x.t < gps.front().t || x.t > gps.back().t) continue;
+    while (j + 1 < gps.size() && gps[j].t < x.t) ++j;
     const auto &a = gps[j - 1], &b = gps[j];
-    const double u = b[0] > a[0] ? (x[0] - a[0]) / (b[0] - a[0]) : 0.0;
-    const double err =
-        std::hypot(x[1] - (a[1] + u * (b[1] - a[1])), x[2] - (a[2] + u * (b[2] - a[2])));
-    const double rel = x[0] - t0;
+    const double u =
+        b.t > a.t ? static_cast<double>(x.t - a.t) / static_cast<double>(b.t - a.t) : 0.0;
+    const Eigen::Vector3d d = x.p - (a.p + u * (b.p - a.p));
+    const double err = std::hypot(d.x(), d.y());
+    const double rel = 1e-9 * static_cast<double>(x.t - gps.front().t);
     ++e.matched;
     if (std::abs(rel - at_s) < best_dt) best_dt = std::abs(rel - at_s), e.at = err;
     for (size_t k = 0; k + 1 < edges.size(); ++k) {
