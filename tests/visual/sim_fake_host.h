@@ -206,6 +206,31 @@ class SimFakeHost {
   std::map<std::string, sod_pose> extrinsics_;
 };
 
+// Delivers one simulated measurement to the plugin the way the host does: an image as a mono
+// sod_image_frame stamped t + camera_offset (the deployment's sensor -> host clock offset), a
+// point cloud only when feed_lidar. Returns true for an image.
+template <class Odometry>
+bool feedSimMeasurement(Odometry& vo, const Measurement& m, sod_time_ns camera_offset,
+                        bool feed_lidar) {
+  if (m.kind == SOD_MEAS_IMAGE) {
+    const auto& im = m.images.front();
+    sod_image_frame f;
+    std::memset(&f, 0, sizeof(f));
+    f.struct_size = sizeof(f);
+    f.t = m.t + camera_offset;
+    f.num_views = 1;
+    f.views[0] = {sizeof(sod_image_view), im.width, im.height, im.stride, im.encoding,
+                  im.data.data()};
+    vo.onImage("camera", f);
+    return true;
+  }
+  if (m.kind == SOD_MEAS_POINT_CLOUD && feed_lidar) {
+    MeasurementView v(m);
+    vo.onPointCloud("lidar", *static_cast<const sod_point_cloud*>(v.get()->payload));
+  }
+  return false;
+}
+
 // The plugin's params for the simulated pinhole camera (intrinsics from the run's rig).
 inline std::string simVisualParams(const sim::SimulationInfo& info, bool lidar_depth) {
   const auto& c = info.rig.camera;

@@ -74,21 +74,8 @@ std::vector<FactorError> runCourtyard(double duration_s, int width, int height,
   const sod_time_ns cam_offset = std::llround(run.info.rig.camera.time_offset_s * 1e9);
   std::vector<double> reuse;  // per emitted factor
   for (const auto& m : run.measurements) {
-    if (m.kind == SOD_MEAS_IMAGE) {
-      const auto& im = m.images.front();
-      sod_image_frame f;
-      std::memset(&f, 0, sizeof(f));
-      f.struct_size = sizeof(f);
-      f.t = m.t + cam_offset;
-      f.num_views = 1;
-      f.views[0] = {sizeof(sod_image_view), im.width, im.height, im.stride, im.encoding,
-                    im.data.data()};
-      vo.onImage("camera", f);
-      if (fh.factors.size() > reuse.size()) reuse.push_back(vo.counters().last_information_reuse);
-    } else if (m.kind == SOD_MEAS_POINT_CLOUD) {
-      MeasurementView v(m);
-      vo.onPointCloud("lidar", *static_cast<const sod_point_cloud*>(v.get()->payload));
-    }
+    if (test::feedSimMeasurement(vo, m, cam_offset, true) && fh.factors.size() > reuse.size())
+      reuse.push_back(vo.counters().last_information_reuse);
   }
   std::vector<FactorError> out;
   const bool verbose = std::getenv("SUPERODOM_TEST_VERBOSE") != nullptr;

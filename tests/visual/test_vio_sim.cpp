@@ -54,20 +54,8 @@ RunStats runVio(const sim::SimulatedRun& run, bool feed_lidar) {
   VisualOdometry vo(host, params);
   const sod_time_ns cam_offset = std::llround(run.info.rig.camera.time_offset_s * 1e9);
   for (const auto& m : run.measurements) {
-    if (m.kind == SOD_MEAS_IMAGE) {
-      const auto& im = m.images.front();
-      sod_image_frame f;
-      std::memset(&f, 0, sizeof(f));
-      f.struct_size = sizeof(f);
-      f.t = m.t + cam_offset;  // the deployment's time offset: sensor clock -> host clock
-      f.num_views = 1;
-      f.views[0] = {sizeof(sod_image_view), im.width, im.height, im.stride, im.encoding,
-                    im.data.data()};
-      vo.onImage("camera", f);
-    } else if (m.kind == SOD_MEAS_POINT_CLOUD && feed_lidar) {
-      MeasurementView v(m);
-      vo.onPointCloud("lidar", *static_cast<const sod_point_cloud*>(v.get()->payload));
-    }
+    // The deployment's time offset: sensor clock -> host clock.
+    test::feedSimMeasurement(vo, m, cam_offset, feed_lidar);
   }
   EXPECT_EQ(fh.rejections, 0);
   RunStats s;
@@ -139,18 +127,7 @@ TEST(VioSim, FailsInDarkRoomAndInFrontOfWhiteWall) {
     test::SimFakeHost fh(run);
     Host host(&fh.api);
     VisualOdometry vo(host, parseVisualParams(test::simVisualParams(run.info, false)));
-    for (const auto& m : run.measurements) {
-      if (m.kind != SOD_MEAS_IMAGE) continue;
-      const auto& im = m.images.front();
-      sod_image_frame f;
-      std::memset(&f, 0, sizeof(f));
-      f.struct_size = sizeof(f);
-      f.t = m.t;
-      f.num_views = 1;
-      f.views[0] = {sizeof(sod_image_view), im.width, im.height, im.stride, im.encoding,
-                    im.data.data()};
-      vo.onImage("camera", f);
-    }
+    for (const auto& m : run.measurements) test::feedSimMeasurement(vo, m, 0, false);
     EXPECT_EQ(fh.factors.size(), 0u);
     EXPECT_EQ(vo.health(), SOD_HEALTH_FAILED);
     ASSERT_FALSE(fh.health.empty());
