@@ -129,7 +129,6 @@ class SlidingWindowGraph {
 
   // (yaw [rad], t_E [m]) of T_E_W once an ENU factor has been added.
   std::optional<std::pair<double, Eigen::Vector3d>> enuAlignment() const;
-  bool enuAlignmentHeld() const { return enu_held_; }  // see WindowOptions::enu_freeze_baseline
 
   // Introspection (tests, diagnostics).
   size_t numFactors() const { return factors_.size(); }
