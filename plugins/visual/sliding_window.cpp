@@ -593,9 +593,15 @@ void SlidingWindow::marginaliseOldest(const std::vector<Term>& all) {
   std::unordered_map<const double*, std::pair<int, int>> index;
   index[old.pose] = {0, 6};
   index[old.vb] = {6, 9};
-  std::set<const double*> dropped_rho;
+  // Membership by address, but the columns in landmark-id order: an address order would make
+  // the Schur complement's summation order (and so its last bits) depend on where the heap put
+  // the landmarks, which differs between runs (ASLR), and replay would not be bit-repeatable.
+  std::vector<std::pair<uint64_t, const double*>> dropped_by_id;
   for (auto& [id, lm] : lms_)
-    if (lm.anchor == old_uid && lm.initialised) dropped_rho.insert(&lm.rho);
+    if (lm.anchor == old_uid && lm.initialised) dropped_by_id.emplace_back(id, &lm.rho);
+  std::sort(dropped_by_id.begin(), dropped_by_id.end());
+  std::set<const double*> dropped_rho;
+  for (const auto& [id, r] : dropped_by_id) dropped_rho.insert(r);
   std::vector<Term> involved;
   for (const auto& t : all) {
     bool touches = false;
@@ -620,7 +626,7 @@ void SlidingWindow::marginaliseOldest(const std::vector<Term>& all) {
     }
   }
   const int nx = dim;
-  for (const double* r : dropped_rho) index[r] = {dim++, 1};
+  for (const auto& [id, r] : dropped_by_id) index[r] = {dim++, 1};
   const int nl = dim - nx;
   Eigen::MatrixXd H;
   Eigen::VectorXd g;

@@ -16,3 +16,5 @@ superodom_add_test(test_vio_sim SOURCES test_vio_sim.cpp
   LIBS superodom_visual_core superodom_imu superodom_sim)
 superodom_add_test(test_vio_consistency SOURCES test_vio_consistency.cpp
   LIBS superodom_visual_core superodom_imu superodom_sim)
+superodom_add_test(test_vio_repeatability SOURCES test_vio_repeatability.cpp
+  LIBS superodom_visual_core superodom_imu superodom_sim)
