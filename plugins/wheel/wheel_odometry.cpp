@@ -18,6 +18,18 @@ BodyTwist twistFromEncoders(double wheel_speed_left, double wheel_speed_right,
   return twist;
 }
 
+BodyTwist calibrated(const BodyTwist& twist, const WheelCalibration& calibration) {
+  if (!(calibration.speed_scale > 0.0) || !(calibration.yaw_rate_scale > 0.0))
+    throw std::invalid_argument("calibrated: speed_scale and yaw_rate_scale must be > 0");
+  Eigen::Matrix<double, 6, 1> d;
+  d << Eigen::Vector3d::Constant(calibration.speed_scale), 1.0, 1.0, calibration.yaw_rate_scale;
+  BodyTwist out = twist;
+  out.v_S = d.head<3>().cwiseProduct(twist.v_S);
+  out.w_S = d.tail<3>().cwiseProduct(twist.w_S);
+  out.covariance = d.asDiagonal() * twist.covariance * d.asDiagonal();
+  return out;
+}
+
 BodyTwist WheelOdometryIntegrator::projected(const BodyTwist& twist) const {
   if (!model_.planar_motion) return twist;
   BodyTwist p = twist;

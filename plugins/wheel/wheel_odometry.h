@@ -48,6 +48,19 @@ struct BodyTwist {
   bool hasCovariance() const { return !covariance.isZero(0.0); }
 };
 
+// Multiplicative corrections of the wheel odometry's own calibration (measured per robot, see
+// docs/husky.md): the effective rolling radius (speed_scale = true speed / reported speed) and,
+// for a skid-steer base, the effective track width (yaw_rate_scale = true yaw rate / reported
+// yaw rate about z_S, which absorbs the skid of the wheels in turns).
+struct WheelCalibration {
+  double speed_scale = 1.0;     // on v_S
+  double yaw_rate_scale = 1.0;  // on w_S.z()
+};
+
+// The twist with the calibration applied: v_S' = k_v v_S, w_z' = k_w w_z, and the covariance
+// carried through the same diagonal map, Sigma' = D Sigma D with D = diag(k_v I3, 1, 1, k_w).
+BodyTwist calibrated(const BodyTwist& twist, const WheelCalibration& calibration);
+
 // Differential drive: body twist from left/right wheel angular speeds [rad/s].
 BodyTwist twistFromEncoders(double wheel_speed_left, double wheel_speed_right,
                             double wheel_radius_m, double track_width_m);

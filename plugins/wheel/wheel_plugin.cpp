@@ -47,6 +47,7 @@ struct WheelParams {
   double max_gap_s = 0.5;        // longer message gaps restart the interval [s]
   double wheel_radius_m = 0.0;   // ENCODERS only
   double track_width_m = 0.0;    // ENCODERS only
+  WheelCalibration calibration;
   WheelNoiseModel noise;
   SlipConfig slip;
 };
@@ -63,6 +64,10 @@ WheelParams parseWheelParams(const std::string& json_text) {
     p.max_gap_s = r.get("max_gap_s", p.max_gap_s, positive);
     p.wheel_radius_m = r.get("wheel_radius_m", p.wheel_radius_m, non_negative);
     p.track_width_m = r.get("track_width_m", p.track_width_m, non_negative);
+    p.calibration.speed_scale =
+        r.get("speed_scale", p.calibration.speed_scale, jp::Range::greaterThan(0.0));
+    p.calibration.yaw_rate_scale =
+        r.get("yaw_rate_scale", p.calibration.yaw_rate_scale, jp::Range::greaterThan(0.0));
     WheelNoiseModel& n = p.noise;
     n.forward_sigma_per_sqrt_m =
         r.get("forward_sigma_per_sqrt_m", n.forward_sigma_per_sqrt_m, non_negative);
@@ -162,6 +167,10 @@ class WheelOdometryPlugin : public Plugin {
   }
 
   BodyTwist toTwist(const sod_wheel_odometry& w) const {
+    return calibrated(rawTwist(w), params_.calibration);
+  }
+
+  BodyTwist rawTwist(const sod_wheel_odometry& w) const {
     BodyTwist twist;
     if (w.kind == SOD_WHEEL_BODY_TWIST) {
       if (!allFinite(w.linear, 3) || !allFinite(w.angular, 3) || !allFinite(w.covariance, 36))

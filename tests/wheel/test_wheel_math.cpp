@@ -3,6 +3,7 @@
 // covariance against a Monte-Carlo simulation of the same noise model (fixed seed).
 #include <gtest/gtest.h>
 
+#include <Eigen/Cholesky>
 #include <random>
 
 #include "plugins/wheel/slip_detector.h"
@@ -165,6 +166,49 @@ TEST(WheelMath, EncodersToTwist) {
   EXPECT_NEAR(t.w_S.z(), 0.165 * 2.0 / 0.555, 1e-12);
   EXPECT_EQ(t.v_S.tail<2>().norm() + t.w_S.head<2>().norm(), 0.0);
   EXPECT_THROW(twistFromEncoders(1, 1, 0.0, 0.5), std::invalid_argument);
+}
+
+TEST(WheelMath, CalibrationScalesTwistAndCovariance) {
+  BodyTwist t;
+  t.v_S = Eigen::Vector3d(1.0, 0.1, 0.0);
+  t.w_S = Eigen::Vector3d(0.01, 0.02, 0.5);
+  // A full covariance with correlations between speed and yaw rate.
+  Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Identity();
+  A(5, 0) = 0.3;
+  A(1, 5) = -0.2;
+  t.covariance = 0.01 * A * A.transpose();
+  const BodyTwist c = calibrated(t, WheelCalibration{0.97, 1.06});
+  EXPECT_NEAR((c.v_S - 0.97 * t.v_S).norm(), 0.0, 1e-15);
+  EXPECT_NEAR((c.w_S - Eigen::Vector3d(0.01, 0.02, 1.06 * 0.5)).norm(), 0.0, 1e-15);
+  // Sigma' = D Sigma D: variances scale by k^2, cross terms by the product of their scales.
+  EXPECT_NEAR(c.covariance(0, 0), 0.97 * 0.97 * t.covariance(0, 0), 1e-15);
+  EXPECT_NEAR(c.covariance(5, 5), 1.06 * 1.06 * t.covariance(5, 5), 1e-15);
+  EXPECT_NEAR(c.covariance(0, 5), 0.97 * 1.06 * t.covariance(0, 5), 1e-15);
+  EXPECT_NEAR(c.covariance(3, 4), t.covariance(3, 4), 1e-15);
+  // Monte-Carlo: scaling samples of the twist reproduces the mapped covariance.
+  std::mt19937 rng(11);
+  std::normal_distribution<double> n01;
+  const Eigen::Matrix<double, 6, 6> L = t.covariance.llt().matrixL();
+  Eigen::Matrix<double, 6, 6> S = Eigen::Matrix<double, 6, 6>::Zero();
+  const int num = 20000;
+  for (int k = 0; k < num; ++k) {
+    Eigen::Matrix<double, 6, 1> z;
+    for (int i = 0; i < 6; ++i) z[i] = n01(rng);
+    const Eigen::Matrix<double, 6, 1> e = L * z;
+    BodyTwist s = t;
+    s.v_S += e.head<3>();
+    s.w_S += e.tail<3>();
+    const BodyTwist cs = calibrated(s, WheelCalibration{0.97, 1.06});
+    Eigen::Matrix<double, 6, 1> d;
+    d << cs.v_S - c.v_S, cs.w_S - c.w_S;
+    S += d * d.transpose() / num;
+  }
+  EXPECT_LT((S - c.covariance).cwiseAbs().maxCoeff(), 0.05 * c.covariance.diagonal().maxCoeff());
+  // The identity calibration changes nothing; a non-positive scale is a precondition error.
+  const BodyTwist same = calibrated(t, WheelCalibration{});
+  EXPECT_EQ((same.covariance - t.covariance).norm() + (same.w_S - t.w_S).norm(), 0.0);
+  EXPECT_THROW(calibrated(t, WheelCalibration{0.0, 1.0}), std::invalid_argument);
+  EXPECT_THROW(calibrated(t, WheelCalibration{1.0, -1.0}), std::invalid_argument);
 }
 
 TEST(WheelMath, MahalanobisOfKnownResidual) {

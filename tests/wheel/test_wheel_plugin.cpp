@@ -215,6 +215,19 @@ TEST_F(WheelPluginTest, MessageCovarianceIsUsedForObservedAxes) {
   EXPECT_NEAR(P(5, 5), 10 * 0.01 * 0.03 + 1e-6, 1e-12);
 }
 
+TEST_F(WheelPluginTest, SpeedAndYawRateScalesCalibrateTheTwist) {
+  // A base whose controller reports 3% too much speed and 6% too little yaw rate: the
+  // calibrated plugin integrates the true arc, and the twist covariance is scaled with it.
+  create(R"({"min_interval_s": 0.5, "speed_scale": 0.97, "yaw_rate_scale": 1.06})");
+  drive(0.0, 2.0, 10.0, Eigen::Vector3d(1.0, 0, 0), Eigen::Vector3d(0, 0, 0.5), 0.001, 0.03);
+  ASSERT_EQ(host_.factors.size(), 4u);
+  for (const sod_factor& f : host_.factors)
+    EXPECT_LT(poseError(factorPose(f), arc(0.97, 0.53, 0.5)), 1e-12);
+  // Yaw variance of one 0.5 s factor: 5 steps of dt^2 * k_w^2 * 0.03, plus the floor.
+  const Eigen::Matrix<double, 6, 6> P = factorCovariance(host_.factors[0]);
+  EXPECT_NEAR(P(5, 5), 5 * 0.01 * 1.06 * 1.06 * 0.03 + 1e-6, 1e-12);
+}
+
 TEST_F(WheelPluginTest, HuskyExtrinsicIsApplied) {
   const Eigen::Isometry3d T_S_B = huskyT_S_B();
   const Eigen::Isometry3d T_B_S = T_S_B.inverse();
@@ -394,6 +407,7 @@ TEST_F(WheelPluginTest, ParamErrorsNameTheJsonPath) {
       {R"({"slip": {"recovery_factors": 1.5}})",
        "wheel: params/slip/recovery_factors: expected an integer"},
       {R"([1, 2])", "wheel: params: expected an object, got array"},
+      {R"({"speed_scale": 0})", "wheel: params/speed_scale: expected a value > 0, got 0"},
       {R"({"min_interval_s": )", "wheel: params: malformed JSON at line 1"},
   };
   for (const Case& c : cases) {
