@@ -2,6 +2,7 @@
 
 #include <superodom/json_params.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -105,6 +106,9 @@ VisualOdometryParams parseVisualParams(const std::string& params_json) {
     q.min_tracked_ratio = k.get<double>("min_tracked_ratio", q.min_tracked_ratio, jp::Range{0, 1});
     q.max_interval_s = k.get<double>("max_interval_s", q.max_interval_s, pos);
     q.min_interval_s = k.get<double>("min_interval_s", q.min_interval_s, jp::Range::atLeast(0));
+    q.align_to_lidar = k.get<bool>("align_to_lidar", q.align_to_lidar);
+    q.max_lidar_offset_s =
+        k.get<double>("max_lidar_offset_s", q.max_lidar_offset_s, jp::Range{0, 1});
     k.finish();
   }
   {
@@ -211,6 +215,11 @@ LidarDepthMap::PoseAt hostPoseAt(const Host& host) {
 }  // namespace
 
 void VisualOdometry::onPointCloud(const std::string& sensor, const sod_point_cloud& cloud) {
+  if (p_.keyframes.align_to_lidar && (sweep_stamps_.empty() || cloud.t > sweep_stamps_.back())) {
+    sweep_stamps_.push_back(cloud.t);
+    while (sweep_stamps_.size() > 64) sweep_stamps_.pop_front();
+    flushHeld(cloud.t);
+  }
   if (!p_.lidar_depth.enabled) return;
   if (cloud.num_points > 0 && !cloud.xyz)
     throw PluginError("point cloud from '" + sensor + "' has points but no xyz array",
@@ -427,7 +436,139 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
     return;
   }
   Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>(f.covariance) = C;
+  emit(f, t);
+}
+
+void VisualOdometry::emit(const sod_factor& f, sod_time_ns now) {
+  if (!p_.keyframes.align_to_lidar || sweep_stamps_.empty()) {
+    submit(f);
+    return;
+  }
+  held_.push_back({f, now});
+  flushHeld(now);
+}
+
+std::optional<sod_time_ns> VisualOdometry::nearestSweep(sod_time_ns t, sod_time_ns now) const {
+  const auto max_off = static_cast<sod_time_ns>(p_.keyframes.max_lidar_offset_s * 1e9);
+  const auto hi = std::lower_bound(sweep_stamps_.begin(), sweep_stamps_.end(), t);
+  // Wait for a sweep at or after t (delivered up to a sweep period plus its span after t); a
+  // LiDAR that has gone quiet for kSweepWait leaves the factor at its image time.
+  constexpr sod_time_ns kSweepWait = 250'000'000;
+  if (hi == sweep_stamps_.end() && now < t + kSweepWait) return std::nullopt;
+  sod_time_ns best = t, best_d = max_off + 1;
+  if (hi != sweep_stamps_.end() && *hi - t < best_d) best = *hi, best_d = *hi - t;
+  if (hi != sweep_stamps_.begin() && t - *(hi - 1) < best_d) best = *(hi - 1), best_d = t - best;
+  return best_d <= max_off ? best : t;
+}
+
+void VisualOdometry::flushHeld(sod_time_ns now) {
+  // In order: the factors form a chain, and the host wants them in time order.
+  while (!held_.empty()) {
+    sod_factor f = held_.front().f;
+    const auto s0 = nearestSweep(f.t0, now), s1 = nearestSweep(f.t1, now);
+    if (!s0 || !s1) return;
+    held_.pop_front();
+    // Two keyframes nearest to the same sweep: the factor between them would span no time at
+    // the core's nodes; the chain stays contiguous (the next factor starts at that sweep).
+    if (*s1 <= *s0) continue;
+    if (*s0 != f.t0 || *s1 != f.t1) {
+      if (!retime(&f, *s0, *s1)) {
+        host_.debug("visual: no IMU prediction to move a factor onto the LiDAR stamps");
+        continue;
+      }
+      ++counters_.aligned_factors;
+    }
+    submit(f);
+  }
+}
+
+void VisualOdometry::submit(const sod_factor& f) {
   if (host_.submit(f) == SOD_OK) ++counters_.factors;
+}
+
+Eigen::Matrix<double, 6, 6> retimeJacobian(const Eigen::Isometry3d& A, const Eigen::Isometry3d& T,
+                                           const Eigen::Isometry3d& B) {
+  Eigen::Matrix<double, 6, 6> J = Eigen::Matrix<double, 6, 6>::Zero();
+  J.topLeftCorner<3, 3>() = A.linear();
+  J.topRightCorner<3, 3>() = -A.linear() * T.linear() * skew(Eigen::Vector3d(B.translation()));
+  J.bottomRightCorner<3, 3>() = B.linear().transpose();
+  return J;
+}
+
+std::optional<Eigen::Isometry3d> VisualOdometry::imuMotion(sod_time_ns a, sod_time_ns b,
+                                                           double* var_v, double* var_bg) const {
+  // T_Ba_Bb from the host's preintegration over [a, b] and the predicted state at a alone
+  // (Forster eq. 33-35 solved for the relative pose): t = R_a^T (v_a dt + g dt^2 / 2) + alpha,
+  // R = gamma. Two predicted poses at a and b would not do: the host's history before and
+  // after a window solve are different propagations, and their difference is not motion.
+  sod_imu_state x;
+  sod_imu_delta d;
+  if (b <= a || !host_.predictState(a, &x) || !host_.preintegrate(a, b, &d)) return std::nullopt;
+  const double dt = (d.t1 - d.t0) * 1e-9;
+  const Eigen::Matrix3d R_WA = quatFromXyzw(x.q_WB).toRotationMatrix();
+  const Eigen::Vector3d v(x.v_W[0], x.v_W[1], x.v_W[2]), g(d.gravity_W);
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = quatFromXyzw(d.gamma).toRotationMatrix();
+  T.translation() = R_WA.transpose() * (v * dt + 0.5 * g * dt * dt) + Eigen::Vector3d(d.alpha);
+  // Uncertainty of the piece: the predicted velocity [m/s] and gyro bias [rad/s] variances.
+  *var_v = *var_bg = 0;
+  for (int i = 0; i < 3; ++i) {
+    *var_v += x.covariance[(6 + i) * 15 + 6 + i] / 3;
+    *var_bg += x.covariance[(12 + i) * 15 + 12 + i] / 3;
+  }
+  if (!T.matrix().allFinite() || !(*var_v >= 0) || !(*var_bg >= 0)) return std::nullopt;
+  return T;
+}
+
+bool VisualOdometry::retime(sod_factor* f, sod_time_ns s0, sod_time_ns s1) const {
+  // T_B(s0)_B(s1) = T_Bs0_Bt0 T_Bt0_Bt1 T_Bt1_Bs1; the end pieces are the IMU's motion over at
+  // most max_lidar_offset_s, each integrated forward from the earlier of its two times.
+  double var_v[2], var_bg[2];
+  const auto piece = [&](sod_time_ns from, sod_time_ns to,
+                         int e) -> std::optional<Eigen::Isometry3d> {
+    if (from == to) {
+      var_v[e] = var_bg[e] = 0;
+      return Eigen::Isometry3d::Identity();
+    }
+    if (from < to) return imuMotion(from, to, &var_v[e], &var_bg[e]);
+    const auto T = imuMotion(to, from, &var_v[e], &var_bg[e]);
+    if (!T) return std::nullopt;
+    return T->inverse();
+  };
+  const sod_time_ns ts[4] = {f->t0, s0, f->t1, s1};
+  const auto Ao = piece(s0, f->t0, 0), Bo = piece(f->t1, s1, 1);
+  if (!Ao || !Bo) return false;
+  const Eigen::Isometry3d A = *Ao, B = *Bo;
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = quatFromXyzw(f->rotation).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(f->translation[0], f->translation[1], f->translation[2]);
+  const Eigen::Isometry3d T_new = A * T * B;
+  // Covariance over the ABI tangent [dp_B0, dtheta] (translation additive in B0, rotation on
+  // the right): T' = A T B with T = (R Exp(dtheta), t + dp) gives dp' = R_A dp - R_A R [t_B]x
+  // dtheta and dtheta' = R_B^T dtheta.
+  using M6 = Eigen::Matrix<double, 6, 6>;
+  const M6 J = retimeJacobian(A, T, B);
+  const Eigen::Map<const Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> C(f->covariance);
+  M6 C_new = J * C * J.transpose();
+  // The end pieces' own uncertainty: the predicted velocity's sigma [m/s] times the shift, and
+  // the gyro bias sigma [rad/s] times the shift, at each end.
+  for (int e = 0; e < 2; ++e) {
+    const double dt = std::abs(static_cast<double>(ts[2 * e + 1] - ts[2 * e])) * 1e-9;
+    C_new.topLeftCorner<3, 3>() += Eigen::Matrix3d::Identity() * var_v[e] * dt * dt;
+    C_new.bottomRightCorner<3, 3>() += Eigen::Matrix3d::Identity() * var_bg[e] * dt * dt;
+  }
+  C_new = 0.5 * (C_new + C_new.transpose()).eval();
+  if (!C_new.allFinite()) return false;
+  f->t0 = s0;
+  f->t1 = s1;
+  const Eigen::Quaterniond q(T_new.linear());
+  for (int i = 0; i < 3; ++i) f->translation[i] = T_new.translation()[i];
+  f->rotation[0] = q.x();
+  f->rotation[1] = q.y();
+  f->rotation[2] = q.z();
+  f->rotation[3] = q.w();
+  Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>(f->covariance) = C_new;
+  return true;
 }
 
 }  // namespace superodom::visual

@@ -7,6 +7,7 @@
 
 #include <superodom/plugin.hpp>
 
+#include <deque>
 #include <memory>
 #include <opencv2/core.hpp>
 #include <optional>
@@ -36,6 +37,13 @@ struct KeyframePolicy {
   double min_tracked_ratio = 0.6;  // fraction of the last keyframe's corners still tracked
   double max_interval_s = 0.25;    // a keyframe at least this often while tracking [s]
   double min_interval_s = 0.04;
+  // With a LiDAR routed to the plugin, each factor's ends are moved from the keyframes' image
+  // times to the nearest LiDAR sweep stamps (where the LiDAR odometry's factors put the core's
+  // nodes), so the VIO adds information to existing nodes instead of adding nodes of its own
+  // between them. A keyframe farther than max_lidar_offset_s from every sweep stamp keeps its
+  // image time.
+  bool align_to_lidar = true;
+  double max_lidar_offset_s = 0.06;  // [s]
 };
 
 struct VisualOdometryParams {
@@ -71,6 +79,7 @@ class VisualOdometry {
   struct Counters {
     int frames = 0, keyframes = 0, factors = 0, failed_frames = 0;
     int sweeps = 0;             // point clouds kept in the depth map
+    int aligned_factors = 0;    // factors moved onto LiDAR sweep stamps
     int depth_priors = 0;       // features given a LiDAR depth (all keyframes)
     int last_depth_priors = 0;  // landmarks with a depth prior in the newest solve
     double last_reprojection_rms_px = 0;
@@ -82,6 +91,27 @@ class VisualOdometry {
 
  private:
   void setHealth(sod_health_state s, sod_time_ns t, const std::string& reason);
+  // A factor between keyframes at image times, held until the sweep stamps around both ends
+  // are known (KeyframePolicy::align_to_lidar), then moved onto them and submitted.
+  struct HeldFactor {
+    sod_factor f;
+    sod_time_ns newest_input = 0;  // image time when it was made
+  };
+  void emit(const sod_factor& f, sod_time_ns now);
+  void submit(const sod_factor& f);  // to the host, counted
+  void flushHeld(sod_time_ns now);
+  // The sweep stamp nearest to t within max_lidar_offset_s: nullopt while a later sweep may
+  // still come closer; *stamp = t when none is near enough (keep the image time).
+  std::optional<sod_time_ns> nearestSweep(sod_time_ns t, sod_time_ns now) const;
+  // f (T_B(t0)_B(t1) at image times) moved to T_B(s0)_B(s1) with the host's predicted motion
+  // between t and s at each end; false when no prediction is available.
+  bool retime(sod_factor* f, sod_time_ns s0, sod_time_ns s1) const;
+  // T_Ba_Bb (a < b) from the host's preintegration and its predicted state at a, with the
+  // predicted velocity and gyro-bias variances (per axis, mean) at a.
+  std::optional<Eigen::Isometry3d> imuMotion(sod_time_ns a, sod_time_ns b, double* var_v,
+                                             double* var_bg) const;
+  std::deque<sod_time_ns> sweep_stamps_;  // recent LiDAR sweep stamps, increasing
+  std::deque<HeldFactor> held_;
   void lazyInit(const std::string& sensor);
 
   Host host_;
@@ -105,6 +135,12 @@ class VisualOdometry {
   Counters counters_;
   cv::Mat gray_, gray_right_;  // frame buffers reused between frames
 };
+
+// d(A T B) / dT over the ABI's relative-pose tangent [dp (additive, in the first frame),
+// dtheta (right)]: dp' = R_A dp - R_A R_T [t_B]x dtheta, dtheta' = R_B^T dtheta. Used to move a
+// factor's covariance with its ends (KeyframePolicy::align_to_lidar).
+Eigen::Matrix<double, 6, 6> retimeJacobian(const Eigen::Isometry3d& A, const Eigen::Isometry3d& T,
+                                           const Eigen::Isometry3d& B);
 
 cv::Mat toGray(const sod_image_view& v);  // throws PluginError on a malformed view
 // Same, into *out (its buffer is reused when the size matches).

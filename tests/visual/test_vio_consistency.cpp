@@ -70,6 +70,9 @@ std::vector<FactorError> runCourtyard(double duration_s, int width, int height,
   Host host(&fh.api);
   VisualOdometryParams params = parseVisualParams(test::simVisualParams(run.info, true));
   params.back_end.visual_only_estimate = visual_only_estimate;
+  // The window's factors at the keyframes' image times (the move onto the LiDAR stamps is
+  // tested in test_vio_repeatability), one factor per keyframe so `reuse` lines up.
+  params.keyframes.align_to_lidar = false;
   VisualOdometry vo(host, params);
   const sod_time_ns cam_offset = std::llround(run.info.rig.camera.time_offset_s * 1e9);
   std::vector<double> reuse;  // per emitted factor

@@ -6,6 +6,7 @@
 #include <random>
 
 #include "vio_factors.h"
+#include "visual_odometry.h"
 
 namespace superodom::visual {
 namespace {
@@ -162,6 +163,43 @@ TEST(VioJacobians, ReprojectionCostMatchesNumericAndAutoDiffReference) {
     EXPECT_LT((Ak * Pk - Jk).norm(), 1e-9 * std::max(1.0, Jk.norm()));
     EXPECT_LT((Ar - Jr).norm(), 1e-12 * std::max(1.0, Jr.norm()));
     EXPECT_LT((r2 - r).norm(), 1e-12);
+  }
+}
+
+// The covariance of a factor moved onto other end times, T' = A T B (visual_odometry.h):
+// retimeJacobian against central differences over T's tangent [dp, dtheta] (right).
+TEST(VioJacobians, RetimeJacobianMatchesNumeric) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const auto randomPose = [&](double t_scale, double r_scale) {
+    const Eigen::Vector3d w(u(rng), u(rng), u(rng));
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = Eigen::AngleAxisd(r_scale * w.norm(), w.normalized()).toRotationMatrix();
+    T.translation() = t_scale * Eigen::Vector3d(u(rng), u(rng), u(rng));
+    return T;
+  };
+  for (int trial = 0; trial < 5; ++trial) {
+    // End pieces of ~10 ms of walking, a keyframe interval of ~0.25 s (and larger).
+    const Eigen::Isometry3d A = randomPose(0.05, 0.2), T = randomPose(0.5, 0.8),
+                            B = randomPose(0.05, 0.2);
+    const Eigen::Isometry3d M0 = A * T * B;
+    const Eigen::Matrix<double, 6, 6> J = retimeJacobian(A, T, B);
+    const double h = 1e-6;
+    const auto tangentOf = [&](const Eigen::Matrix<double, 6, 1>& d) {
+      Eigen::Isometry3d Tp = T;
+      Tp.translation() += d.head<3>();
+      Tp.linear() = T.linear() * expQuat<double>(d.tail<3>()).toRotationMatrix();
+      const Eigen::Isometry3d M = A * Tp * B;
+      const Eigen::AngleAxisd dR(M0.linear().transpose() * M.linear());
+      Eigen::Matrix<double, 6, 1> e;
+      e << M.translation() - M0.translation(), dR.angle() * dR.axis();
+      return e;
+    };
+    for (int k = 0; k < 6; ++k) {
+      const Eigen::Matrix<double, 6, 1> d = h * Eigen::Matrix<double, 6, 1>::Unit(k);
+      const Eigen::Matrix<double, 6, 1> col = (tangentOf(d) - tangentOf(-d)) / (2 * h);
+      EXPECT_LT((J.col(k) - col).norm(), 1e-6) << "trial " << trial << " column " << k;
+    }
   }
 }
 

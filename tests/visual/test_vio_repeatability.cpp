@@ -11,6 +11,8 @@
 
 #include <superodom/plugin.hpp>
 
+#include <algorithm>
+#include <cstdio>
 #include <cstring>
 #include <memory>
 #include <vector>
@@ -21,16 +23,34 @@
 namespace superodom::visual {
 namespace {
 
+// Courtyard, 6 s (2 s rest, then the walk: the window fills and marginalises), 320x256 mono
+// camera and the VLP-16, simulated once for both tests.
+const sim::SimulatedRun& courtyardRun() {
+  static const sim::SimulatedRun run = [] {
+    sim::SimulateOptions o;
+    o.scenario = "courtyard";
+    o.seed = 1;
+    o.duration_s = 6.0;
+    o.enable_wheel = o.enable_gnss = false;
+    o.camera_width = 320;
+    o.camera_height = 256;
+    return sim::simulateInMemory(o);
+  }();
+  return run;
+}
+
 struct Replay {
   std::vector<sod_factor> factors;
   std::vector<test::SimHealth> health;
   int keyframes = 0, depth_priors = 0;
 };
 
-Replay replay(const sim::SimulatedRun& run) {
+Replay replay(const sim::SimulatedRun& run, bool align_to_lidar = true) {
   test::SimFakeHost fh(run);
   Host host(&fh.api);
-  VisualOdometry vo(host, parseVisualParams(test::simVisualParams(run.info, true)));
+  VisualOdometryParams params = parseVisualParams(test::simVisualParams(run.info, true));
+  params.keyframes.align_to_lidar = align_to_lidar;
+  VisualOdometry vo(host, params);
   const sod_time_ns cam_offset = std::llround(run.info.rig.camera.time_offset_s * 1e9);
   for (const auto& m : run.measurements) test::feedSimMeasurement(vo, m, cam_offset, true);
   return {fh.factors, fh.health, vo.counters().keyframes, vo.counters().depth_priors};
@@ -45,14 +65,7 @@ bool sameBits(const sod_factor& a, const sod_factor& b) {
 }
 
 TEST(VioRepeatability, SimFullReplayGivesIdenticalFactors) {
-  sim::SimulateOptions o;
-  o.scenario = "courtyard";
-  o.seed = 1;
-  o.duration_s = 6.0;  // 2 s rest, then the walk: the window fills and marginalises
-  o.enable_wheel = o.enable_gnss = false;
-  o.camera_width = 320;
-  o.camera_height = 256;
-  const sim::SimulatedRun run = sim::simulateInMemory(o);
+  const sim::SimulatedRun& run = courtyardRun();
 
   const Replay first = replay(run);
   ASSERT_GT(first.keyframes, 12);  // more than window_size: marginalisation happened
@@ -76,6 +89,47 @@ TEST(VioRepeatability, SimFullReplayGivesIdenticalFactors) {
       EXPECT_EQ(again.health[i].reason, first.health[i].reason);
     }
   }
+}
+
+// Mean translation error [m] of the factors against the truth at their own ends.
+double meanTranslationError(const std::vector<sod_factor>& fs, const test::SimFakeHost& fh) {
+  double sum = 0;
+  for (const auto& f : fs) {
+    const Eigen::Isometry3d G = fh.truthPose(f.t0).inverse() * fh.truthPose(f.t1);
+    sum += (Eigen::Vector3d(f.translation[0], f.translation[1], f.translation[2]) - G.translation())
+               .norm();
+  }
+  return fs.empty() ? 0.0 : sum / static_cast<double>(fs.size());
+}
+
+// With the LiDAR routed to the plugin, every factor ends on sweep stamps (the LiDAR odometry's
+// node times), none spans zero time, and moving the ends with the IMU prediction (the fake
+// host's prediction error is smooth, 5 cm / 0.5 deg over seconds) costs no accuracy: the mean
+// translation error stays within 10 % + 1 mm of the factors at the image times.
+TEST(VioRepeatability, FactorsMoveOntoLidarStamps) {
+  const sim::SimulatedRun& run = courtyardRun();
+  std::vector<sod_time_ns> stamps;
+  for (const auto& m : run.measurements)
+    if (m.kind == SOD_MEAS_POINT_CLOUD) stamps.push_back(m.t);
+  ASSERT_GT(stamps.size(), 40u);
+  const Replay aligned = replay(run, true), at_images = replay(run, false);
+  ASSERT_GE(aligned.factors.size(), 10u);
+  ASSERT_GE(at_images.factors.size(), aligned.factors.size());
+  for (const auto& f : aligned.factors) {
+    EXPECT_TRUE(std::binary_search(stamps.begin(), stamps.end(), f.t0)) << f.t0;
+    EXPECT_TRUE(std::binary_search(stamps.begin(), stamps.end(), f.t1)) << f.t1;
+    EXPECT_LT(f.t0, f.t1);
+  }
+  for (size_t i = 1; i < aligned.factors.size(); ++i)
+    EXPECT_LE(aligned.factors[i - 1].t1, aligned.factors[i].t0);  // a chain, in time order
+  test::SimFakeHost fh(run);
+  const double e_aligned = meanTranslationError(aligned.factors, fh);
+  const double e_images = meanTranslationError(at_images.factors, fh);
+  std::printf(
+      "mean translation error: %.4f m on LiDAR stamps (%zu factors), %.4f m at image "
+      "times (%zu)\n",
+      e_aligned, aligned.factors.size(), e_images, at_images.factors.size());
+  EXPECT_LT(e_aligned, 1.1 * e_images + 1e-3);
 }
 
 }  // namespace
