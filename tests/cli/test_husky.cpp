@@ -2,10 +2,10 @@
 // fused), scored against the drive's own GPS track with position-and-yaw alignment in the
 // horizontal plane (the receiver's altitude is unusable).
 //
-// Measured on this machine (session 2): 2.73 m horizontal ATE rmse; dead reckoning with the raw
-// gyro yaw rate and the wheel speed gives 3.14 m; before the gauge anchor and the data-derived
-// calibration in husky.json the estimator gave 10.6 m. The bound below guards that figure; the
-// issue's target (2.0 m) is not reached yet.
+// Measured on this machine (session 4): 2.52 m horizontal ATE rmse with the wheel speed_scale 0.97
+// (2.74 m without it); dead reckoning with the raw gyro yaw rate and the wheel speed gives 3.04 m.
+// The bound below guards that figure with margin; the target (2.0 m) is not reached: the
+// GPS reference itself is ~0.9 m off a rigid 15 s stretch of dead reckoning (docs/husky.md).
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
@@ -53,7 +53,7 @@ TEST(HuskyDrive, WheelInertialHorizontalAteAgainstGpsTrack) {
   std::cout << "husky.json horizontal ATE vs GPS track: " << ate << " m over "
             << j["matched"].get<int>() << " fixes\n";
   EXPECT_GT(j["matched"].get<int>(), 900);
-  EXPECT_LT(ate, 3.2);
+  EXPECT_LT(ate, 2.8);
 }
 
 // Horizontal error of trajectory_enu.tum against the GPS track, split at the given times
@@ -97,9 +97,9 @@ EnuErrors enuErrors(const fs::path& est_file, const fs::path& gps_file,
 
 // configs/husky_gps.json (IMU + wheel + GPS), trajectory_enu.tum against the GPS track with no
 // alignment, and again with the fixes of 60 s in the middle of the drive withheld by the gps
-// plugin's outage parameters. Measured (session 3): 1.13 m over the drive; with the outage the
-// error at its end is 8.9 m (wheel + IMU dead reckoning over that stretch: husky.json itself
-// drifts 6.9 m over it) and the error after the fixes return is back to the no-outage level.
+// plugin's outage parameters. Measured (session 4): 1.12 m over the drive; with the outage the
+// error at its end is 9.2 m (the fused heading at the outage start is ~0.19 rad off the GPS
+// course, docs/husky.md) and the error after the fixes return is back to the no-outage level.
 TEST(HuskyDrive, GpsFusedEnuAteAndOutageRecovery) {
   const fs::path dir = fs::path(::testing::TempDir()) / "superodom_husky_gps";
   fs::remove_all(dir);
