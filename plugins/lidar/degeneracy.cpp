@@ -1,6 +1,7 @@
 #include "degeneracy.h"
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/QR>
 
 #include <cmath>
 #include <sstream>
@@ -8,6 +9,13 @@
 
 namespace superodom {
 namespace lidar {
+
+namespace {
+// A degenerate eigenvector whose rotation part is below this fraction of its translation part
+// [rad per m] (or the reverse) is a pure translation (rotation) tilted by noise in the normals.
+// Corridor scans: ~0.002; the stairwell's weak direction is a genuine screw, ~0.4.
+constexpr double kPureBlockRatio = 0.05;
+}  // namespace
 
 std::string describeDirection(const Vec6& d) {
   const Vec3 t = d.head<3>(), r = d.tail<3>();
@@ -41,17 +49,82 @@ DegeneracyResult analyzeDegeneracy(const Mat6& normal_matrix, int residual_rows,
   const Vec6 lambda = es.eigenvalues();
   out.eigenvectors = es.eigenvectors();
   out.eigenvalues = lambda / residual_rows;
-  Vec6 variance;
+  // Degenerate directions, each snapped to a pure translation or a pure rotation when one block
+  // dominates. In mixed units [m, rad] the weakest eigenvector of a noisy N is never exactly
+  // "translation along the corridor": noise in the normals tilts it by a few 1e-4 rad/m towards
+  // pitch, z, ... Inflating along that tilted vector would leave the factor asserting
+  // "pitch - 3e-4 * x" and inflate y, z, pitch to decimetres and degrees, so the unobservable
+  // x velocity would steer the tilt (simulated corridor: 0.1 deg of pitch in a second).
+  std::vector<Vec6> raw;
+  bool snapped = false;
   for (int i = 0; i < 6; ++i) {
-    if (out.eigenvalues(i) < params.min_eigenvalue) {
-      out.degenerate.push_back(i);
-      out.directions.push_back(describeDirection(out.eigenvectors.col(i)));
-      variance(i) = params.degenerate_variance;
-    } else {
-      variance(i) = residual_variance / lambda(i);
-    }
+    if (out.eigenvalues(i) >= params.min_eigenvalue) continue;
+    const Vec6 v = out.eigenvectors.col(i);
+    out.degenerate.push_back(i);
+    out.directions.push_back(describeDirection(v));
+    const double nt = v.head<3>().norm(), nr = v.tail<3>().norm();
+    Vec6 e = v;
+    if (nr < kPureBlockRatio * nt) e.tail<3>().setZero();
+    if (nt < kPureBlockRatio * nr) e.head<3>().setZero();
+    snapped = snapped || e != v;
+    raw.push_back(e);
   }
-  out.covariance = out.eigenvectors * variance.asDiagonal() * out.eigenvectors.transpose();
+  // Orthonormal basis Q = [E O]: E spans the degenerate directions (Gram-Schmidt; two weak
+  // eigenvectors can snap to nearly the same direction), O the rest.
+  std::vector<Vec6> basis;
+  for (Vec6 e : raw) {
+    for (const Vec6& b : basis) e -= b.dot(e) * b;
+    if (e.norm() > 0.1) basis.push_back(e.normalized());
+  }
+  const int kept = static_cast<int>(basis.size());
+  if (!snapped) {
+    // Every degenerate direction is an eigenvector: the eigenbasis already separates it (the
+    // Schur complement below would give the same matrix), so set its variance there.
+    Vec6 variance;
+    for (int i = 0; i < 6; ++i) {
+      variance(i) = out.eigenvalues(i) < params.min_eigenvalue ? params.degenerate_variance
+                                                                : residual_variance / lambda(i);
+    }
+    out.covariance = out.eigenvectors * variance.asDiagonal() * out.eigenvectors.transpose();
+    out.covariance = 0.5 * (out.covariance + out.covariance.transpose());
+    return out;
+  }
+  Mat6 Q = Mat6::Identity();
+  if (kept > 0) {
+    Eigen::Matrix<double, 6, Eigen::Dynamic> E(6, kept);
+    for (int j = 0; j < kept; ++j) E.col(j) = basis[static_cast<size_t>(j)];
+    const Eigen::HouseholderQR<Eigen::Matrix<double, 6, Eigen::Dynamic>> qr(E);
+    Q = qr.householderQ() * Mat6::Identity();
+  }
+  const int o = 6 - kept;
+  // Information Lambda = N / sigma_hat^2 in the basis Q. The factor keeps no information along E;
+  // along O it keeps the marginal information with E unknown (Schur complement), so
+  //   Sigma = Q blockdiag(degenerate_variance I, (L_OO - L_OE L_EE^+ L_EO)^-1) Q^T,
+  // which is exactly the marginal covariance of the O directions, with no correlation to E.
+  const Mat6 L = Q.transpose() * N * Q / residual_variance;
+  Eigen::MatrixXd S = L.bottomRightCorner(o, o);
+  if (kept > 0) {
+    const Eigen::MatrixXd Lee = L.topLeftCorner(kept, kept);
+    const Eigen::MatrixXd Leo = L.topRightCorner(kept, o);
+    const Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod(Lee);
+    S -= Leo.transpose() * cod.pseudoInverse() * Leo;
+  }
+  S = 0.5 * (S + S.transpose());
+  // S is the information of directions whose eigenvalues passed the threshold: invert in its
+  // own eigenbasis, with any residual weak direction (numerical) at degenerate_variance too.
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> ss(S);
+  Eigen::VectorXd var(o);
+  for (int i = 0; i < o; ++i) {
+    const double li = ss.eigenvalues()(i);
+    var(i) = li > params.min_eigenvalue * residual_rows / residual_variance
+                 ? 1.0 / li
+                 : params.degenerate_variance;
+  }
+  Mat6 C = Mat6::Zero();
+  C.topLeftCorner(kept, kept).setIdentity();
+  C.topLeftCorner(kept, kept) *= params.degenerate_variance;
+  C.bottomRightCorner(o, o) = ss.eigenvectors() * var.asDiagonal() * ss.eigenvectors().transpose();
+  out.covariance = Q * C * Q.transpose();
   out.covariance = 0.5 * (out.covariance + out.covariance.transpose());
   return out;
 }

@@ -4,11 +4,13 @@
 // The normal matrix N = sum(rho' J^T J) of the geometric ICP terms (no prior) is eigen-decomposed
 // in the output tangent [dp(3), dtheta(3)]. An eigen-direction is degenerate when its eigenvalue
 // per residual row, lambda_i / m, is below min_eigenvalue: the LiDAR constrains that direction
-// with less than that fraction of a unit-normal residual per row. The covariance
+// with less than that fraction of a unit-normal residual per row. The covariance is
 //   Sigma = sigma_hat^2 * V diag(1/lambda_i) V^T
-// is built in the eigenbasis with the degenerate directions' variance set to
-// degenerate_variance instead (inflated, never just flagged), so the IMU-centric graph leans on
-// the other sensors exactly along those directions.
+// with the degenerate directions' variance set to degenerate_variance instead (inflated, never
+// just flagged), so the IMU-centric graph leans on the other sensors exactly along those
+// directions. A degenerate eigenvector that is a pure translation (or rotation) tilted by noise
+// is snapped to that pure direction first; the factor then keeps no information along it and,
+// for everything else, the marginal information with it unknown (a Schur complement).
 #pragma once
 
 #include "se3.h"

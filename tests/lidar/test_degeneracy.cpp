@@ -110,6 +110,47 @@ TEST(Degeneracy, InflatesOnlyInTheEigenbasis) {
   EXPECT_THROW(analyzeDegeneracy(N, 0, 0.01, p), std::invalid_argument);
 }
 
+TEST(Degeneracy, NoiseTiltedTranslationIsSnappedAndMarginalised) {
+  // A corridor's normal matrix over 1000 rows, x unobserved, but noise in the normals couples x
+  // with pitch (N_x,pitch): the weakest eigenvector is x tilted by ~2e-4 towards pitch.
+  Mat6 N = Mat6::Zero();
+  N.diagonal() << 2.0, 400, 120, 20000, 30000, 50000;
+  N(0, 4) = N(4, 0) = 6.0;
+  const double s2 = 4e-4;
+  DegeneracyParams p;
+  const DegeneracyResult d = analyzeDegeneracy(N, 1000, s2, p);
+  ASSERT_EQ(d.degenerate.size(), 1u);
+  EXPECT_EQ(d.directions[0], "translation along x");
+  const Vec6 v = d.eigenvectors.col(d.degenerate[0]);
+  ASSERT_GT(std::abs(v(4)), 1e-4);  // the eigenvector really is tilted
+  // No correlation is left between the unobserved axis and anything else.
+  EXPECT_NEAR(d.covariance(0, 0), p.degenerate_variance, 1e-9);
+  for (int i = 1; i < 6; ++i) EXPECT_NEAR(d.covariance(0, i), 0.0, 1e-12) << i;
+  // The rest is the marginal covariance with x unknown: the inverse of the Schur complement.
+  const Eigen::Matrix<double, 5, 5> Noo = N.bottomRightCorner<5, 5>();
+  const Eigen::Matrix<double, 5, 1> Nox = N.col(0).tail<5>();
+  const Eigen::Matrix<double, 5, 5> expected = s2 * (Noo - Nox * Nox.transpose() / N(0, 0)).inverse();
+  EXPECT_LT((d.covariance.bottomRightCorner<5, 5>() - expected).norm(), 1e-9 * expected.norm());
+  // Inflating along the tilted eigenvector instead would have put 100 * v_pitch^2 on pitch.
+  EXPECT_LT(d.covariance(4, 4), 1e-2 * p.degenerate_variance * v(4) * v(4));
+  EXPECT_EQ(Eigen::LLT<Mat6>(d.covariance).info(), Eigen::Success);
+}
+
+TEST(Degeneracy, ScrewDirectionIsKeptAsTheEigenvector) {
+  // A genuinely mixed weak direction (translation and rotation alike, the stairwell's screw):
+  // no snapping, the inflation stays in the eigenbasis.
+  Vec6 w;
+  w << 0.2, 0.0, -0.9, 0.2, -0.3, 0.05;
+  w.normalize();
+  Mat6 N = 500.0 * Mat6::Identity() - (500.0 - 5.0) * w * w.transpose();
+  DegeneracyParams p;
+  const DegeneracyResult d = analyzeDegeneracy(N, 1000, 1e-4, p);
+  ASSERT_EQ(d.degenerate.size(), 1u);
+  const Mat6 expected = p.degenerate_variance * w * w.transpose() +
+                        1e-4 / 500.0 * (Mat6::Identity() - w * w.transpose());
+  EXPECT_LT((d.covariance - expected).norm(), 1e-9 * expected.norm());
+}
+
 }  // namespace
 }  // namespace lidar
 }  // namespace superodom
