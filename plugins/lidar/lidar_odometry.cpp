@@ -61,13 +61,11 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
         " time offsets for " + std::to_string(scan.points.size()) + " points");
 
   // 1. Filters first (cheap), keeping each point's time for the deskew.
-  std::vector<size_t> keep;
-  std::vector<Vec3> pts = rangeFilter(scan.points, params_.min_range, params_.max_range, &keep);
   std::vector<int64_t> offsets;
-  if (!scan.time_offset.empty()) {
-    offsets.reserve(keep.size());
-    for (size_t i : keep) offsets.push_back(scan.time_offset[i]);
-  }
+  std::vector<Vec3> pts = scan.time_offset.empty()
+                              ? rangeFilter(scan.points, params_.min_range, params_.max_range)
+                              : rangeFilter(scan.points, scan.time_offset, params_.min_range,
+                                            params_.max_range, &offsets);
   // 2. Deskew into the LiDAR frame at the scan's reference time with the IMU prediction.
   if (params_.deskew && !offsets.empty()) {
     const BodyPoseAt at = [&](sod_time_ns t, Pose* T) {

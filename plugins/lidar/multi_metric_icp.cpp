@@ -62,7 +62,6 @@ std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& feat
   std::vector<Correspondence> out;
   out.reserve(features.size());
   // Buffers reused across features: a query allocates nothing once they have grown.
-  std::vector<Eigen::Vector3d> nb;
   std::vector<Neighbor> found, wide;
   const double dmax2 = params.d_max * params.d_max;
   for (const auto& f : features) {
@@ -80,8 +79,6 @@ std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& feat
     }
     map.knn(pm, params.map_neighbors, params.max_correspondence_distance, &found);
     if (static_cast<int>(found.size()) < params.map_neighbors) continue;
-    nb.clear();
-    for (const auto& n : found) nb.push_back(n.point);
     // Eq. w2: w = 1 - sum_i (p_i - p_bar)^T A (p_i - p_bar) / (k d_max^2). With the PCA of the
     // map neighbours the sum over k equals k * lambda_3 for a plane (A = n n^T) and
     // k * (lambda_2 + lambda_3) for a line (A = I - v v^T). d_max is squared so that the ratio
@@ -93,7 +90,7 @@ std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& feat
     // it is linear, and not at all where it is scattered.
     Correspondence c;
     c.p = f.p;
-    PcaResult pca = computePca(nb);
+    PcaResult pca = computePca(found);
     if (!pca.valid) continue;
     if (pca.sigma_1d > pca.sigma_2d && pca.sigma_1d >= pca.sigma_3d &&
         isRingArc(f.p, T_M_S.R.transpose() * pca.principal, params.ring_arc_sin)) {
@@ -106,9 +103,7 @@ std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& feat
       // else not at all.
       map.radiusUnordered(pm, params.ring_arc_radius, &wide);  // only its PCA is needed
       if (static_cast<int>(wide.size()) <= params.map_neighbors) continue;
-      nb.clear();
-      for (const auto& n : wide) nb.push_back(n.point);
-      pca = computePca(nb);
+      pca = computePca(wide);
       if (!pca.valid || !(pca.sigma_2d >= pca.sigma_1d && pca.sigma_2d >= pca.sigma_3d)) continue;
     }
     c.q = pca.mean;

@@ -24,18 +24,23 @@ const char* featureTypeName(FeatureType t) {
   }
 }
 
-PcaResult computePca(const std::vector<Eigen::Vector3d>& points) {
+namespace {
+
+// The two-pass PCA over points given by an accessor (the same arithmetic, in the same order, for
+// a point list and for a neighbour list, so both give bit-identical results).
+template <class PointAt>
+PcaResult pcaOf(size_t n, const PointAt& point) {
   PcaResult r;
-  r.count = static_cast<int>(points.size());
-  if (points.size() < 3) return r;
-  for (const auto& p : points) r.mean += p;
-  r.mean /= static_cast<double>(points.size());
+  r.count = static_cast<int>(n);
+  if (n < 3) return r;
+  for (size_t i = 0; i < n; ++i) r.mean += point(i);
+  r.mean /= static_cast<double>(n);
   Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
-  for (const auto& p : points) {
-    const Eigen::Vector3d d = p - r.mean;
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d d = point(i) - r.mean;
     C += d * d.transpose();
   }
-  C /= static_cast<double>(points.size());
+  C /= static_cast<double>(n);
   // Closed-form 3x3 eigen-decomposition (ascending eigenvalues): several times cheaper than the
   // iterative QR solver, and C is centred and scaled by the spread, which keeps it accurate.
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
@@ -54,6 +59,17 @@ PcaResult computePca(const std::vector<Eigen::Vector3d>& points) {
   return r;
 }
 
+}  // namespace
+
+PcaResult computePca(const std::vector<Eigen::Vector3d>& points) {
+  return pcaOf(points.size(), [&points](size_t i) -> const Eigen::Vector3d& { return points[i]; });
+}
+
+PcaResult computePca(const std::vector<Neighbor>& neighbors) {
+  return pcaOf(neighbors.size(),
+               [&neighbors](size_t i) -> const Eigen::Vector3d& { return neighbors[i].point; });
+}
+
 std::vector<Feature> extractPcaFeatures(const std::vector<Eigen::Vector3d>& scan,
                                         const DynamicOctreeMap& scan_index,
                                         const PcaFeatureParams& params) {
@@ -63,16 +79,13 @@ std::vector<Feature> extractPcaFeatures(const std::vector<Eigen::Vector3d>& scan
         "extractPcaFeatures: need k >= min_neighbors >= 3 and radius > 0 (got k=" +
         std::to_string(params.k) + ", min_neighbors=" + std::to_string(params.min_neighbors) + ")");
   std::vector<Feature> out(scan.size());
-  std::vector<Eigen::Vector3d> nb;
   std::vector<Neighbor> found;  // reused: the loop allocates nothing once it has grown
   for (size_t i = 0; i < scan.size(); ++i) {
     Feature& f = out[i];
     f.p = scan[i];
     scan_index.knn(scan[i], params.k, params.radius, &found);
     if (static_cast<int>(found.size()) < params.min_neighbors) continue;
-    nb.clear();
-    for (const auto& n : found) nb.push_back(n.point);
-    const PcaResult pca = computePca(nb);
+    const PcaResult pca = computePca(found);
     if (!pca.valid) continue;
     f.sigma_1d = pca.sigma_1d;
     f.sigma_2d = pca.sigma_2d;

@@ -36,6 +36,8 @@ struct PcaResult {
 
 // PCA of a set of points (paper eq. for sigma_1D/2D/3D).
 PcaResult computePca(const std::vector<Eigen::Vector3d>& points);
+// The same over the points of a neighbour list (bit-identical to copying them out first).
+PcaResult computePca(const std::vector<Neighbor>& neighbors);
 
 struct PcaFeatureParams {
   int k = 10;             // neighbours per point

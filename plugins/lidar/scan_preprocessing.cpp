@@ -3,11 +3,27 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <set>
 #include <stdexcept>
 #include <string>
 
 namespace superodom {
 namespace lidar {
+
+namespace {
+
+// floor(x) as an integer without the libm call (the baseline x86-64 target has no SSE4.1 round
+// instruction, and a sweep needs ~85k of these); identical to std::floor for |x| < 2^52, and
+// falls back to it (saturated to the int64 range) beyond.
+inline int64_t floorIndex(double x) {
+  if (std::abs(x) < 4503599627370496.0) {  // 2^52: the truncation below is exact
+    const int64_t i = static_cast<int64_t>(x);
+    return i - (static_cast<double>(i) > x ? 1 : 0);
+  }
+  return static_cast<int64_t>(std::clamp(std::floor(x), -9.2e18, 9.2e18));
+}
+
+}  // namespace
 
 bool deskewScan(std::vector<Vec3>& points_L, const std::vector<int64_t>& time_offset_ns,
                 sod_time_ns t_ref, const Pose& T_B_L, const BodyPoseAt& T_W_B_at,
@@ -87,6 +103,28 @@ std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L, double min_rang
   return out;
 }
 
+std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L,
+                              const std::vector<int64_t>& time_offset_ns, double min_range,
+                              double max_range, std::vector<int64_t>* kept_offsets) {
+  if (time_offset_ns.size() != points_L.size())
+    throw std::invalid_argument("rangeFilter: " + std::to_string(time_offset_ns.size()) +
+                                " time offsets for " + std::to_string(points_L.size()) + " points");
+  std::vector<Vec3> out;
+  out.reserve(points_L.size());
+  kept_offsets->clear();
+  kept_offsets->reserve(points_L.size());
+  const double lo2 = min_range * min_range, hi2 = max_range * max_range;
+  for (size_t i = 0; i < points_L.size(); ++i) {
+    const Vec3& p = points_L[i];
+    if (!p.allFinite()) continue;
+    const double r2 = p.squaredNorm();
+    if (r2 < lo2 || r2 > hi2) continue;
+    out.push_back(p);
+    kept_offsets->push_back(time_offset_ns[i]);
+  }
+  return out;
+}
+
 std::vector<Vec3> bodyBoxFilter(const std::vector<Vec3>& points_L, const Pose& T_B_L,
                                 const Vec3& box_min_B, const Vec3& box_max_B) {
   if (!(box_min_B.array() < box_max_B.array()).all()) return points_L;
@@ -109,37 +147,61 @@ std::vector<Vec3> voxelDownsample(const std::vector<Vec3>& points, double voxel_
   // One measured point per voxel (the first), not the centroid: a centroid of a voxel that
   // straddles an edge or corner lies off every surface, and because the grid moves with the
   // sensor that offset moves with it and biases the motion estimate toward zero.
-  // Open-addressing hash set of voxel keys (linear probing, load <= 1/2): one flat allocation
-  // instead of a node per voxel.
-  size_t capacity = 16;
-  while (capacity < 2 * points.size()) capacity <<= 1;
-  const size_t mask = capacity - 1;
-  std::vector<std::array<int64_t, 3>> keys;
-  keys.reserve(points.size());
-  std::vector<int32_t> slots(capacity, -1);  // index into keys / kept
+  // Open-addressing hash set of voxel keys (linear probing, load <= 1/2): each slot is the key
+  // itself, the three indices biased and packed in 21 bits each (0 = empty slot), so a lookup
+  // touches one 8-byte slot. The table is a per-thread scratch buffer that is only cleared
+  // between sweeps: a fresh table per sweep costs a page fault per 4 KiB, which on the
+  // development VM was most of the downsampling's time. It starts small and doubles (a sweep of
+  // ~28k points occupies ~8k voxels of 0.3 m). Indices beyond the packed range (points more than
+  // ~2^20 voxels from the origin) go to an ordered set instead.
+  constexpr int64_t kPackLimit = (int64_t{1} << 20) - 1;
+  thread_local std::vector<uint64_t> slots;
+  int bits = 12;
+  while ((size_t{1} << bits) < 2 * std::min<size_t>(points.size(), 8192)) ++bits;
+  slots.assign(size_t{1} << bits, 0);
+  // Fibonacci hashing (the top bits of the product with 2^64 / golden ratio) spreads
+  // neighbouring voxels over the table, which keeps the probe sequences short.
+  auto slotOf = [&bits](uint64_t key) {
+    return static_cast<size_t>((key * 0x9E3779B97F4A7C15ULL) >> (64 - bits));
+  };
+  size_t occupied = 0;
+  auto grow = [&] {
+    std::vector<uint64_t> old(2 * slots.size(), 0);
+    old.swap(slots);
+    ++bits;
+    const size_t m = slots.size() - 1;
+    for (const uint64_t key : old) {
+      if (key == 0) continue;
+      size_t i = slotOf(key);
+      while (slots[i] != 0) i = (i + 1) & m;
+      slots[i] = key;
+    }
+  };
+  std::set<std::array<int64_t, 3>> far_keys;
   std::vector<Vec3> kept;
-  kept.reserve(points.size());
+  kept.reserve(std::min<size_t>(points.size(), 8192));
   const double inv = 1.0 / voxel_size;
   for (const auto& p : points) {
     if (!p.allFinite()) continue;
-    const std::array<int64_t, 3> k = {static_cast<int64_t>(std::floor(p.x() * inv)),
-                                      static_cast<int64_t>(std::floor(p.y() * inv)),
-                                      static_cast<int64_t>(std::floor(p.z() * inv))};
-    // Primes of Teschner et al. 2003 ("Optimized Spatial Hashing").
-    size_t h = (static_cast<size_t>(k[0]) * 73856093ULL) ^
-               (static_cast<size_t>(k[1]) * 19349669ULL) ^
-               (static_cast<size_t>(k[2]) * 83492791ULL);
-    h ^= h >> 29;  // spread the product's high bits into the masked low ones
-    for (size_t slot = h & mask;; slot = (slot + 1) & mask) {
-      const int32_t idx = slots[slot];
-      if (idx < 0) {
-        slots[slot] = static_cast<int32_t>(kept.size());
-        keys.push_back(k);
+    const int64_t k[3] = {floorIndex(p.x() * inv), floorIndex(p.y() * inv),
+                          floorIndex(p.z() * inv)};
+    if (std::abs(k[0]) >= kPackLimit || std::abs(k[1]) >= kPackLimit ||
+        std::abs(k[2]) >= kPackLimit) {
+      if (far_keys.insert({k[0], k[1], k[2]}).second) kept.push_back(p);
+      continue;
+    }
+    const uint64_t key = (static_cast<uint64_t>(k[0] + kPackLimit + 1) << 42) |
+                         (static_cast<uint64_t>(k[1] + kPackLimit + 1) << 21) |
+                         static_cast<uint64_t>(k[2] + kPackLimit + 1);
+    const size_t mask = slots.size() - 1;
+    for (size_t slot = slotOf(key);; slot = (slot + 1) & mask) {
+      if (slots[slot] == 0) {
+        slots[slot] = key;
         kept.push_back(p);
+        if (2 * ++occupied > slots.size()) grow();
         break;
       }
-      const auto& o = keys[idx];
-      if (o[0] == k[0] && o[1] == k[1] && o[2] == k[2]) break;
+      if (slots[slot] == key) break;
     }
   }
   if (max_points == 0 || kept.size() <= max_points) return kept;

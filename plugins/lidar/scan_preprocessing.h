@@ -30,6 +30,11 @@ bool deskewScan(std::vector<Vec3>& points_L, const std::vector<int64_t>& time_of
 // receives the surviving input indices when not null.
 std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L, double min_range, double max_range,
                               std::vector<size_t>* keep = nullptr);
+// The same filter for a cloud with per-point times: `kept_offsets` receives the survivors' time
+// offsets (one pass, no index list). Throws std::invalid_argument if the sizes differ.
+std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L,
+                              const std::vector<int64_t>& time_offset_ns, double min_range,
+                              double max_range, std::vector<int64_t>* kept_offsets);
 
 // Drops points inside the axis-aligned box [box_min, box_max] of the body frame B (the robot or
 // the operator carrying the sensor). An empty box (any min >= max) keeps everything.

@@ -8,9 +8,12 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <random>
 
 namespace superodom {
@@ -101,6 +104,52 @@ TEST(LidarOdometry, FiltersAndDownsamplingBounds) {
   EXPECT_EQ(sub[1], ds[5]);  // stride 8000 / 1500 = 5.33
   EXPECT_EQ(evenSubset(ds, 0).size(), ds.size());
   EXPECT_EQ(evenSubset(ds, 9000).size(), ds.size());
+}
+
+// The downsampling's hash table (grown from a small start) and the range filter with per-point
+// times against plain references: std::map of voxel keys (first point per voxel, in order of first
+// occurrence) and the index-list variant of rangeFilter.
+TEST(LidarOdometry, DownsamplingAndTimedRangeFilterEqualReferences) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-60.0, 60.0), uz(-3.0, 12.0);
+  std::vector<Vec3> cloud(30000);
+  std::vector<int64_t> offsets(cloud.size());
+  for (size_t i = 0; i < cloud.size(); ++i) {
+    cloud[i] = Vec3(u(rng), u(rng), uz(rng));
+    offsets[i] = static_cast<int64_t>(i) * 3300;  // [ns]
+  }
+  cloud[17] = Vec3(std::nan(""), 0, 0);
+  cloud[18] = Vec3(0.2, 0.1, 0.0);  // inside min_range
+  // Points on voxel faces and at negative coordinates: floor, not truncation.
+  cloud[19] = Vec3(-0.3, 0.6, -0.9);
+  cloud[20] = Vec3(-0.3000000001, 0.6, -0.9);
+  // Beyond the packed key range (> 2^20 voxels from the origin): the ordered-set path.
+  cloud[21] = Vec3(4.0e5, 1.0, 2.0);
+  cloud[22] = Vec3(4.0e5 + 0.01, 1.0, 2.0);  // same voxel
+  cloud[23] = Vec3(-4.0e6, 1.0, 2.0);
+  for (double voxel : {0.3, 1.0}) {
+    std::map<std::array<int64_t, 3>, int> seen;
+    std::vector<Vec3> ref;
+    for (const auto& p : cloud) {
+      if (!p.allFinite()) continue;
+      // The key the downsampling documents: floor(p * (1 / voxel)) per axis.
+      const double inv = 1.0 / voxel;
+      const std::array<int64_t, 3> k = {static_cast<int64_t>(std::floor(p.x() * inv)),
+                                        static_cast<int64_t>(std::floor(p.y() * inv)),
+                                        static_cast<int64_t>(std::floor(p.z() * inv))};
+      if (seen.emplace(k, 0).second) ref.push_back(p);
+    }
+    EXPECT_EQ(voxelDownsample(cloud, voxel, 0), ref) << "voxel " << voxel;
+  }
+  std::vector<size_t> keep;
+  const auto a = rangeFilter(cloud, 1.0, 50.0, &keep);
+  std::vector<int64_t> kept_offsets;
+  const auto b = rangeFilter(cloud, offsets, 1.0, 50.0, &kept_offsets);
+  EXPECT_EQ(a, b);
+  ASSERT_EQ(kept_offsets.size(), keep.size());
+  for (size_t i = 0; i < keep.size(); ++i) EXPECT_EQ(kept_offsets[i], offsets[keep[i]]);
+  offsets.pop_back();
+  EXPECT_THROW(rangeFilter(cloud, offsets, 1.0, 50.0, &kept_offsets), std::invalid_argument);
 }
 
 TEST(LidarOdometry, ParamsAreValidatedWithTheirJsonPath) {

@@ -76,6 +76,30 @@ TEST(PcaFeatures, ClassifiesLinePlaneAndBlob) {
   EXPECT_GT(point_ok, 0.80 * (scan.size() - plane_end));
 }
 
+// The neighbour-list overload (used on k-NN and radius results without copying them) gives
+// bit-identical results to the point-list one.
+TEST(PcaFeatures, NeighborListPcaIsBitIdenticalToPointListPca) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (int trial = 0; trial < 20; ++trial) {
+    std::vector<Eigen::Vector3d> pts;
+    std::vector<Neighbor> nb;
+    for (int i = 0; i < 3 + 7 * trial; ++i) {
+      const Eigen::Vector3d p(100.0 + n(rng), -50.0 + 0.3 * n(rng), 0.01 * trial * n(rng));
+      pts.push_back(p);
+      nb.push_back(Neighbor{p, 0.0});
+    }
+    const PcaResult a = computePca(pts), b = computePca(nb);
+    EXPECT_EQ(a.valid, b.valid);
+    EXPECT_EQ(a.mean, b.mean);
+    EXPECT_EQ(a.eigenvalues, b.eigenvalues);
+    EXPECT_EQ(a.normal, b.normal);
+    EXPECT_EQ(a.principal, b.principal);
+    EXPECT_EQ(a.sigma_3d, b.sigma_3d);
+  }
+  EXPECT_FALSE(computePca(std::vector<Neighbor>(2)).valid);
+}
+
 TEST(PcaFeatures, IsolatedPointsAreInvalidAndBadParamsThrow) {
   const std::vector<Eigen::Vector3d> scan = {{0, 0, 0}, {5, 0, 0}, {0, 5, 0}};
   for (const auto& f : extractPcaFeatures(scan, PcaFeatureParams{}))
