@@ -187,8 +187,14 @@ void Estimator::tryInitialize() {
     x0.b_g = r->b_g;
     // Gauge: position and yaw are unobservable and pinned tightly; roll/pitch from the accel
     // noise over the window; biases: gyro from its sample std, accel from a generic prior.
+    // tilt_sigma is 3x the standard error of the mean specific force (batch means, so sway
+    // counts), over g, with a floor of 1e-4 rad (1 mg). It is the uncertainty of g*theta + b_a,
+    // the only combination a static start observes; an arbitrary larger floor (it was 5 mrad,
+    // 0.05 m/s^2) decorrelates tilt from b_a, and along an axis that nothing else observes (the
+    // corridor) the window then moves one without the other: sim_lio corridor 20 s, seed 1/2,
+    // 0.47/0.93 m with the 5 mrad floor, 0.22/0.37 m without.
     const double n = std::max<double>(1.0, static_cast<double>(samples.size()));
-    const double tilt_sigma = std::max(0.005, r->acc_std.norm() / gravity_ / std::sqrt(n) * 3.0);
+    const double tilt_sigma = std::max(1e-4, 3.0 * r->mean_acc_sigma.norm() / gravity_);
     P.block<3, 3>(0, 0) = Eigen::Matrix3d::Identity() * 1e-6;
     // At rest the accelerometer reads f_B = R^T g_up + b_a, and the start takes R from f_B as
     // if b_a were 0. A bias b_a therefore shows up as a tilt: [u]x dtheta_B = -b_a,perp with

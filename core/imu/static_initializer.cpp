@@ -60,6 +60,25 @@ std::optional<StaticInitResult> StaticInitializer::tryInitialize(
   }
   r.acc_std = (var_a / std::max(1.0, n - 1.0)).cwiseSqrt();
   r.gyro_std = (var_g / std::max(1.0, n - 1.0)).cwiseSqrt();
+  // Batch means: the mean of a correlated error (a hand-held start that sways) is worse than
+  // sigma / sqrt(n); the spread of the means of B consecutive batches measures it directly
+  // (standard error = std of batch means / sqrt(B)).
+  r.mean_acc_sigma = r.acc_std / std::sqrt(n);
+  constexpr size_t kBatches = 10;
+  const size_t count = samples.size() - first;
+  if (count >= 2 * kBatches) {
+    Eigen::Vector3d var_b = Eigen::Vector3d::Zero();
+    for (size_t b = 0; b < kBatches; ++b) {
+      const size_t lo = first + b * count / kBatches, hi = first + (b + 1) * count / kBatches;
+      Eigen::Vector3d m = Eigen::Vector3d::Zero();
+      for (size_t k = lo; k < hi; ++k) m += samples[k].acc;
+      m /= static_cast<double>(hi - lo);
+      var_b += (m - r.mean_acc).cwiseAbs2();
+    }
+    const Eigen::Vector3d se =
+        (var_b / static_cast<double>(kBatches - 1) / static_cast<double>(kBatches)).cwiseSqrt();
+    r.mean_acc_sigma = r.mean_acc_sigma.cwiseMax(se);
+  }
   r.t = t_end;
   r.duration_s = 1e-9 * static_cast<double>(t_end - samples[first].t);
   std::ostringstream s;

@@ -28,6 +28,10 @@ struct StaticInitResult {
   Eigen::Vector3d b_g = Eigen::Vector3d::Zero();             // [rad/s]
   Eigen::Vector3d mean_acc = Eigen::Vector3d::Zero();        // [m/s^2] in B
   Eigen::Vector3d gyro_std = Eigen::Vector3d::Zero(), acc_std = Eigen::Vector3d::Zero();
+  // Standard error of mean_acc per axis [m/s^2]: from the spread of 10 consecutive batch means
+  // (robust to sway and vibration, whose errors are correlated in time), never below the
+  // white-noise value acc_std / sqrt(n).
+  Eigen::Vector3d mean_acc_sigma = Eigen::Vector3d::Zero();
   double duration_s = 0.0;
 };
 

@@ -45,6 +45,25 @@ TEST(StaticInitializer, LevelStart) {
   EXPECT_NEAR(r->duration_s, 1.0, 0.01);
 }
 
+TEST(StaticInitializer, MeanAccSigmaSeesCorrelatedSway) {
+  // White noise: the batch-means standard error agrees with sigma / sqrt(n) (0.02 / sqrt(201)).
+  const auto white = staticSamples(Eigen::Vector3d(0, 0, 9.81), Eigen::Vector3d::Zero(), 1.0, 3);
+  const auto rw = StaticInitializer().tryInitialize(white, nullptr);
+  ASSERT_TRUE(rw.has_value());
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_GE(rw->mean_acc_sigma(i), rw->acc_std(i) / std::sqrt(201.0) * 0.999);
+    EXPECT_LT(rw->mean_acc_sigma(i), 2.5 * 0.02 / std::sqrt(201.0));
+  }
+  // A slow sway of 0.02 m/s^2 on x (0.7 Hz, not averaging out over 1 s) plus the same noise:
+  // the white-noise formula would claim ~0.002 m/s^2; the batch means see the sway's mean.
+  auto sway = white;
+  for (auto& s : sway) s.acc.x() += 0.02 * std::sin(2 * M_PI * 0.7 * (s.t - 1000000000LL) * 1e-9);
+  const auto rs = StaticInitializer().tryInitialize(sway, nullptr);
+  ASSERT_TRUE(rs.has_value());
+  EXPECT_GT(rs->mean_acc_sigma.x(), 2.0 * rs->acc_std.x() / std::sqrt(201.0));
+  EXPECT_LT(rs->mean_acc_sigma.y(), 2.5 * 0.02 / std::sqrt(201.0));
+}
+
 TEST(StaticInitializer, TiltedStartWithGravityAlongY) {
   const Eigen::Vector3d bg(-0.01, 0.02, 0.0);
   const auto s = staticSamples(Eigen::Vector3d(0, 9.81, 0), bg, 1.5, 2);
