@@ -89,26 +89,20 @@ DegeneracyResult analyzeDegeneracy(const Mat6& normal_matrix, int residual_rows,
     out.covariance = 0.5 * (out.covariance + out.covariance.transpose());
     return out;
   }
-  Mat6 Q = Mat6::Identity();
-  if (kept > 0) {
-    Eigen::Matrix<double, 6, Eigen::Dynamic> E(6, kept);
-    for (int j = 0; j < kept; ++j) E.col(j) = basis[static_cast<size_t>(j)];
-    const Eigen::HouseholderQR<Eigen::Matrix<double, 6, Eigen::Dynamic>> qr(E);
-    Q = qr.householderQ() * Mat6::Identity();
-  }
+  // A snapped direction keeps ~all of its unit norm through Gram-Schmidt, so kept >= 1 here.
+  Eigen::Matrix<double, 6, Eigen::Dynamic> E(6, kept);
+  for (int j = 0; j < kept; ++j) E.col(j) = basis[static_cast<size_t>(j)];
+  const Mat6 Q = Eigen::HouseholderQR<Eigen::Matrix<double, 6, Eigen::Dynamic>>(E).householderQ() *
+                 Mat6::Identity();
   const int o = 6 - kept;
   // Information Lambda = N / sigma_hat^2 in the basis Q. The factor keeps no information along E;
   // along O it keeps the marginal information with E unknown (Schur complement), so
   //   Sigma = Q blockdiag(degenerate_variance I, (L_OO - L_OE L_EE^+ L_EO)^-1) Q^T,
   // which is exactly the marginal covariance of the O directions, with no correlation to E.
   const Mat6 L = Q.transpose() * N * Q / residual_variance;
-  Eigen::MatrixXd S = L.bottomRightCorner(o, o);
-  if (kept > 0) {
-    const Eigen::MatrixXd Lee = L.topLeftCorner(kept, kept);
-    const Eigen::MatrixXd Leo = L.topRightCorner(kept, o);
-    const Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod(Lee);
-    S -= Leo.transpose() * cod.pseudoInverse() * Leo;
-  }
+  const Eigen::MatrixXd Leo = L.topRightCorner(kept, o);
+  const Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod(L.topLeftCorner(kept, kept));
+  Eigen::MatrixXd S = L.bottomRightCorner(o, o) - Leo.transpose() * cod.pseudoInverse() * Leo;
   S = 0.5 * (S + S.transpose());
   // S is the information of directions whose eigenvalues passed the threshold: invert in its
   // own eigenbasis, with any residual weak direction (numerical) at degenerate_variance too.

@@ -86,11 +86,13 @@ bool deskewScan(std::vector<Vec3>& points_L, const std::vector<int64_t>& time_of
   return true;
 }
 
-std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L, double min_range, double max_range,
-                              std::vector<size_t>* keep) {
+namespace {
+// Finite points with min_range <= |p| <= max_range, in order; on_keep(i) for each kept index.
+template <typename OnKeep>
+std::vector<Vec3> rangeFilterImpl(const std::vector<Vec3>& points_L, double min_range,
+                                  double max_range, OnKeep on_keep) {
   std::vector<Vec3> out;
   out.reserve(points_L.size());
-  if (keep) keep->clear();
   const double lo2 = min_range * min_range, hi2 = max_range * max_range;
   for (size_t i = 0; i < points_L.size(); ++i) {
     const Vec3& p = points_L[i];
@@ -98,9 +100,18 @@ std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L, double min_rang
     const double r2 = p.squaredNorm();
     if (r2 < lo2 || r2 > hi2) continue;
     out.push_back(p);
-    if (keep) keep->push_back(i);
+    on_keep(i);
   }
   return out;
+}
+}  // namespace
+
+std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L, double min_range, double max_range,
+                              std::vector<size_t>* keep) {
+  if (keep) keep->clear();
+  return rangeFilterImpl(points_L, min_range, max_range, [&](size_t i) {
+    if (keep) keep->push_back(i);
+  });
 }
 
 std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L,
@@ -109,20 +120,10 @@ std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L,
   if (time_offset_ns.size() != points_L.size())
     throw std::invalid_argument("rangeFilter: " + std::to_string(time_offset_ns.size()) +
                                 " time offsets for " + std::to_string(points_L.size()) + " points");
-  std::vector<Vec3> out;
-  out.reserve(points_L.size());
   kept_offsets->clear();
   kept_offsets->reserve(points_L.size());
-  const double lo2 = min_range * min_range, hi2 = max_range * max_range;
-  for (size_t i = 0; i < points_L.size(); ++i) {
-    const Vec3& p = points_L[i];
-    if (!p.allFinite()) continue;
-    const double r2 = p.squaredNorm();
-    if (r2 < lo2 || r2 > hi2) continue;
-    out.push_back(p);
-    kept_offsets->push_back(time_offset_ns[i]);
-  }
-  return out;
+  return rangeFilterImpl(points_L, min_range, max_range,
+                         [&](size_t i) { kept_offsets->push_back(time_offset_ns[i]); });
 }
 
 std::vector<Vec3> bodyBoxFilter(const std::vector<Vec3>& points_L, const Pose& T_B_L,
