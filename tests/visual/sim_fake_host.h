@@ -231,6 +231,18 @@ bool feedSimMeasurement(Odometry& vo, const Measurement& m, sod_time_ns camera_o
   return false;
 }
 
+// The rig's camera time offset (sensor clock -> host clock) [ns].
+inline sod_time_ns simCameraOffsetNs(const sim::SimulatedRun& run) {
+  return std::llround(run.info.rig.camera.time_offset_s * 1e9);
+}
+
+// Feeds every measurement of the run, in arrival order, through feedSimMeasurement.
+template <class Odometry>
+void replaySim(Odometry& vo, const sim::SimulatedRun& run, bool feed_lidar) {
+  const sod_time_ns camera_offset = simCameraOffsetNs(run);
+  for (const auto& m : run.measurements) feedSimMeasurement(vo, m, camera_offset, feed_lidar);
+}
+
 // The plugin's params for the simulated pinhole camera (intrinsics from the run's rig).
 inline std::string simVisualParams(const sim::SimulationInfo& info, bool lidar_depth) {
   const auto& c = info.rig.camera;

@@ -74,7 +74,7 @@ std::vector<FactorError> runCourtyard(double duration_s, int width, int height,
   // tested in test_vio_repeatability), one factor per keyframe so `reuse` lines up.
   params.keyframes.align_to_lidar = false;
   VisualOdometry vo(host, params);
-  const sod_time_ns cam_offset = std::llround(run.info.rig.camera.time_offset_s * 1e9);
+  const sod_time_ns cam_offset = test::simCameraOffsetNs(run);
   std::vector<double> reuse;  // per emitted factor
   for (const auto& m : run.measurements) {
     if (test::feedSimMeasurement(vo, m, cam_offset, true) && fh.factors.size() > reuse.size())

@@ -51,8 +51,7 @@ Replay replay(const sim::SimulatedRun& run, bool align_to_lidar = true) {
   VisualOdometryParams params = parseVisualParams(test::simVisualParams(run.info, true));
   params.keyframes.align_to_lidar = align_to_lidar;
   VisualOdometry vo(host, params);
-  const sod_time_ns cam_offset = std::llround(run.info.rig.camera.time_offset_s * 1e9);
-  for (const auto& m : run.measurements) test::feedSimMeasurement(vo, m, cam_offset, true);
+  test::replaySim(vo, run, true);
   return {fh.factors, fh.health, vo.counters().keyframes, vo.counters().depth_priors};
 }
 

@@ -52,11 +52,7 @@ RunStats runVio(const sim::SimulatedRun& run, bool feed_lidar) {
   VisualOdometryParams params = parseVisualParams(test::simVisualParams(run.info, feed_lidar));
   params.back_end.share_track_information = false;
   VisualOdometry vo(host, params);
-  const sod_time_ns cam_offset = std::llround(run.info.rig.camera.time_offset_s * 1e9);
-  for (const auto& m : run.measurements) {
-    // The deployment's time offset: sensor clock -> host clock.
-    test::feedSimMeasurement(vo, m, cam_offset, feed_lidar);
-  }
+  test::replaySim(vo, run, feed_lidar);
   EXPECT_EQ(fh.rejections, 0);
   RunStats s;
   s.factors = fh.factors.size();
