@@ -7,6 +7,9 @@ if(TARGET superodom_sim)
   superodom_add_test(test_sim_camera SOURCES test_camera.cpp LIBS superodom_sim)
   superodom_add_test(test_sim_run SOURCES test_run.cpp
     LIBS superodom_sim RosbagStorage::RosbagStorage)
+  # The IMU-only bound on the corridor axis (issue #5's 60 s target), ten 60 s IMU simulations.
+  superodom_add_test(test_corridor_drift_bound SOURCES test_corridor_drift_bound.cpp
+    LIBS superodom_sim superodom_eval)
 endif()
 
 # The same bags through an independent reader: Debian's python3-rosbag.
