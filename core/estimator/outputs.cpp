@@ -7,9 +7,37 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
+#include <system_error>
+
+#include <sys/stat.h>
 
 namespace superodom {
+
+PluginProvenance pluginProvenance(const std::string& name, const std::string& id,
+                                  const std::string& version, const std::string& abi,
+                                  const std::filesystem::path& path) {
+  PluginProvenance p;
+  p.name = name;
+  p.id = id;
+  p.version = version;
+  p.abi = abi;
+  std::error_code ec;
+  const std::filesystem::path abs = std::filesystem::weakly_canonical(path, ec);
+  p.path = (ec ? path : abs).string();
+  // POSIX stat: C++17 has no portable conversion of file_time_type to calendar time.
+  struct stat st {};
+  if (::stat(p.path.c_str(), &st) == 0) {
+    p.size_bytes = static_cast<uint64_t>(st.st_size);
+    std::tm utc{};
+    const std::time_t mtime = st.st_mtime;
+    char buf[32];
+    if (gmtime_r(&mtime, &utc) && std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &utc))
+      p.modified_utc = buf;
+  }
+  return p;
+}
 
 std::string tumLine(sod_time_ns t, const Eigen::Vector3d& p, const Eigen::Quaterniond& q) {
   char buf[256];
@@ -158,6 +186,17 @@ void OutputWriter::finish(const Estimator& est, const RunSummary& sum) {
                       {"state", e.state},
                       {"reason", e.reason}});
   report["health_events"] = events;
+  json plugins = json::array();
+  for (const auto& p : sum.plugins) {
+    plugins.push_back({{"name", p.name},
+                       {"id", p.id},
+                       {"version", p.version},
+                       {"abi", p.abi},
+                       {"path", p.path},
+                       {"size_bytes", p.size_bytes},
+                       {"modified_utc", p.modified_utc}});
+  }
+  report["plugins"] = plugins;
   report["source"] = {{"delivered", sum.source_stats.delivered},
                       {"reordered", sum.source_stats.reordered},
                       {"dropped_out_of_order", sum.source_stats.dropped_out_of_order},

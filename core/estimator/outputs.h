@@ -13,17 +13,39 @@
 #include "core/io/atomic_file.h"
 #include "core/io/source.h"
 
+#include <cstdint>
+#include <filesystem>
 #include <memory>
 #include <string>
+#include <vector>
 
 namespace superodom {
+
+// Which library file a plugin instance ran from: a rebuilt core next to a stale plugin is the
+// easiest way to measure the wrong code, so report.json names the file, its size and its
+// modification time.
+struct PluginProvenance {
+  std::string name;     // the deployment's plugin name
+  std::string id;       // descriptor id
+  std::string version;  // descriptor version
+  std::string abi;      // "major.minor" the plugin was built with
+  std::string path;     // the resolved library file (absolute)
+  uint64_t size_bytes = 0;
+  std::string modified_utc;  // ISO 8601, "" when the file system cannot tell
+};
 
 struct RunSummary {
   std::string deployment, config, mode, input;
   double input_duration_s = 0, wall_time_s = 0;
   uint64_t measurements = 0, imu_samples = 0;
   SourceStats source_stats;
+  std::vector<PluginProvenance> plugins;
 };
+
+// The provenance of a loaded library file.
+PluginProvenance pluginProvenance(const std::string& name, const std::string& id,
+                                  const std::string& version, const std::string& abi,
+                                  const std::filesystem::path& path);
 
 class OutputWriter {
  public:

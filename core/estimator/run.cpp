@@ -61,8 +61,7 @@ class PluginServices : public HostServices {
                     const std::string& reason) override {
     est_->reportHealth(p, s, t, reason);
   }
-  sod_status getExtrinsic(const std::string& p, const std::string& sensor,
-                          sod_pose* T) override {
+  sod_status getExtrinsic(const std::string& p, const std::string& sensor, sod_pose* T) override {
     return est_->getExtrinsic(p, sensor, T);
   }
 
@@ -165,9 +164,14 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
   PluginServices services(&est, err, opt.verbose, &log_mu);
   std::vector<std::unique_ptr<PluginInstance>> plugins;
   std::map<std::string, std::vector<size_t>> routes;  // sensor -> plugin indices
+  std::vector<PluginProvenance> provenance;
   for (const auto& p : d.plugins) {
     if (!p.enabled) continue;
     auto lib = PluginLibrary::load(resolvePlugin(p.library, d.plugin_paths));
+    const sod_plugin_descriptor& desc = lib->descriptor();
+    provenance.push_back(pluginProvenance(p.name, desc.id ? desc.id : "",
+                                          desc.version ? desc.version : "", lib->abiVersion(),
+                                          lib->path()));
     est.registerPlugin(p.name, p.weighting);
     plugins.push_back(std::make_unique<PluginInstance>(lib, p.name, p.params_json, &services));
     for (const auto& in : p.inputs) routes[in].push_back(plugins.size() - 1);
@@ -301,6 +305,7 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
   summary.measurements = measurements;
   summary.imu_samples = imu_count;
   summary.source_stats = source->stats();
+  summary.plugins = provenance;
   outputs.finish(est, summary);
 
   out << "superodom run: " << (d.name.empty() ? opt.config : d.name) << ": " << std::fixed

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "run_command.h"
@@ -213,6 +214,16 @@ TEST(Cli, RealtimeModeRunsEachPluginOnItsOwnThread) {
   EXPECT_NE(report.find("\"mode\": \"realtime\""), std::string::npos);
   EXPECT_NE(report.find("\"plugin/wheel\""), std::string::npos);
   EXPECT_GT(acceptedIn(dir + "/report.json"), 80) << report;
+  // Provenance: the library file the wheel plugin ran from, with its size and time.
+  const auto j = nlohmann::json::parse(report);
+  ASSERT_EQ(j.at("plugins").size(), 1u) << report;
+  const auto& p = j.at("plugins").at(0);
+  EXPECT_EQ(p.at("id"), "wheel");
+  const fs::path lib = p.at("path").get<std::string>();
+  EXPECT_TRUE(lib.is_absolute()) << lib;
+  ASSERT_TRUE(fs::exists(lib)) << lib;
+  EXPECT_EQ(p.at("size_bytes").get<uint64_t>(), fs::file_size(lib));
+  EXPECT_EQ(p.at("modified_utc").get<std::string>().size(), 20u) << p;  // 2026-12-15T13:38:09Z
 }
 
 TEST(Cli, FailedRunLeavesNoPartialOutputAndKeepsThePreviousOne) {
