@@ -89,6 +89,19 @@ struct RadiusCollector {
   }
 };
 
+// Accumulates the moments about the query point of every point within the bound.
+struct MomentCollector {
+  double bound2;
+  PointMoments* m;
+  void accept(const Eigen::Vector3d& p, double d2) {
+    if (d2 > bound2) return;
+    const Eigen::Vector3d d = p - m->origin;
+    ++m->count;
+    m->sum += d;
+    m->outer.noalias() += d * d.transpose();
+  }
+};
+
 // Stops at the first point within the bound (density check): the bound drops below zero.
 struct AnyCollector {
   double bound2;
@@ -544,6 +557,14 @@ void DynamicOctreeMap::radiusUnordered(const Eigen::Vector3d& q, double r,
   out->clear();
   if (!(r > 0.0) || !q.allFinite()) return;
   RadiusCollector c{r * r, out};
+  searchSphere(q, r, c);
+}
+
+void DynamicOctreeMap::radiusMoments(const Eigen::Vector3d& q, double r, PointMoments* out) const {
+  *out = PointMoments{};
+  out->origin = q;
+  if (!(r > 0.0) || !q.allFinite()) return;
+  MomentCollector c{r * r, out};
   searchSphere(q, r, c);
 }
 

@@ -49,6 +49,16 @@ struct Neighbor {
   double squared_distance;
 };
 
+// First and second moments of a point set about a reference point o (map frame [m]):
+// sum = sum_i (p_i - o), outer = sum_i (p_i - o)(p_i - o)^T. Offsets from a nearby o keep the
+// one-pass covariance outer/n - (sum/n)(sum/n)^T accurate (no cancellation of large coordinates).
+struct PointMoments {
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  size_t count = 0;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();    // [m]
+  Eigen::Matrix3d outer = Eigen::Matrix3d::Zero();  // [m^2]
+};
+
 class DynamicOctreeMap {
  public:
   explicit DynamicOctreeMap(const DynamicOctreeMapParams& params = {});
@@ -68,6 +78,10 @@ class DynamicOctreeMap {
   // The same points as radius(), in no particular order (deterministic for a given map): for
   // callers that only need the set (e.g. its PCA), it saves the sort.
   void radiusUnordered(const Eigen::Vector3d& q, double radius, std::vector<Neighbor>* out) const;
+  // The moments about q of the same points as radius() (origin = q), accumulated while searching:
+  // for callers that only need the set's mean and covariance (the ring-arc plane re-fit of the
+  // ICP), it saves writing out and re-reading hundreds of neighbours.
+  void radiusMoments(const Eigen::Vector3d& q, double radius, PointMoments* out) const;
 
   // Drops every voxel whose centre is farther than max_distance from center [m]; returns the
   // number of voxels removed.

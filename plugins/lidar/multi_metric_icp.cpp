@@ -62,7 +62,8 @@ std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& feat
   std::vector<Correspondence> out;
   out.reserve(features.size());
   // Buffers reused across features: a query allocates nothing once they have grown.
-  std::vector<Neighbor> found, wide;
+  std::vector<Neighbor> found;
+  PointMoments wide;
   const double dmax2 = params.d_max * params.d_max;
   for (const auto& f : features) {
     if (f.type == FeatureType::kInvalid) continue;
@@ -101,9 +102,11 @@ std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& feat
       // and pulls the scan onto the previous sweeps' rings. The surface is found in a wider
       // neighbourhood that reaches the adjacent rings; it is matched point-to-plane if planar,
       // else not at all.
-      map.radiusUnordered(pm, params.ring_arc_radius, &wide);  // only its PCA is needed
-      if (static_cast<int>(wide.size()) <= params.map_neighbors) continue;
-      pca = computePca(wide);
+      // Only the wide set's mean and covariance are needed: moments accumulated in the search
+      // (hundreds of points, never written out).
+      map.radiusMoments(pm, params.ring_arc_radius, &wide);
+      if (static_cast<int>(wide.count) <= params.map_neighbors) continue;
+      pca = computePcaFromMoments(wide);
       if (!pca.valid || !(pca.sigma_2d >= pca.sigma_1d && pca.sigma_2d >= pca.sigma_3d)) continue;
     }
     c.q = pca.mean;

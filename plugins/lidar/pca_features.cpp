@@ -26,6 +26,25 @@ const char* featureTypeName(FeatureType t) {
 
 namespace {
 
+// Eigen-analysis of a centred covariance C [m^2] (paper eq. for sigma_1D/2D/3D), into r.
+void shapeFromCovariance(const Eigen::Matrix3d& C, PcaResult* r) {
+  // Closed-form 3x3 eigen-decomposition (ascending eigenvalues): several times cheaper than the
+  // iterative QR solver, and C is centred and scaled by the spread, which keeps it accurate.
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+  es.computeDirect(C);
+  const Eigen::Vector3d ev = es.eigenvalues().cwiseMax(0.0);
+  r->eigenvalues = Eigen::Vector3d(ev(2), ev(1), ev(0));
+  r->principal = es.eigenvectors().col(2);
+  r->normal = es.eigenvectors().col(0);
+  const double s1 = std::sqrt(r->eigenvalues(0)), s2 = std::sqrt(r->eigenvalues(1)),
+               s3 = std::sqrt(r->eigenvalues(2));
+  if (!(s1 > 1e-9)) return;  // all points coincide: no shape
+  r->sigma_1d = (s1 - s2) / s1;
+  r->sigma_2d = (s2 - s3) / s1;
+  r->sigma_3d = s3 / s1;
+  r->valid = true;
+}
+
 // The two-pass PCA over points given by an accessor (the same arithmetic, in the same order, for
 // a point list and for a neighbour list, so both give bit-identical results).
 template <class PointAt>
@@ -41,21 +60,7 @@ PcaResult pcaOf(size_t n, const PointAt& point) {
     C += d * d.transpose();
   }
   C /= static_cast<double>(n);
-  // Closed-form 3x3 eigen-decomposition (ascending eigenvalues): several times cheaper than the
-  // iterative QR solver, and C is centred and scaled by the spread, which keeps it accurate.
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
-  es.computeDirect(C);
-  const Eigen::Vector3d ev = es.eigenvalues().cwiseMax(0.0);
-  r.eigenvalues = Eigen::Vector3d(ev(2), ev(1), ev(0));
-  r.principal = es.eigenvectors().col(2);
-  r.normal = es.eigenvectors().col(0);
-  const double s1 = std::sqrt(r.eigenvalues(0)), s2 = std::sqrt(r.eigenvalues(1)),
-               s3 = std::sqrt(r.eigenvalues(2));
-  if (!(s1 > 1e-9)) return r;  // all points coincide: no shape
-  r.sigma_1d = (s1 - s2) / s1;
-  r.sigma_2d = (s2 - s3) / s1;
-  r.sigma_3d = s3 / s1;
-  r.valid = true;
+  shapeFromCovariance(C, &r);
   return r;
 }
 
@@ -63,6 +68,21 @@ PcaResult pcaOf(size_t n, const PointAt& point) {
 
 PcaResult computePca(const std::vector<Eigen::Vector3d>& points) {
   return pcaOf(points.size(), [&points](size_t i) -> const Eigen::Vector3d& { return points[i]; });
+}
+
+PcaResult computePcaFromMoments(const PointMoments& m) {
+  PcaResult r;
+  r.count = static_cast<int>(m.count);
+  if (m.count < 3) return r;
+  const double n = static_cast<double>(m.count);
+  const Eigen::Vector3d d_mean = m.sum / n;  // mean offset from the origin [m]
+  r.mean = m.origin + d_mean;
+  // C = E[d d^T] - E[d] E[d]^T: offsets from a point inside the set (|d| ~ the radius, 1-2 m)
+  // keep the cancellation at ~1e-16 m^2, far below the smallest eigenvalues that matter
+  // (a plane's lambda_3 ~ 1e-4 m^2 at 1 cm noise).
+  const Eigen::Matrix3d C = m.outer / n - d_mean * d_mean.transpose();
+  shapeFromCovariance(C, &r);
+  return r;
 }
 
 PcaResult computePca(const std::vector<Neighbor>& neighbors) {

@@ -38,6 +38,9 @@ struct PcaResult {
 PcaResult computePca(const std::vector<Eigen::Vector3d>& points);
 // The same over the points of a neighbour list (bit-identical to copying them out first).
 PcaResult computePca(const std::vector<Neighbor>& neighbors);
+// The same from a set's moments (one pass over the points, e.g. DynamicOctreeMap::radiusMoments);
+// equal to the two-pass PCA to ~1e-12 relative, not bit for bit.
+PcaResult computePcaFromMoments(const PointMoments& moments);
 
 struct PcaFeatureParams {
   int k = 10;             // neighbours per point

@@ -55,6 +55,22 @@ void expectQueriesEqualBruteForce(const DynamicOctreeMap& map,
       }
       std::sort(unordered.begin(), unordered.end());
       ASSERT_EQ(unordered, ref);
+      // The moments are of exactly that set (same count), about q; their sums equal the
+      // brute-force ones up to summation order.
+      PointMoments m;
+      map.radiusMoments(q, r, &m);
+      ASSERT_EQ(m.count, ref.size());
+      ASSERT_EQ(m.origin, q);
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      Eigen::Matrix3d outer = Eigen::Matrix3d::Zero();
+      for (const auto& p : stored)
+        if ((p - q).squaredNorm() <= r * r) {
+          sum += p - q;
+          outer += (p - q) * (p - q).transpose();
+        }
+      const double tol = 1e-12 * (1.0 + static_cast<double>(ref.size())) * (1.0 + r * r);
+      ASSERT_LT((m.sum - sum).cwiseAbs().maxCoeff(), tol);
+      ASSERT_LT((m.outer - outer).cwiseAbs().maxCoeff(), tol);
       for (int k : ks) {
         const auto nn = map.knn(q, k, r);
         map.knn(q, k, r, &buffer);

@@ -100,6 +100,40 @@ TEST(PcaFeatures, NeighborListPcaIsBitIdenticalToPointListPca) {
   EXPECT_FALSE(computePca(std::vector<Neighbor>(2)).valid);
 }
 
+// The one-pass PCA from moments about a nearby origin (DynamicOctreeMap::radiusMoments) equals
+// the two-pass PCA to rounding, also for thin planes far from the map origin.
+TEST(PcaFeatures, MomentPcaMatchesTwoPassPca) {
+  std::mt19937 rng(9);
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (int trial = 0; trial < 20; ++trial) {
+    const Eigen::Vector3d origin(300.0 + trial, -200.0, 15.0);
+    std::vector<Eigen::Vector3d> pts;
+    PointMoments m;
+    m.origin = origin + Eigen::Vector3d(0.2, -0.1, 0.0);  // the query point, not the mean
+    for (int i = 0; i < 3 + 17 * trial; ++i) {
+      // A plane 1.5 m across with 1 mm to 1 cm thickness: lambda_3 down to ~1e-6 m^2.
+      const Eigen::Vector3d p =
+          origin + Eigen::Vector3d(0.7 * n(rng), 0.5 * n(rng), (1e-3 + 5e-4 * trial) * n(rng));
+      pts.push_back(p);
+      const Eigen::Vector3d d = p - m.origin;
+      ++m.count;
+      m.sum += d;
+      m.outer += d * d.transpose();
+    }
+    const PcaResult a = computePca(pts), b = computePcaFromMoments(m);
+    ASSERT_EQ(a.valid, b.valid);
+    EXPECT_EQ(a.count, b.count);
+    EXPECT_LT((a.mean - b.mean).norm(), 1e-12);
+    for (int i = 0; i < 3; ++i)
+      EXPECT_NEAR(a.eigenvalues(i), b.eigenvalues(i), 1e-12 + 1e-9 * a.eigenvalues(i));
+    EXPECT_GT(std::abs(a.normal.dot(b.normal)), 1.0 - 1e-9);
+    EXPECT_NEAR(a.sigma_3d, b.sigma_3d, 1e-6);
+  }
+  PointMoments two;
+  two.count = 2;
+  EXPECT_FALSE(computePcaFromMoments(two).valid);
+}
+
 TEST(PcaFeatures, IsolatedPointsAreInvalidAndBadParamsThrow) {
   const std::vector<Eigen::Vector3d> scan = {{0, 0, 0}, {5, 0, 0}, {0, 5, 0}};
   for (const auto& f : extractPcaFeatures(scan, PcaFeatureParams{}))
