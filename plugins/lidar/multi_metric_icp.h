@@ -16,11 +16,13 @@
 // stops early once an LM step is shorter than convergence_translation/convergence_rotation). The
 // ICP has converged when the solve converged and moved the pose by less than
 // reassociation_translation [m] and reassociation_rotation [rad] since the correspondences were
-// found (re-finding them there would give the same planes, lines and points: the map is sampled
-// at 0.1 m and planes are fitted over ~0.3 m), or when an outer step moves the pose by less than
-// convergence_translation/convergence_rotation; else the correspondences are re-found, at most
-// max_iterations times. The covariance reuses the last correspondences unless the final pose is
-// farther than the re-association thresholds from where they were found.
+// found (re-finding them there gives nearly the same planes, lines and points: the map is sampled
+// at 0.1 m and its planes are fitted over ~0.3-0.5 m, so a shift of a few cm keeps each point on
+// the same surface patch; FAST-LIO/Faster-LIO likewise re-search only after large updates), or when
+// an outer step moves the pose by less than convergence_translation/convergence_rotation; else the
+// correspondences are re-found, at most max_iterations times. The covariance reuses the last
+// correspondences unless the final pose is farther than the re-association thresholds from where
+// they were found.
 //
 // All geometric residuals are one Ceres cost function (MultiMetricBatchCost) with the Cauchy loss
 // folded into the residual, so one LM iteration is one tight loop over the correspondences with
@@ -53,8 +55,11 @@ struct IcpParams {
   double convergence_rotation = 1e-4;     // [rad]
   // A converged solve that moved the pose less than this since the correspondences were found
   // ends the ICP (no re-association).
-  double reassociation_translation = 0.02;  // [m]
-  double reassociation_rotation = 0.002;    // [rad]
+  // 5 cm / 0.29 deg: a 0.1 s IMU prediction (errors of ~2 cm / 0.2 deg) then needs one
+  // association; on 3 seeds x 6 scenarios the ATE is within the seed-to-seed spread of
+  // 0.02 / 0.002 (plugins/lidar/README.md).
+  double reassociation_translation = 0.05;  // [m]
+  double reassociation_rotation = 0.005;    // [rad]
   int min_correspondences = 30;             // fewer -> result.valid = false
   double min_residual_sigma = 0.01;         // floor of the residual std used in the covariance [m]
   bool use_point = true, use_line = true, use_plane = true;

@@ -157,11 +157,11 @@ TEST(LidarOdometry, ParamsAreValidatedWithTheirJsonPath) {
   EXPECT_DOUBLE_EQ(d.voxel_size, 0.3);
   const LidarParams p = parseLidarParams(
       R"({"voxel_size": 0.5, "max_registration_points": 800, "icp": {"max_iterations": 4,
-          "reassociation_translation": 0.05, "reassociation_rotation": 0.004},
+          "reassociation_translation": 0.03, "reassociation_rotation": 0.004},
           "map": {"voxel_size": 3}})");
   EXPECT_DOUBLE_EQ(p.voxel_size, 0.5);
   EXPECT_EQ(p.max_registration_points, 800u);
-  EXPECT_DOUBLE_EQ(p.icp.reassociation_translation, 0.05);
+  EXPECT_DOUBLE_EQ(p.icp.reassociation_translation, 0.03);
   EXPECT_DOUBLE_EQ(p.icp.reassociation_rotation, 0.004);
   EXPECT_EQ(p.icp.max_iterations, 4);
   EXPECT_DOUBLE_EQ(p.map.voxel_size, 3.0);
