@@ -77,10 +77,8 @@ Bound corridorBound(uint64_t seed, double duration_s, double static_s) {
   return {ate(0), ate(1), ate(2)};
 }
 
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return 0.5 * (v[(v.size() - 1) / 2] + v[v.size() / 2]);
-}
+// The median as `superodom eval` reports it.
+double median(const std::vector<double>& v) { return computeErrorStats(v).median; }
 
 TEST(CorridorDriftBound, StaticStartOracleMedianIsAboveTheIssueTarget) {
   std::vector<double> truth, exact, static_start;
