@@ -23,6 +23,13 @@ Mat6 extrinsicConjugationJacobian(const Pose& T_B_L, const Pose& T_in) {
   return J;
 }
 
+Mat6 bodyPoseJacobian(const Pose& T_M_L, const Pose& T_L_B) {
+  Mat6 J = Mat6::Identity();
+  J.topRightCorner<3, 3>() = -T_M_L.R * skew(T_L_B.t);
+  J.bottomRightCorner<3, 3>() = T_L_B.R.transpose();
+  return J;
+}
+
 LidarOdometry::LidarOdometry(const LidarParams& params, const Pose& T_B_L)
     : params_(params), T_B_L_(T_B_L), T_L_B_(T_B_L.inverse()), map_(params.map) {}
 
@@ -103,7 +110,13 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
   };
 
   if (!initialized_ || map_.empty()) {
-    // The map frame M is the IMU's world frame at the first scan (gravity-aligned).
+    // The map frame M is the IMU's world frame at the first scan (gravity-aligned). Map poses
+    // are absolute in W, so their map must start at a real prediction, not the identity.
+    if (params_.factor == LidarFactor::kMapPose && !have_pred_cur) {
+      out.waiting_for_prediction = true;
+      out.problem = "no IMU prediction yet for the map frame";
+      return out;
+    }
     const Pose T_M_L = (have_pred_cur ? pred_cur.T_W_B : Pose{}) * T_B_L_;
     if (ds.empty()) {
       out.problem = "empty scan after filtering";
@@ -184,6 +197,26 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
   out.T_B0_B1 = T_B_L_ * T_L0_L1 * T_L_B_;
   out.has_factor = true;
   out.T_M_B = T_M_L * T_L_B_;
+
+  // 5b. The same registration as the absolute pose T_M_B: the scan's error against the map,
+  //     which stays bounded where the chained relative poses random-walk (a LiDAR map holds the
+  //     tilt; consecutive relative factors taken as independent do not). The degeneracy test
+  //     runs in the registration's own tangent [dp_M, dtheta_L], where a corridor's axis is a
+  //     pure translation; in the body tangent the lever arm mixes it with rotation, and
+  //     inflating that mixed direction by map_degenerate_variance would wipe out the tilt.
+  //     The covariance is then carried to [dp_M, dtheta_B] and floored.
+  DegeneracyParams map_degeneracy = params_.degeneracy;
+  map_degeneracy.degenerate_variance = params_.map_degenerate_variance;
+  out.map_degeneracy = analyzeDegeneracy(out.icp.normal_matrix, out.icp.residual_dimension,
+                                         out.icp.residual_variance * params_.residual_correlation,
+                                         map_degeneracy);
+  const Mat6 H = bodyPoseJacobian(T_M_L, T_L_B_);
+  out.map_covariance = H * out.map_degeneracy.covariance * H.transpose();
+  out.map_covariance = 0.5 * (out.map_covariance + out.map_covariance.transpose());
+  out.map_covariance.diagonal().head<3>().array() +=
+      params_.bias_sigma_translation * params_.bias_sigma_translation;
+  out.map_covariance.diagonal().tail<3>().array() +=
+      params_.bias_sigma_rotation * params_.bias_sigma_rotation;
 
   // 6. Map update (only the voxels this scan touches) and bounded memory.
   insertScan(T_M_L);

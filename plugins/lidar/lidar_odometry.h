@@ -44,8 +44,17 @@ struct ScanOutput {
   DegeneracyResult degeneracy;     // in the same tangent (body-frame words)
   IcpResult icp;
   Pose T_M_B;  // this scan's body pose in the map frame
+  // The same registration as an absolute pose T_M_B (M = W at the first scan): its covariance
+  // over [dp_M, dtheta_B] (ABI ABSOLUTE_POSE convention) and its degeneracy in the registration
+  // tangent [dp_M, dtheta_L], valid with has_factor.
+  // The error it describes is the scan's against the map; the map's own drift is not in it.
+  Mat6 map_covariance = Mat6::Zero();
+  DegeneracyResult map_degeneracy;
   bool deskewed = false;
   bool first_scan = false;
+  // map_pose only: no IMU prediction yet, so the map frame cannot be the world frame; the scan
+  // is skipped (the host's world frame exists once the IMU is initialised).
+  bool waiting_for_prediction = false;
   bool used_imu_prior = false;
   size_t points_in = 0, points_filtered = 0, points_downsampled = 0;
   std::string problem;  // why there is no factor (empty when has_factor or first scan)
@@ -78,6 +87,11 @@ class LidarOdometry {
 // (t + dp, R Exp(dtheta)): the covariance of a LiDAR-frame relative pose is carried into the
 // body frame as J Sigma J^T (the adjoint-like map of this perturbation convention).
 Mat6 extrinsicConjugationJacobian(const Pose& T_B_L, const Pose& T_in);
+
+// d xi_B / d xi_L for T_M_B = T_M_L * T_L_B with both poses perturbed as (t + dp, R Exp(dtheta)):
+//   dp_B = dp_L - R_M_L [t_L_B]x dtheta_L,  dtheta_B = R_L_B^T dtheta_L.
+// Carries the registration's information from the LiDAR tangent into the body tangent.
+Mat6 bodyPoseJacobian(const Pose& T_M_L, const Pose& T_L_B);
 
 }  // namespace lidar
 }  // namespace superodom

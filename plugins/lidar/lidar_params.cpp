@@ -57,6 +57,17 @@ LidarParams parseLidarParams(const std::string& json_text) {
   number(r, "prior_default_sigma_translation", p.prior_default_sigma_translation, kPositive);
   number(r, "prior_default_sigma_rotation", p.prior_default_sigma_rotation, kPositive);
   p.map_output_pcd = r.get<std::string>("map_output_pcd", p.map_output_pcd);
+  number(r, "map_degenerate_variance", p.map_degenerate_variance, kPositive);
+  {
+    const std::string f = r.get<std::string>("factor", "relative_pose");
+    if (f == "relative_pose")
+      p.factor = LidarFactor::kRelativePose;
+    else if (f == "map_pose")
+      p.factor = LidarFactor::kMapPose;
+    else
+      throw jp::ParamError("params/factor",
+                           "must be \"relative_pose\" or \"map_pose\", not \"" + f + "\"");
+  }
   {
     jp::Reader f = r.object("features");
     integer(f, "k", p.features.k, 3, 100);

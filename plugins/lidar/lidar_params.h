@@ -13,6 +13,16 @@
 namespace superodom {
 namespace lidar {
 
+// What the plugin emits per registered scan (README "Factor"):
+// - kRelativePose: T_B0_B1 between consecutive scans (RELATIVE_POSE). Safe with any other
+//   absolute sensor, but the core takes consecutive factors as independent, so the map's
+//   bounded error (tilt in particular) becomes a random walk.
+// - kMapPose: T_W_B from the scan-to-map registration (ABSOLUTE_POSE, M = W at the first scan),
+//   as FAST-LIO-type filters use it: the tilt and the observable position stay bounded by the
+//   map. The map's own drift is not in the covariance, so do not fuse it with another absolute
+//   sensor (GNSS) over long runs.
+enum class LidarFactor { kRelativePose, kMapPose };
+
 struct LidarParams {
   std::string sensor;                // point-cloud sensor to use; "" = the first one seen
   double min_range = 1.0;            // [m] drops the operator / robot close to the sensor
@@ -48,6 +58,12 @@ struct LidarParams {
   double prior_default_sigma_translation = 0.2;  // [m]
   double prior_default_sigma_rotation = 0.05;    // [rad]
   std::string map_output_pcd;                    // write the map here at stop ("" = do not)
+  LidarFactor factor = LidarFactor::kRelativePose;  // "relative_pose" | "map_pose"
+  // Variance of a map pose along a degenerate direction [m^2 or rad^2]. Larger than
+  // degeneracy.degenerate_variance because absolute factors on one state pile up in the
+  // window's marginalisation prior: 600 factors at 1e2 (a 60 s corridor) would hold the axis to
+  // ~0.4 m at positions that were only the IMU's own predictions.
+  double map_degenerate_variance = 1e6;
 };
 
 // Parses the plugin's "params" JSON object with sdk's json_params reader. Every key is optional;

@@ -1,5 +1,6 @@
 // The LiDAR-inertial odometry plugin: adapts LidarOdometry to the superodom C ABI.
-// Consumes point clouds, emits RELATIVE_POSE factors between consecutive scans with
+// Consumes point clouds, emits RELATIVE_POSE factors between consecutive scans (or, with
+// params.factor "map_pose", ABSOLUTE_POSE factors T_W_B from the scan-to-map registration) with
 // degeneracy-aware covariances, and reports health (DEGRADED naming the body-frame directions
 // the scan cannot observe, FAILED when scan matching fails, OK when it recovers).
 #include "lidar_odometry.h"
@@ -88,30 +89,37 @@ class LidarPlugin : public Plugin {
     if (scan.time_offset.size() && params_.deskew && !o.deskewed)
       host_.debug("lidar: no IMU prediction across the sweep at t=" + std::to_string(c.t) +
                   " ns; scan used without deskew");
-    if (o.first_scan) return;
+    if (o.first_scan || o.waiting_for_prediction) return;
     if (!o.has_factor) {
       setHealth(SOD_HEALTH_FAILED, c.t, "scan matching failed: " + o.problem);
       return;
     }
-    sod_factor f = makeFactor(SOD_FACTOR_RELATIVE_POSE);
-    f.t0 = o.t0;
+    const bool map_pose = params_.factor == LidarFactor::kMapPose;
+    sod_factor f = makeFactor(map_pose ? SOD_FACTOR_ABSOLUTE_POSE : SOD_FACTOR_RELATIVE_POSE);
+    f.t0 = map_pose ? 0 : o.t0;
     f.t1 = o.t1;
-    const Eigen::Quaterniond q(o.T_B0_B1.R);
-    for (int i = 0; i < 3; ++i) f.translation[i] = o.T_B0_B1.t(i);
+    const Pose& T = map_pose ? o.T_M_B : o.T_B0_B1;
+    const Mat6& cov = map_pose ? o.map_covariance : o.covariance;
+    const Eigen::Quaterniond q(T.R);
+    for (int i = 0; i < 3; ++i) f.translation[i] = T.t(i);
     f.rotation[0] = q.x();
     f.rotation[1] = q.y();
     f.rotation[2] = q.z();
     f.rotation[3] = q.w();
     for (int r = 0; r < 6; ++r)
-      for (int k = 0; k < 6; ++k) f.covariance[6 * r + k] = o.covariance(r, k);
+      for (int k = 0; k < 6; ++k) f.covariance[6 * r + k] = cov(r, k);
     const int32_t st = host_.submit(f);
     if (st != SOD_OK)
-      host_.warn("lidar: host rejected the relative pose factor at t=" + std::to_string(c.t) +
-                 " ns (status " + std::to_string(st) + ")");
-    if (o.degeneracy.isDegenerate())
+      host_.warn(std::string("lidar: host rejected the ") +
+                 (map_pose ? "map pose" : "relative pose") + " factor at t=" +
+                 std::to_string(c.t) + " ns (status " + std::to_string(st) + ")");
+    const DegeneracyResult& d = map_pose ? o.map_degeneracy : o.degeneracy;
+    if (d.isDegenerate())
       setHealth(SOD_HEALTH_DEGRADED, c.t,
-                "geometrically degenerate scan: " + o.degeneracy.summary() +
-                    " (body frame); covariance inflated along these directions");
+                "geometrically degenerate scan: " + d.summary() +
+                    (map_pose ? " (translation in the map frame, rotation in the LiDAR frame)"
+                              : " (body frame)") +
+                    "; covariance inflated along these directions");
     else
       setHealth(SOD_HEALTH_OK, c.t, "scan matching well constrained");
   }
@@ -160,5 +168,5 @@ class LidarPlugin : public Plugin {
 
 SUPERODOM_REGISTER_PLUGIN(superodom::lidar::LidarPlugin, "lidar", "0.1.0",
                           "LiDAR-inertial odometry: PCA features, multi-metric ICP on a dynamic "
-                          "octree map, degeneracy-aware relative pose factors",
-                          SOD_MEAS_POINT_CLOUD, SOD_FACTOR_RELATIVE_POSE)
+                          "octree map, degeneracy-aware relative or map pose factors",
+                          SOD_MEAS_POINT_CLOUD, SOD_FACTOR_RELATIVE_POSE | SOD_FACTOR_ABSOLUTE_POSE)

@@ -48,6 +48,28 @@ TEST(LidarOdometry, ExtrinsicConjugationJacobianMatchesNumericalDifferentiation)
   }
 }
 
+TEST(LidarOdometry, BodyPoseJacobianMatchesNumericalDifferentiation) {
+  std::mt19937 rng(11);
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (int trial = 0; trial < 10; ++trial) {
+    const Pose T_L_B = Pose::fromXyzRpy(n(rng), n(rng), n(rng), n(rng), n(rng), n(rng));
+    const Pose T_M_L = Pose::fromXyzRpy(5 * n(rng), 5 * n(rng), n(rng), 0.3 * n(rng),
+                                        0.3 * n(rng), n(rng));
+    const auto f = [&](const Pose& T) { return T * T_L_B; };
+    const Mat6 J = bodyPoseJacobian(T_M_L, T_L_B);
+    Mat6 Jn;
+    const double h = 1e-6;
+    for (int j = 0; j < 6; ++j) {
+      Vec6 e = Vec6::Zero();
+      e(j) = h;
+      Jn.col(j) = (boxminus(f(T_M_L.boxplus(e)), f(T_M_L)) -
+                   boxminus(f(T_M_L.boxplus(-e)), f(T_M_L))) /
+                  (2 * h);
+    }
+    EXPECT_LT((J - Jn).norm(), 1e-6) << J << "\n\n" << Jn;
+  }
+}
+
 TEST(LidarOdometry, DeskewRecoversTheSweepAtItsReferenceTime) {
   using namespace synthetic;  // NOLINT
   const int64_t t = 300000000;
@@ -165,6 +187,8 @@ TEST(LidarOdometry, ParamsAreValidatedWithTheirJsonPath) {
   EXPECT_DOUBLE_EQ(p.icp.reassociation_rotation, 0.004);
   EXPECT_EQ(p.icp.max_iterations, 4);
   EXPECT_DOUBLE_EQ(p.map.voxel_size, 3.0);
+  EXPECT_EQ(d.factor, LidarFactor::kRelativePose);
+  EXPECT_EQ(parseLidarParams(R"({"factor": "map_pose"})").factor, LidarFactor::kMapPose);
   auto message = [](const char* json) {
     try {
       parseLidarParams(json);
@@ -181,6 +205,9 @@ TEST(LidarOdometry, ParamsAreValidatedWithTheirJsonPath) {
             std::string::npos);
   EXPECT_NE(message(R"({"min_range": 5, "max_range": 2})").find("params/min_range"),
             std::string::npos);
+  EXPECT_EQ(message(R"({"factor": "absolute"})")
+                .rfind("params/factor: must be \"relative_pose\" or \"map_pose\"", 0),
+            0u);
   EXPECT_NE(message("[1]").find("params: expected an object"), std::string::npos);
 }
 

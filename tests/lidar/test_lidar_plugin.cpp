@@ -224,6 +224,89 @@ TEST_F(LidarPluginTest, CorridorReportsDegradedAlongXThenRecovers) {
   for (const auto& h : host.health) std::cout << "health " << h.first << ": " << h.second << "\n";
 }
 
+// params.factor "map_pose": the scan-to-map registrations as ABSOLUTE_POSE factors T_W_B. The
+// map frame is the host's world frame at the first predicted scan, so the factors must equal the
+// truth carried into that frame: T_W_B = T_pred(0) T_true(0)^-1 T_true(t).
+TEST_F(LidarPluginTest, MapPoseFactorsAreAbsoluteInTheFirstPredictedFrame) {
+  FakeHost host;
+  host.predictions = false;  // before the IMU is initialised: no map, no factor, no complaint
+  void* inst = create(host, R"({"factor": "map_pose"})");
+  ASSERT_EQ(feed(inst, "velodyne", 0, makeSweep(0, 0.4), true), SOD_OK);
+  ASSERT_EQ(feed(inst, "velodyne", 50000000, makeSweep(50000000, 0.4), true), SOD_OK);
+  EXPECT_TRUE(host.factors.empty());
+  EXPECT_TRUE(host.health.empty());
+  host.predictions = true;
+  const int n = 8;
+  const int64_t t_first = 100000000;
+  for (int k = 0; k < n; ++k) {
+    const int64_t t = t_first + 100 * 1000000LL * k;
+    ASSERT_EQ(feed(inst, "velodyne", t, makeSweep(t, 0.4), true), SOD_OK);
+  }
+  desc_->destroy(inst);
+  ASSERT_EQ(host.factors.size(), static_cast<size_t>(n - 1));
+  const double ts0 = static_cast<double>(t_first) / kNsPerS;
+  const Pose T_W_true = predictedPose(ts0) * truePose(ts0).inverse();
+  double worst_t = 0, worst_r = 0;
+  for (const auto& f : host.factors) {
+    EXPECT_EQ(f.kind, SOD_FACTOR_ABSOLUTE_POSE);
+    const Pose truth = T_W_true * truePose(static_cast<double>(f.t1) / kNsPerS);
+    Pose est;
+    est.t = Vec3(f.translation[0], f.translation[1], f.translation[2]);
+    est.R = Eigen::Quaterniond(f.rotation[3], f.rotation[0], f.rotation[1], f.rotation[2])
+                .toRotationMatrix();
+    worst_t = std::max(worst_t, (est.t - truth.t).norm());
+    worst_r = std::max(worst_r, logSO3(truth.R.transpose() * est.R).norm());
+    Mat6 C;
+    for (int i = 0; i < 36; ++i) C(i / 6, i % 6) = f.covariance[i];
+    EXPECT_LT((C - C.transpose()).cwiseAbs().maxCoeff(), 1e-12);
+    EXPECT_EQ(Eigen::LLT<Mat6>(C).info(), Eigen::Success);
+    EXPECT_LT(C.diagonal().maxCoeff(), 1e-3);  // the hall is well constrained
+  }
+  std::cout << "map pose: worst error " << worst_t * 100 << " cm, " << worst_r * 180 / M_PI
+            << " deg\n";
+  // Same bounds as the relative factors: each map pose is one registration against the map.
+  EXPECT_LT(worst_t, 0.02);
+  EXPECT_LT(worst_r, 0.2 * M_PI / 180);
+  EXPECT_EQ(host.countLogs(SOD_LOG_WARN), 0);
+}
+
+// In the corridor the map pose carries (almost) no information along the axis, which is x of
+// the map frame here: map_degenerate_variance, not the relative factors' degenerate_variance.
+TEST_F(LidarPluginTest, MapPoseInACorridorHasNoInformationAlongTheAxis) {
+  FakeHost host;
+  void* inst = create(host, R"({"max_range": 9.0, "factor": "map_pose"})");
+  for (int k = 0; k < 8; ++k) {
+    const int64_t t = 100 * 1000000LL * k;
+    ASSERT_EQ(feed(inst, "velodyne", t, makeSweep(t, 0.5, kCorridorWorld), true), SOD_OK);
+  }
+  desc_->destroy(inst);
+  ASSERT_FALSE(host.health.empty());
+  EXPECT_EQ(host.health.front().first, SOD_HEALTH_DEGRADED);
+  EXPECT_NE(host.health.front().second.find("translation along x (translation in the map frame"),
+            std::string::npos)
+      << host.health.front().second;
+  ASSERT_EQ(host.factors.size(), 7u);
+  const Pose T_W_true = predictedPose(0.0) * truePose(0.0).inverse();
+  const Vec3 axis_W = T_W_true.R * Vec3::UnitX();
+  // While the end wall is out of range the axis carries map_degenerate_variance (1e6), not the
+  // relative factors' 1e2. (In this one-ring-deep map z and pitch can be degenerate together,
+  // and then x keeps only what the coupling leaves, ~1e3 m^2; y and pitch are not asserted here,
+  // see CorridorReportsDegradedAlongXThenRecovers.)
+  int axis_free = 0;
+  for (const auto& f : host.factors) {
+    Mat6 C;
+    for (int i = 0; i < 36; ++i) C(i / 6, i % 6) = f.covariance[i];
+    EXPECT_EQ(Eigen::LLT<Mat6>(C).info(), Eigen::Success);
+    axis_free += axis_W.dot(C.topLeftCorner<3, 3>() * axis_W) > 0.9e6;
+  }
+  EXPECT_GE(axis_free, 3);
+  Mat6 L;
+  for (int i = 0; i < 36; ++i) L(i / 6, i % 6) = host.factors.back().covariance[i];
+  EXPECT_LT(L.diagonal().maxCoeff(), 1e-3);  // the end wall is in range: x is observed again
+  EXPECT_EQ(host.health.back().first, SOD_HEALTH_OK) << host.health.back().second;
+  for (const auto& h : host.health) std::cout << "health " << h.first << ": " << h.second << "\n";
+}
+
 TEST_F(LidarPluginTest, CloudsWithoutTimeLogExactlyOneWarning) {
   FakeHost host;
   void* inst = create(host, "{}");
