@@ -81,6 +81,38 @@ struct KnnCollector {
   }
 };
 
+// The same selection for small k (every k the pipeline uses), with the candidates' points in a
+// fixed pool and only their distances and pool slots kept sorted: an insertion moves 9 bytes per
+// entry instead of a 32-byte Neighbor (the largest single cost of a k-NN query in the LIO
+// profile). Identical results: the farthest is evicted first, ties keep insertion order.
+struct SmallKnnCollector {
+  static constexpr int kMaxK = 32;
+  int k;
+  double bound2;
+  int n = 0;
+  double d2[kMaxK];         // ascending
+  uint8_t slot[kMaxK];      // pool slot of the i-th nearest
+  Eigen::Vector3d pool[kMaxK];
+  void accept(const Eigen::Vector3d& p, double d) {
+    if (d > bound2) return;
+    int s = n;
+    if (n == k) s = slot[--n];  // the farthest leaves; its slot takes p
+    pool[s] = p;
+    int i = n++;
+    while (i > 0 && d2[i - 1] > d) {
+      d2[i] = d2[i - 1];
+      slot[i] = slot[i - 1];
+      --i;
+    }
+    d2[i] = d;
+    slot[i] = static_cast<uint8_t>(s);
+    if (n == k) bound2 = d2[k - 1];
+  }
+  void write(std::vector<Neighbor>* out) const {
+    for (int i = 0; i < n; ++i) out->push_back(Neighbor{pool[slot[i]], d2[i]});
+  }
+};
+
 struct RadiusCollector {
   double bound2;
   std::vector<Neighbor>* found;
@@ -98,7 +130,21 @@ struct MomentCollector {
     const Eigen::Vector3d d = p - m->origin;
     ++m->count;
     m->sum += d;
-    m->outer.noalias() += d * d.transpose();
+    // The upper triangle only (6 of 9 products); finish() mirrors it, which gives the same
+    // bits as the full outer product (d_i d_j == d_j d_i exactly).
+    Eigen::Matrix3d& o = m->outer;
+    o(0, 0) += d.x() * d.x();
+    o(0, 1) += d.x() * d.y();
+    o(0, 2) += d.x() * d.z();
+    o(1, 1) += d.y() * d.y();
+    o(1, 2) += d.y() * d.z();
+    o(2, 2) += d.z() * d.z();
+  }
+  void finish() {
+    Eigen::Matrix3d& o = m->outer;
+    o(1, 0) = o(0, 1);
+    o(2, 0) = o(0, 2);
+    o(2, 1) = o(1, 2);
   }
 };
 
@@ -225,21 +271,38 @@ void DynamicOctreeMap::eraseVoxel(int32_t voxel) {
 // Insertion.
 
 size_t DynamicOctreeMap::insert(const std::vector<Eigen::Vector3d>& points) {
-  size_t stored = 0;
-  // Consecutive scan points mostly fall in the same voxel: remember the last one (by index:
-  // adding a voxel may move the voxel array).
+  // Pass 1: the voxel of every point, in input order (so voxels are created in the same order
+  // as point-by-point insertion). Consecutive scan points often share a voxel: the last one is
+  // remembered (by index: adding a voxel may move the voxel array).
+  thread_local std::vector<int32_t> voxel_of, order, start;
+  voxel_of.assign(points.size(), -1);
   uint64_t last_key = 0;
   int32_t last = -1;
-  for (const auto& p : points) {
+  for (size_t i = 0; i < points.size(); ++i) {
     Index idx;
-    if (!indexOf(p, &idx)) continue;
+    if (!indexOf(points[i], &idx)) continue;
     const uint64_t key = pack(idx);
     if (last < 0 || key != last_key) {
       last = findOrAddVoxel(idx);
       last_key = key;
     }
-    if (insertIntoVoxel(voxels_[last], p)) ++stored;
+    voxel_of[i] = last;
   }
+  // Pass 2: the points grouped by voxel (a stable counting sort, so each voxel receives its
+  // points in input order and the map is the same as with point-by-point insertion). A sweep
+  // arrives in firing order, which jumps between voxels at every point; grouped, a voxel's
+  // nodes and leaf blocks are fetched from memory once instead of once per point (the density
+  // test made the insertion bound by those cache misses).
+  start.assign(voxels_.size() + 1, 0);
+  for (const int32_t v : voxel_of)
+    if (v >= 0) ++start[v + 1];
+  for (size_t v = 0; v < voxels_.size(); ++v) start[v + 1] += start[v];
+  order.resize(static_cast<size_t>(start[voxels_.size()]));
+  for (size_t i = 0; i < points.size(); ++i)
+    if (voxel_of[i] >= 0) order[start[voxel_of[i]]++] = static_cast<int32_t>(i);
+  size_t stored = 0;
+  for (const int32_t i : order)
+    if (insertIntoVoxel(voxels_[voxel_of[i]], points[i])) ++stored;
   num_points_ += stored;
   return stored;
 }
@@ -491,7 +554,9 @@ void DynamicOctreeMap::searchSphere(const Eigen::Vector3d& q, double r, Collecto
         const double d = std::abs(q[a] - (i + 0.5) * vs) - half;
         gap[a][i - lo[a]] = d > 0.0 ? d * d : 0.0;
       }
-    std::array<std::pair<double, uint64_t>, kSmall> cand;
+    // Plain arrays, left uninitialised (an array of std::pair would be zeroed on every query).
+    double cand_d2[kSmall];
+    uint64_t cand_key[kSmall];
     int m = 0;
     for (int32_t x = lo[0]; x <= hi[0]; ++x)
       for (int32_t y = lo[1]; y <= hi[1]; ++y)
@@ -499,15 +564,17 @@ void DynamicOctreeMap::searchSphere(const Eigen::Vector3d& q, double r, Collecto
           const double d2 = gap[0][x - lo[0]] + gap[1][y - lo[1]] + gap[2][z - lo[2]];
           if (d2 > r2) continue;
           int j = m++;
-          while (j > 0 && cand[j - 1].first > d2) {
-            cand[j] = cand[j - 1];
+          while (j > 0 && cand_d2[j - 1] > d2) {
+            cand_d2[j] = cand_d2[j - 1];
+            cand_key[j] = cand_key[j - 1];
             --j;
           }
-          cand[j] = {d2, pack(Index{x, y, z})};
+          cand_d2[j] = d2;
+          cand_key[j] = pack(Index{x, y, z});
         }
     for (int i = 0; i < m; ++i) {
-      if (cand[i].first > c.bound2) break;
-      const int32_t v = findVoxel(cand[i].second);
+      if (cand_d2[i] > c.bound2) break;
+      const int32_t v = findVoxel(cand_key[i]);
       if (v >= 0) searchVoxel(voxels_[v], q, c);
     }
     return;
@@ -540,6 +607,15 @@ void DynamicOctreeMap::knn(const Eigen::Vector3d& q, int k, double max_radius,
                            std::vector<Neighbor>* out) const {
   out->clear();
   if (k <= 0 || !(max_radius > 0.0) || !q.allFinite()) return;
+  if (k <= SmallKnnCollector::kMaxK) {
+    SmallKnnCollector c;
+    c.k = k;
+    c.bound2 = max_radius * max_radius;
+    searchSphere(q, max_radius, c);
+    out->reserve(static_cast<size_t>(k));
+    c.write(out);
+    return;
+  }
   out->reserve(static_cast<size_t>(k) + 1);
   KnnCollector c{static_cast<size_t>(k), max_radius * max_radius, out};
   searchSphere(q, max_radius, c);
@@ -566,6 +642,7 @@ void DynamicOctreeMap::radiusMoments(const Eigen::Vector3d& q, double r, PointMo
   if (!(r > 0.0) || !q.allFinite()) return;
   MomentCollector c{r * r, out};
   searchSphere(q, r, c);
+  c.finish();
 }
 
 void DynamicOctreeMap::radius(const Eigen::Vector3d& q, double r,

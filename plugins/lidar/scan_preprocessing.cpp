@@ -182,18 +182,32 @@ std::vector<Vec3> voxelDownsample(const std::vector<Vec3>& points, double voxel_
   std::vector<Vec3> kept;
   kept.reserve(std::min<size_t>(points.size(), 8192));
   const double inv = 1.0 / voxel_size;
+  // The keys of the last kRecent points (0 = none; a packed key is never 0). A spinning LiDAR
+  // delivers its points column by column (VLP-16: 16 lasers per firing), so a point usually
+  // shares its voxel with the same laser's point one column earlier (kRecent points back), or
+  // with the point just before it: such a key is already in the set and needs no probe.
+  constexpr size_t kRecent = 16;
+  uint64_t recent[kRecent] = {};
+  size_t n_seen = 0;
   for (const auto& p : points) {
     if (!p.allFinite()) continue;
     const int64_t k[3] = {floorIndex(p.x() * inv), floorIndex(p.y() * inv),
                           floorIndex(p.z() * inv)};
+    uint64_t& back = recent[n_seen % kRecent];  // the key of the point kRecent back
+    const uint64_t previous = recent[(n_seen + kRecent - 1) % kRecent];
+    ++n_seen;
     if (std::abs(k[0]) >= kPackLimit || std::abs(k[1]) >= kPackLimit ||
         std::abs(k[2]) >= kPackLimit) {
+      back = 0;
       if (far_keys.insert({k[0], k[1], k[2]}).second) kept.push_back(p);
       continue;
     }
     const uint64_t key = (static_cast<uint64_t>(k[0] + kPackLimit + 1) << 42) |
                          (static_cast<uint64_t>(k[1] + kPackLimit + 1) << 21) |
                          static_cast<uint64_t>(k[2] + kPackLimit + 1);
+    const bool seen = key == back || key == previous;
+    back = key;
+    if (seen) continue;
     const size_t mask = slots.size() - 1;
     for (size_t slot = slotOf(key);; slot = (slot + 1) & mask) {
       if (slots[slot] == 0) {

@@ -7,8 +7,10 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <random>
 
 namespace superodom {
@@ -110,7 +112,7 @@ TEST(DynamicOctreeMap, KnnAndRadiusEqualBruteForce) {
   std::vector<Eigen::Vector3d> queries(300);
   for (auto& q : queries) q = Eigen::Vector3d(u(rng), u(rng), 0.3 * u(rng));
   // r = 2.5 spans more than 27 voxels: the large-sphere path.
-  expectQueriesEqualBruteForce(map, queries, {0.3, 1.0, 2.5}, {1, 5, 20});
+  expectQueriesEqualBruteForce(map, queries, {0.3, 1.0, 2.5}, {1, 5, 20, 32, 40});
 }
 
 // Scan-like data: points on the floor and walls of a room, some on exact grid lines (ties), with
@@ -199,6 +201,71 @@ TEST(DynamicOctreeMap, DensityBoundKeepsPointsApartWithinAVoxel) {
       const Eigen::Vector3d a = (p / 2.0).array().floor(), b = (nn[1].point / 2.0).array().floor();
       EXPECT_NE(a, b);
     }
+  }
+}
+
+// The density test decides exactly like the definition: a point is stored iff its voxel holds
+// fewer than max_points_per_voxel points and none within min_point_spacing (exact distance to
+// the stored, float-offset points). Checked against that rule applied point by point, on
+// surfaces near leaf and voxel faces (where the leaf-first shortcut has to fall back to the
+// voxel search) and with points just inside and outside the spacing, for two leaf shapes.
+TEST(DynamicOctreeMap, DensityBoundEqualsThePointByPointRule) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-3.0, 3.0), jitter(-0.02, 0.02);
+  std::vector<Eigen::Vector3d> pts;
+  for (int i = 0; i < 6000; ++i) {
+    // A floor, a wall at a voxel face (x = 2) and one at a leaf face (y = 0.5 in 2 m voxels).
+    const int s = i % 3;
+    const double a = u(rng), b = u(rng);
+    if (s == 0) pts.emplace_back(a, b, jitter(rng));
+    if (s == 1) pts.emplace_back(2.0 + jitter(rng), a, 0.5 * b);
+    if (s == 2) pts.emplace_back(a, 0.5 + jitter(rng), 0.5 * b);
+  }
+  // Copies just inside and just outside the spacing of earlier points (not exactly at it: there
+  // the last bit of the distance depends on the order of the three squares' sum).
+  for (int i = 0; i < 300; ++i)
+    pts.push_back(pts[i] + Eigen::Vector3d(i % 2 ? 0.0999 : 0.1001, 0.0, 0.0));
+  for (const auto& [capacity, min_leaf] :
+       std::vector<std::pair<int, double>>{{64, 0.4}, {8, 0.05}}) {
+    DynamicOctreeMapParams params;
+    params.voxel_size = 2.0;
+    params.min_point_spacing = 0.1;
+    params.max_points_per_voxel = 400;
+    params.leaf_capacity = capacity;
+    params.min_leaf_size = min_leaf;
+    DynamicOctreeMap map(params);
+    // Reference: per voxel, the stored points as the map represents them (centre + float
+    // offset), tested by brute force.
+    std::map<std::array<int64_t, 3>, std::vector<Eigen::Vector3d>> ref;
+    size_t expected = 0;
+    for (size_t start = 0; start < pts.size(); start += 1000) {
+      const std::vector<Eigen::Vector3d> batch(
+          pts.begin() + start, pts.begin() + std::min(pts.size(), start + 1000));
+      for (const auto& p : batch) {
+        const Eigen::Vector3d f = (p / 2.0).array().floor();
+        auto& stored = ref[{static_cast<int64_t>(f.x()), static_cast<int64_t>(f.y()),
+                            static_cast<int64_t>(f.z())}];
+        if (static_cast<int>(stored.size()) >= params.max_points_per_voxel) continue;
+        const Eigen::Vector3d center = (f + Eigen::Vector3d::Constant(0.5)) * 2.0;
+        bool near = false;
+        for (const auto& s : stored) near = near || (s - p).squaredNorm() <= 0.1 * 0.1;
+        if (near) continue;
+        stored.push_back(center + (p - center).cast<float>().cast<double>());
+        ++expected;
+      }
+      map.insert(batch);
+      ASSERT_EQ(map.numPoints(), expected) << "capacity " << capacity;
+    }
+    std::vector<std::array<double, 3>> got, want;
+    for (const auto& p : map.points()) got.push_back({p.x(), p.y(), p.z()});
+    for (const auto& [key, stored] : ref)
+      for (const auto& p : stored) want.push_back({p.x(), p.y(), p.z()});
+    std::sort(got.begin(), got.end());
+    std::sort(want.begin(), want.end());
+    // The same points (to the float offsets' rounding: the reference rounds its own offsets).
+    ASSERT_EQ(got.size(), want.size());
+    for (size_t i = 0; i < got.size(); ++i)
+      for (int a = 0; a < 3; ++a) ASSERT_NEAR(got[i][a], want[i][a], 1e-6) << "capacity " << capacity;
   }
 }
 
