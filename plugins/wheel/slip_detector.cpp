@@ -92,7 +92,8 @@ SlipDetector::Verdict SlipDetector::update(double d2, double d2_wheel) {
     // uncertain, yet a slip that lasts seconds still drags the velocity through every factor.
     const double needed = std::isfinite(d2) ? d2 / config_.gate_chi2 : config_.covariance_scale;
     const double own = std::isfinite(d2_wheel) ? d2_wheel : config_.covariance_scale;
-    v.inflation = std::max({config_.covariance_scale, needed, own});
+    v.inflation = std::min(std::max({config_.covariance_scale, needed, own}),
+                           std::max(config_.covariance_scale, config_.max_covariance_scale));
   }
   return v;
 }

@@ -59,6 +59,10 @@ struct SlipConfig {
   bool enabled = true;
   double gate_chi2 = 22.46;         // chi-square(6 dof) 99.9 % quantile
   double covariance_scale = 100.0;  // minimum covariance inflation while slipping
+  // Upper bound on the inflation. At 1e6 a factor of 1 cm / 0.5 deg becomes 10 m / 500 deg: no
+  // information left. Beyond it the disagreement only grows the numbers: a wheel spin whose own
+  // d2_wheel reaches 1e12 would otherwise scale the covariance by 1e12.
+  double max_covariance_scale = 1e6;
   int recovery_factors = 5;
   // How long a factor may wait for the IMU prediction to cover its end time [s] (plugin only).
   double max_delay_s = 0.25;

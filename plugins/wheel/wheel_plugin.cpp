@@ -93,6 +93,8 @@ WheelParams parseWheelParams(const std::string& json_text) {
     p.slip.gate_chi2 = s.get("gate_chi2", p.slip.gate_chi2, positive);
     p.slip.covariance_scale =
         s.get("covariance_scale", p.slip.covariance_scale, jp::Range::atLeast(1.0));
+    p.slip.max_covariance_scale =
+        s.get("max_covariance_scale", p.slip.max_covariance_scale, jp::Range::atLeast(1.0));
     p.slip.recovery_factors =
         s.get("recovery_factors", p.slip.recovery_factors, jp::Range::atLeast(1));
     p.slip.max_delay_s = s.get("max_delay_s", p.slip.max_delay_s, non_negative);
