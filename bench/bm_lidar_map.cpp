@@ -20,12 +20,18 @@
 //   4 passes of ~5300 k = 8 queries and ~370 radius queries per pass (6000 / 16 = 375).
 //   {2, 16, 1500}: the pipeline at e08e564 (at most 1500 registration points, re-association
 //   only after large steps): ~2300 k = 8 and ~160 radius queries per scan.
+//   A fourth arg `moments` says what a radius query delivers: 0 = the hits themselves (octree
+//   radiusUnordered, FLANN radiusSearch), 1 = what the pipeline uses since 21ced47, the count,
+//   sum and outer-product sum of the hits about the query (octree radiusMoments, accumulated in
+//   the search; FLANN radiusSearch followed by the same sums over its hits). Both definitions
+//   run for {2, 16, 1500}, so old and new figures stay comparable.
 // Then the update: scan k enters the map; voxels beyond map_radius = 150 m are dropped.
 //   BM_OctreeMapUpdateQuery  DynamicOctreeMap (pipeline defaults): queries + insert + drop.
 //   BM_KdTreeRebuildQuery    PCL KdTreeFLANN rebuilt on the same local map (the octree's points
 //                            after the update, copied outside the timed section) + the same
 //                            queries (nearestKSearch k = 8, hits beyond 1 m discarded;
-//                            radiusSearch unsorted).
+//                            radiusSearch unsorted, plus the moments over its hits when
+//                            moments = 1).
 // The reported time is the thread CPU time of the timed sections summed over the 300 scans
 // (manual time, robust to other processes on the machine); counters split it into queries and
 // update and give the per-scan median; the neighbour counts must agree between the two.
@@ -133,10 +139,11 @@ void report(benchmark::State& state, const Totals& t, size_t map_points) {
 // {passes, radius_every, points} = the old 6000 k-NN queries, the pipeline's load at c4bd9d8,
 // and its load after the per-scan speed work (e08e564).
 void mapLoads(benchmark::internal::Benchmark* b) {
-  b->ArgNames({"passes", "radius_every", "points"})
-      ->Args({1, 0, 6000})
-      ->Args({4, 16, 6000})
-      ->Args({2, 16, 1500})
+  b->ArgNames({"passes", "radius_every", "points", "moments"})
+      ->Args({1, 0, 6000, 0})
+      ->Args({4, 16, 6000, 0})
+      ->Args({2, 16, 1500, 0})
+      ->Args({2, 16, 1500, 1})
       ->Iterations(1)
       ->UseManualTime()
       ->Unit(benchmark::kMillisecond);
@@ -147,8 +154,11 @@ void BM_OctreeMapUpdateQuery(benchmark::State& state) {
   const int passes = static_cast<int>(state.range(0));
   const int radius_every = static_cast<int>(state.range(1));
   const size_t max_points = static_cast<size_t>(state.range(2));
+  const bool moments = state.range(3) != 0;
   for (auto _ : state) {
     sl::DynamicOctreeMap map;
+    sl::PointMoments m;
+    double moment_trace = 0.0;  // consumed, so the sums cannot be optimised away
     std::vector<sl::Neighbor> nn;
     std::vector<sl::Vec3> queries;
     Totals t;
@@ -161,8 +171,14 @@ void BM_OctreeMapUpdateQuery(benchmark::State& state) {
           map.knn(queries[i], kNeighbors, kMaxDistance, &nn);
           t.knn_found += nn.size();
           if (radius_every > 0 && i % radius_every == 0) {
-            map.radiusUnordered(queries[i], kRingArcRadius, &nn);
-            t.radius_found += nn.size();
+            if (moments) {
+              map.radiusMoments(queries[i], kRingArcRadius, &m);
+              t.radius_found += m.count;
+              moment_trace += m.outer.trace();
+            } else {
+              map.radiusUnordered(queries[i], kRingArcRadius, &nn);
+              t.radius_found += nn.size();
+            }
           }
         }
         const double dt = threadCpuSeconds() - a;
@@ -177,6 +193,7 @@ void BM_OctreeMapUpdateQuery(benchmark::State& state) {
       t.per_scan.push_back(scan_time + dt);
     }
     report(state, t, map.numPoints());
+    state.counters["moment_trace"] = moment_trace;
   }
 }
 BENCHMARK(BM_OctreeMapUpdateQuery)->Apply(mapLoads);
@@ -186,8 +203,10 @@ void BM_KdTreeRebuildQuery(benchmark::State& state) {
   const int passes = static_cast<int>(state.range(0));
   const int radius_every = static_cast<int>(state.range(1));
   const size_t max_points = static_cast<size_t>(state.range(2));
+  const bool moments = state.range(3) != 0;
   for (auto _ : state) {
     sl::DynamicOctreeMap local_map;  // defines the local map's content (untimed)
+    double moment_trace = 0.0;
     pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
     pcl::KdTreeFLANN<pcl::PointXYZ> tree(/*sorted=*/false);  // the radius hits in any order
     std::vector<int> idx(kNeighbors);
@@ -205,8 +224,28 @@ void BM_KdTreeRebuildQuery(benchmark::State& state) {
                                 static_cast<float>(queries[i].z()));
           const int n = tree.nearestKSearch(p, kNeighbors, idx, d2);
           for (int m = 0; m < n; ++m) t.knn_found += d2[m] <= kMaxDistance * kMaxDistance;
-          if (radius_every > 0 && i % radius_every == 0)
-            t.radius_found += tree.radiusSearch(p, kRingArcRadius, idx, d2);
+          if (radius_every > 0 && i % radius_every == 0) {
+            const int n_hits = tree.radiusSearch(p, kRingArcRadius, idx, d2);
+            t.radius_found += n_hits;
+            if (moments) {
+              // The same sums as DynamicOctreeMap::radiusMoments, about the query [m, m^2].
+              sl::PointMoments m;
+              m.origin = queries[i];
+              for (int h = 0; h < n_hits; ++h) {
+                const pcl::PointXYZ& c = (*cloud)[idx[h]];
+                const sl::Vec3 d = sl::Vec3(c.x, c.y, c.z) - m.origin;
+                ++m.count;
+                m.sum += d;
+                m.outer(0, 0) += d.x() * d.x();
+                m.outer(0, 1) += d.x() * d.y();
+                m.outer(0, 2) += d.x() * d.z();
+                m.outer(1, 1) += d.y() * d.y();
+                m.outer(1, 2) += d.y() * d.z();
+                m.outer(2, 2) += d.z() * d.z();
+              }
+              moment_trace += m.outer.trace();
+            }
+          }
         }
         const double dt = threadCpuSeconds() - a;
         t.query += dt;
@@ -227,6 +266,7 @@ void BM_KdTreeRebuildQuery(benchmark::State& state) {
       t.per_scan.push_back(scan_time + dt);
     }
     report(state, t, cloud->size());
+    state.counters["moment_trace"] = moment_trace;
   }
 }
 BENCHMARK(BM_KdTreeRebuildQuery)->Apply(mapLoads);

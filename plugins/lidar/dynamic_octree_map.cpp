@@ -90,8 +90,8 @@ struct SmallKnnCollector {
   int k;
   double bound2;
   int n = 0;
-  double d2[kMaxK];         // ascending
-  uint8_t slot[kMaxK];      // pool slot of the i-th nearest
+  double d2[kMaxK];     // ascending
+  uint8_t slot[kMaxK];  // pool slot of the i-th nearest
   Eigen::Vector3d pool[kMaxK];
   void accept(const Eigen::Vector3d& p, double d) {
     if (d > bound2) return;

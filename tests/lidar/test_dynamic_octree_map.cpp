@@ -239,8 +239,8 @@ TEST(DynamicOctreeMap, DensityBoundEqualsThePointByPointRule) {
     std::map<std::array<int64_t, 3>, std::vector<Eigen::Vector3d>> ref;
     size_t expected = 0;
     for (size_t start = 0; start < pts.size(); start += 1000) {
-      const std::vector<Eigen::Vector3d> batch(
-          pts.begin() + start, pts.begin() + std::min(pts.size(), start + 1000));
+      const std::vector<Eigen::Vector3d> batch(pts.begin() + start,
+                                               pts.begin() + std::min(pts.size(), start + 1000));
       for (const auto& p : batch) {
         const Eigen::Vector3d f = (p / 2.0).array().floor();
         auto& stored = ref[{static_cast<int64_t>(f.x()), static_cast<int64_t>(f.y()),
@@ -265,7 +265,8 @@ TEST(DynamicOctreeMap, DensityBoundEqualsThePointByPointRule) {
     // The same points (to the float offsets' rounding: the reference rounds its own offsets).
     ASSERT_EQ(got.size(), want.size());
     for (size_t i = 0; i < got.size(); ++i)
-      for (int a = 0; a < 3; ++a) ASSERT_NEAR(got[i][a], want[i][a], 1e-6) << "capacity " << capacity;
+      for (int a = 0; a < 3; ++a)
+        ASSERT_NEAR(got[i][a], want[i][a], 1e-6) << "capacity " << capacity;
   }
 }
 
