@@ -13,6 +13,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <sstream>
 
 namespace superodom {
@@ -38,15 +39,6 @@ int dimensionOf(uint32_t kind) {
   return kind == SOD_FACTOR_RELATIVE_POSE || kind == SOD_FACTOR_ABSOLUTE_POSE ? 6 : 3;
 }
 
-// chi^2 bound of a `dof`-dimensional residual matching the two-sided probability of a
-// `sigmas`-sigma scalar gate: P(|N(0,1)| <= sigmas) = P(chi2_dof <= bound).
-double chiSquareBound(int dof, double sigmas) {
-  boost::math::normal_distribution<double> n;
-  const double p = 1.0 - 2.0 * boost::math::cdf(boost::math::complement(n, sigmas));
-  boost::math::chi_squared_distribution<double> c(dof);
-  return boost::math::quantile(c, std::min(p, 1.0 - 1e-15));
-}
-
 RobustLoss lossOf(const Weighting& w) { return w.robust_loss; }
 
 const char* healthName(sod_health_state s) {
@@ -61,6 +53,16 @@ const char* healthName(sod_health_state s) {
 }
 
 }  // namespace
+
+double chiSquareGateBound(int dof, double sigmas) {
+  // Through the tail probability q = P(|N(0,1)| > sigmas), not 1 - q: 1 - q rounds to 1 in
+  // double beyond ~8 sigmas, and a cap there made every gate_sigmas above 8 act as 8.
+  boost::math::normal_distribution<double> n;
+  const double q = 2.0 * boost::math::cdf(boost::math::complement(n, sigmas));
+  if (!(q > std::numeric_limits<double>::min())) return std::numeric_limits<double>::infinity();
+  boost::math::chi_squared_distribution<double> c(dof);
+  return boost::math::quantile(boost::math::complement(c, q));
+}
 
 uint64_t FactorCounts::rejectedTotal() const {
   uint64_t n = 0;
@@ -568,7 +570,7 @@ bool Estimator::passesGate(const std::string& plugin, const sod_factor& f,
   }
   Eigen::LDLT<Eigen::MatrixXd> ldlt(S);
   *d2 = r.dot(ldlt.solve(r));
-  *bound = chiSquareBound(static_cast<int>(r.size()), sigmas);
+  *bound = chiSquareGateBound(static_cast<int>(r.size()), sigmas);
   return std::isfinite(*d2) && *d2 <= *bound;
 }
 

@@ -164,4 +164,9 @@ class Estimator : public HostServices {
   sod_time_ns history_span_ns_;
 };
 
+// chi^2 bound of a `dof`-dimensional residual with the two-sided probability of a `sigmas`-sigma
+// scalar gate: P(chi2_dof <= bound) = P(|N(0,1)| <= sigmas). Infinite when that tail probability
+// underflows (beyond ~37 sigmas): the gate is then open.
+double chiSquareGateBound(int dof, double sigmas);
+
 }  // namespace superodom

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 #include <superodom/plugin.hpp>
 
+#include <cmath>
 #include <random>
 
 namespace superodom {
@@ -149,6 +150,19 @@ TEST(Estimator, TracksSimulatedMotionAndEstimatesBiases) {
   EXPECT_LT(o.max_error_after_init, 0.05) << "keyframe position error [m]";
   const NavState& x = o.est->keyframes().back().state;
   EXPECT_LT((x.b_g - Sim{}.b_g).norm(), 1e-3) << x.b_g.transpose();
+}
+
+// The bound follows gate_sigmas beyond 8 sigmas (it used to be capped there) and matches the
+// chi-square quantiles: 3 sigmas in 1 dof is 9 exactly; 3 dof at 3 sigmas (p = 0.9973) is 14.16.
+TEST(Estimator, ChiSquareGateBoundFollowsSigmasBeyondEight) {
+  EXPECT_NEAR(chiSquareGateBound(1, 3.0), 9.0, 1e-9);
+  EXPECT_NEAR(chiSquareGateBound(1, 10.0), 100.0, 1e-6);
+  EXPECT_NEAR(chiSquareGateBound(3, 3.0), 14.156, 1e-3);
+  const double b8 = chiSquareGateBound(6, 8.0), b12 = chiSquareGateBound(6, 12.0);
+  EXPECT_NEAR(b8, 82.3, 0.1);  // the bound sim_lio's gate_sigmas 8 reports
+  EXPECT_GT(b12, 1.5 * b8);
+  EXPECT_LT(chiSquareGateBound(6, 20.0), chiSquareGateBound(6, 30.0));
+  EXPECT_TRUE(std::isinf(chiSquareGateBound(6, 1000.0)));
 }
 
 TEST(Estimator, GateRejectsAFactorOneMetreOff) {
