@@ -28,7 +28,12 @@ struct DepthMapParams {
   double range_sigma = 0.02;     // LiDAR range noise [m]
   double relative_sigma = 0.01;  // extrinsic, time sync and prediction error, x depth
   double min_depth = 0.3, max_depth = 40.0;  // [m]
-  double min_incidence_cos = 0.15;           // ray vs plane normal: grazing planes give no depth
+  // Ray vs plane normal: grazing planes give no depth. An error e of the depth map across the
+  // plane (lateral pose, deskew, extrinsic) moves the ray's intersection by e / cos along the
+  // ray; on a corridor's side walls (cos < 0.4) that made the few depth-anchored landmarks pull
+  // the LiDAR-degenerate axis (sim_full corridor seed 2: 0.105 m at 0.15, 0.019 m at 0.4, the
+  // same as without LiDAR depth).
+  double min_incidence_cos = 0.4;
 };
 
 // A depth prior of one feature: z in the camera [m] and its standard deviation [m].

@@ -97,6 +97,8 @@ VisualOdometryParams parseVisualParams(const std::string& params_json) {
     q.good_reprojection_px = d.get<double>("good_reprojection_px", q.good_reprojection_px, pos);
     q.max_reprojection_px = d.get<double>("max_reprojection_px", q.max_reprojection_px, pos);
     q.recovery_frames = d.get<int>("recovery_frames", q.recovery_frames, jp::Range::atLeast(1));
+    q.reinit_keyframes = d.get<int>("reinit_keyframes", q.reinit_keyframes, jp::Range{0, 100});
+    q.reinit_at_start = d.get<bool>("reinit_at_start", q.reinit_at_start);
     d.finish();
   }
   {
@@ -180,6 +182,7 @@ void toGray(const sod_image_view& v, cv::Mat* out_ptr) {
 
 VisualOdometry::VisualOdometry(const Host& host, const VisualOdometryParams& params)
     : host_(host), p_(params), cam0_(params.camera), depth_map_(params.lidar_depth) {
+  reinitialising_ = p_.degradation.reinit_at_start;
   if (p_.camera_right) cam1_.emplace(*p_.camera_right);
   tracker_ = std::make_unique<FeatureTracker>(p_.front_end, cam0_);
 }
@@ -295,6 +298,8 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
     window_->reset();
     last_kf_t_.reset();
     last_kf_px_.clear();
+    keyframes_since_reset_ = 0;
+    reinitialising_ = true;
     setHealth(SOD_HEALTH_FAILED, t, fail);
     return;
   }
@@ -379,6 +384,7 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
   }
   WindowResult res = window_->addKeyframe(kf);
   ++counters_.keyframes;
+  ++keyframes_since_reset_;
   tracker_->removeFeatures(res.outliers);
   last_kf_t_ = t;
   last_kf_px_.clear();
@@ -412,6 +418,14 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
   }
   counters_.last_inflation = inflation;
   if (health_ == SOD_HEALTH_FAILED && health_reported_ && good_streak_ < d.recovery_frames) return;
+  if (reinitialising_ && keyframes_since_reset_ < d.reinit_keyframes) {
+    setHealth(SOD_HEALTH_DEGRADED, t,
+              "re-initialising: " + std::to_string(keyframes_since_reset_) + "/" +
+                  std::to_string(d.reinit_keyframes) + " keyframes in the new window");
+    ++counters_.held_factors;
+    return;
+  }
+  reinitialising_ = false;
   if (inflation > 1.0)
     setHealth(SOD_HEALTH_DEGRADED, t,
               "covariance x" + std::to_string(inflation).substr(0, 6) + ": " + why.str());

@@ -30,6 +30,16 @@ struct DegradationParams {
   double good_reprojection_px = 1.0;  // above -> DEGRADED, covariance x (rms / good)^2
   double max_reprojection_px = 3.0;   // above -> FAILED
   int recovery_frames = 3;            // consecutive usable frames before emitting again
+  // After the window was reset by an unusable frame (or, with reinit_at_start, at the first
+  // frame), no factor until this many keyframes have entered the new window (health DEGRADED
+  // "re-initialising"). A young window has no marginalisation prior and its scale rests on the
+  // first few depth-anchored landmarks, so consecutive factors from it carry the same-signed
+  // scale error, which the core fuses as independent. Off by default: in dark_room the loss
+  // against sim_lio shrank with the hold (seed 3: +10.2 / +5.3 / +5.0 / +0.3 % at 0 / 16 / 20 /
+  // 30 keyframes), but stairwell and dust lose the VIO after every brief "too few features"
+  // reset (sim_full stairwell median of 5 seeds 0.0238 -> 0.0306 m at 30).
+  int reinit_keyframes = 0;
+  bool reinit_at_start = false;
 };
 
 struct KeyframePolicy {
@@ -80,6 +90,7 @@ class VisualOdometry {
     int frames = 0, keyframes = 0, factors = 0, failed_frames = 0;
     int sweeps = 0;             // point clouds kept in the depth map
     int aligned_factors = 0;    // factors moved onto LiDAR sweep stamps
+    int held_factors = 0;       // keyframes without a factor while re-initialising
     int depth_priors = 0;       // features given a LiDAR depth (all keyframes)
     int last_depth_priors = 0;  // landmarks with a depth prior in the newest solve
     double last_reprojection_rms_px = 0;
@@ -129,6 +140,8 @@ class VisualOdometry {
   std::string health_reason_ = "init";
   bool health_reported_ = false;
   int good_streak_ = 0;
+  int keyframes_since_reset_ = 0;  // keyframes in the window since it was (re-)initialised
+  bool reinitialising_ = false;    // DegradationParams::reinit_keyframes applies
   // Keyframe bookkeeping.
   std::optional<sod_time_ns> last_kf_t_;
   std::map<uint64_t, Eigen::Vector2d> last_kf_px_;

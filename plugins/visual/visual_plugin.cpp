@@ -12,9 +12,20 @@ namespace superodom::visual {
 class VisualPlugin : public Plugin {
  public:
   VisualPlugin(const Host& host, const std::string& params_json)
-      : vo_(host, parseVisualParams(params_json)) {
+      : host_(host), vo_(host, parseVisualParams(params_json)) {
     // Deterministic and single-threaded inside one instance (the host runs instances in parallel).
     cv::setNumThreads(1);
+  }
+  void stop() override {
+    // One summary line per run (report.json has the factor counts, not these).
+    const auto& c = vo_.counters();
+    host_.info("visual: " + std::to_string(c.frames) + " frames (" +
+               std::to_string(c.failed_frames) + " unusable), " + std::to_string(c.keyframes) +
+               " keyframes, " + std::to_string(c.factors) + " factors (" +
+               std::to_string(c.aligned_factors) + " on LiDAR stamps, " +
+               std::to_string(c.held_factors) + " held while re-initialising), " +
+               std::to_string(c.sweeps) + " sweeps, " + std::to_string(c.depth_priors) +
+               " feature depths");
   }
   void onImage(const std::string& sensor, const sod_image_frame& frame) override {
     vo_.onImage(sensor, frame);
@@ -24,6 +35,7 @@ class VisualPlugin : public Plugin {
   }
 
  private:
+  Host host_;
   VisualOdometry vo_;
 };
 

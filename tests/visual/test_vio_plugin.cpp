@@ -1,6 +1,7 @@
 // The built module through dlopen (the real C ABI) with the fake host: degradation on black and
-// textureless images (health FAILED with reasons, no factors), recovery when texture returns,
-// finite factors with SPD covariances and increasing timestamps, and bad params rejected.
+// textureless images (health FAILED with reasons, no factors), recovery when texture returns
+// (after the re-initialisation hold: DEGRADED "re-initialising", no factor), finite factors with
+// SPD covariances and increasing timestamps, and bad params rejected.
 #include <dlfcn.h>
 #include <gtest/gtest.h>
 
@@ -42,7 +43,9 @@ TEST(VioPlugin, DegradesOnDarkAndTexturelessAndRecovers) {
   fh.loadEuroc();
   void* inst = nullptr;
   char err[256] = {0};
-  const std::string params = test::eurocParams();
+  // The 12 frames after the outage hold ~4 keyframes: a hold of 3 leaves room for a factor.
+  std::string params = test::eurocParams();
+  params.insert(params.size() - 1, ",\"degradation\":{\"reinit_keyframes\":3}");
   ASSERT_EQ(mod.d->create(&fh.api, params.c_str(), &inst, err, sizeof(err)), SOD_OK) << err;
   ASSERT_EQ(mod.d->start(inst, err, sizeof(err)), SOD_OK);
   const auto L = test::loadEurocImageList(0), R = test::loadEurocImageList(1);
@@ -71,16 +74,30 @@ TEST(VioPlugin, DegradesOnDarkAndTexturelessAndRecovers) {
   EXPECT_GE(std::count_if(factors_at.begin(), factors_at.end(), [](size_t i) { return i >= 28; }),
             1)
       << "recovers after the outage";
-  bool dark = false, textureless = false, recovered = false;
+  bool dark = false, textureless = false, reinitialising = false, recovered = false;
+  sod_time_ns reinit_t = 0;
   for (const auto& h : fh.health) {
     if (h.state == SOD_HEALTH_FAILED && h.reason.find("too dark: mean intensity 3/255") == 0)
       dark = true;
     if (h.state == SOD_HEALTH_FAILED && h.reason.find("textureless") == 0) textureless = true;
-    if (dark && textureless && h.state != SOD_HEALTH_FAILED) recovered = true;
+    if (dark && textureless && h.state == SOD_HEALTH_DEGRADED &&
+        h.reason.find("re-initialising: ") == 0 && !reinitialising) {
+      reinitialising = true;
+      reinit_t = h.t;
+    }
+    if (reinitialising && h.state == SOD_HEALTH_OK) recovered = true;
   }
   EXPECT_TRUE(dark);
   EXPECT_TRUE(textureless);
+  EXPECT_TRUE(reinitialising) << "the window refills before factors resume";
   EXPECT_TRUE(recovered);
+  // No factor reaches back into the young window: the first one after the outage starts after
+  // the re-initialisation began (at least two keyframes later).
+  for (const auto& f : fh.factors) {
+    if (f.t1 > L[20].t) {
+      EXPECT_GE(f.t0, reinit_t);
+    }
+  }
   // Every factor valid: finite, SPD, increasing and non-overlapping in time.
   EXPECT_TRUE(fh.rejections.empty());
   for (size_t k = 0; k < fh.factors.size(); ++k) {

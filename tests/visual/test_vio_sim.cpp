@@ -97,7 +97,7 @@ TEST(VioSim, LidarDepthFixesScale) {
   ASSERT_GE(mono.factors, 20u);
   ASSERT_GE(depth.factors, 20u);
   EXPECT_EQ(mono.depth_priors, 0);
-  EXPECT_GT(depth.depth_priors, 200);
+  EXPECT_GT(depth.depth_priors, 150);  // 181 (216 before grazing planes were excluded)
   // Monocular images alone do not observe the scale: the emitted sigma along the motion is at
   // the ceiling (max_output_sigma_translation); with LiDAR depth it is observed.
   EXPECT_GT(mono.median_scale_sigma, 0.5);
