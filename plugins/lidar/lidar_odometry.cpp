@@ -207,9 +207,9 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
   //     The covariance is then carried to [dp_M, dtheta_B] and floored.
   DegeneracyParams map_degeneracy = params_.degeneracy;
   map_degeneracy.degenerate_variance = params_.map_degenerate_variance;
-  out.map_degeneracy = analyzeDegeneracy(out.icp.normal_matrix, out.icp.residual_dimension,
-                                         out.icp.residual_variance * params_.residual_correlation,
-                                         map_degeneracy);
+  out.map_degeneracy =
+      analyzeDegeneracy(out.icp.normal_matrix, out.icp.residual_dimension,
+                        out.icp.residual_variance * params_.residual_correlation, map_degeneracy);
   const Mat6 H = bodyPoseJacobian(T_M_L, T_L_B_);
   out.map_covariance = H * out.map_degeneracy.covariance * H.transpose();
   out.map_covariance = 0.5 * (out.map_covariance + out.map_covariance.transpose());

@@ -53,11 +53,11 @@ struct LidarParams {
   DegeneracyParams degeneracy;
   // IMU prior: relative-motion covariance floors, and the fallback when the host's covariance
   // is missing or not positive-definite.
-  double prior_min_sigma_translation = 0.02;     // [m]
-  double prior_min_sigma_rotation = 0.005;       // [rad]
-  double prior_default_sigma_translation = 0.2;  // [m]
-  double prior_default_sigma_rotation = 0.05;    // [rad]
-  std::string map_output_pcd;                    // write the map here at stop ("" = do not)
+  double prior_min_sigma_translation = 0.02;        // [m]
+  double prior_min_sigma_rotation = 0.005;          // [rad]
+  double prior_default_sigma_translation = 0.2;     // [m]
+  double prior_default_sigma_rotation = 0.05;       // [rad]
+  std::string map_output_pcd;                       // write the map here at stop ("" = do not)
   LidarFactor factor = LidarFactor::kRelativePose;  // "relative_pose" | "map_pose"
   // Variance of a map pose along a degenerate direction [m^2 or rad^2]. Larger than
   // degeneracy.degenerate_variance because absolute factors on one state pile up in the

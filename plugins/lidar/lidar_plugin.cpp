@@ -111,8 +111,8 @@ class LidarPlugin : public Plugin {
     const int32_t st = host_.submit(f);
     if (st != SOD_OK)
       host_.warn(std::string("lidar: host rejected the ") +
-                 (map_pose ? "map pose" : "relative pose") + " factor at t=" +
-                 std::to_string(c.t) + " ns (status " + std::to_string(st) + ")");
+                 (map_pose ? "map pose" : "relative pose") + " factor at t=" + std::to_string(c.t) +
+                 " ns (status " + std::to_string(st) + ")");
     const DegeneracyResult& d = map_pose ? o.map_degeneracy : o.degeneracy;
     if (d.isDegenerate())
       setHealth(SOD_HEALTH_DEGRADED, c.t,

@@ -28,6 +28,19 @@ Vec6 boxminus(const Pose& a, const Pose& b) {  // a (-) b
   return d;
 }
 
+// d f(T (+) xi) (-) f(T) / d xi at xi = 0 by central differences.
+template <class F>
+Mat6 numericalJacobian(const F& f, const Pose& T) {
+  Mat6 Jn;
+  const double h = 1e-6;
+  for (int j = 0; j < 6; ++j) {
+    Vec6 e = Vec6::Zero();
+    e(j) = h;
+    Jn.col(j) = (boxminus(f(T.boxplus(e)), f(T)) - boxminus(f(T.boxplus(-e)), f(T))) / (2 * h);
+  }
+  return Jn;
+}
+
 TEST(LidarOdometry, ExtrinsicConjugationJacobianMatchesNumericalDifferentiation) {
   std::mt19937 rng(9);
   std::normal_distribution<double> n(0.0, 1.0);
@@ -36,14 +49,7 @@ TEST(LidarOdometry, ExtrinsicConjugationJacobianMatchesNumericalDifferentiation)
     const Pose T_in = Pose::fromXyzRpy(n(rng), n(rng), n(rng), 0.3 * n(rng), 0.3 * n(rng), n(rng));
     const auto f = [&](const Pose& T) { return T_B_L * T * T_B_L.inverse(); };
     const Mat6 J = extrinsicConjugationJacobian(T_B_L, T_in);
-    Mat6 Jn;
-    const double h = 1e-6;
-    for (int j = 0; j < 6; ++j) {
-      Vec6 e = Vec6::Zero();
-      e(j) = h;
-      Jn.col(j) = (boxminus(f(T_in.boxplus(e)), f(T_in)) - boxminus(f(T_in.boxplus(-e)), f(T_in))) /
-                  (2 * h);
-    }
+    const Mat6 Jn = numericalJacobian(f, T_in);
     EXPECT_LT((J - Jn).norm(), 1e-6) << J << "\n\n" << Jn;
   }
 }
@@ -53,19 +59,11 @@ TEST(LidarOdometry, BodyPoseJacobianMatchesNumericalDifferentiation) {
   std::normal_distribution<double> n(0.0, 1.0);
   for (int trial = 0; trial < 10; ++trial) {
     const Pose T_L_B = Pose::fromXyzRpy(n(rng), n(rng), n(rng), n(rng), n(rng), n(rng));
-    const Pose T_M_L = Pose::fromXyzRpy(5 * n(rng), 5 * n(rng), n(rng), 0.3 * n(rng),
-                                        0.3 * n(rng), n(rng));
+    const Pose T_M_L =
+        Pose::fromXyzRpy(5 * n(rng), 5 * n(rng), n(rng), 0.3 * n(rng), 0.3 * n(rng), n(rng));
     const auto f = [&](const Pose& T) { return T * T_L_B; };
     const Mat6 J = bodyPoseJacobian(T_M_L, T_L_B);
-    Mat6 Jn;
-    const double h = 1e-6;
-    for (int j = 0; j < 6; ++j) {
-      Vec6 e = Vec6::Zero();
-      e(j) = h;
-      Jn.col(j) = (boxminus(f(T_M_L.boxplus(e)), f(T_M_L)) -
-                   boxminus(f(T_M_L.boxplus(-e)), f(T_M_L))) /
-                  (2 * h);
-    }
+    const Mat6 Jn = numericalJacobian(f, T_M_L);
     EXPECT_LT((J - Jn).norm(), 1e-6) << J << "\n\n" << Jn;
   }
 }

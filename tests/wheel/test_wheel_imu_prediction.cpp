@@ -159,8 +159,8 @@ TEST(WheelSlipInflation, IsBoundedByMaxCovarianceScale) {
   cfg.covariance_scale = 50.0;
   cfg.max_covariance_scale = 1e4;
   SlipDetector det(cfg);
-  EXPECT_DOUBLE_EQ(det.update(30.0, 1e12).inflation, 1e4);  // a wheel spin far off its own P
-  EXPECT_DOUBLE_EQ(det.update(1e9, 3.0).inflation, 1e4);    // d2 / gate = 1e8
+  EXPECT_DOUBLE_EQ(det.update(30.0, 1e12).inflation, 1e4);       // a wheel spin far off its own P
+  EXPECT_DOUBLE_EQ(det.update(1e9, 3.0).inflation, 1e4);         // d2 / gate = 1e8
   EXPECT_DOUBLE_EQ(det.update(30.0, 4000.0).inflation, 4000.0);  // below the bound: unchanged
   cfg.max_covariance_scale = 10.0;  // a bound below the minimum: the minimum wins
   SlipDetector low(cfg);
