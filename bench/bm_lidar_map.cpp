@@ -233,16 +233,9 @@ void BM_KdTreeRebuildQuery(benchmark::State& state) {
               m.origin = queries[i];
               for (int h = 0; h < n_hits; ++h) {
                 const pcl::PointXYZ& c = (*cloud)[idx[h]];
-                const sl::Vec3 d = sl::Vec3(c.x, c.y, c.z) - m.origin;
-                ++m.count;
-                m.sum += d;
-                m.outer(0, 0) += d.x() * d.x();
-                m.outer(0, 1) += d.x() * d.y();
-                m.outer(0, 2) += d.x() * d.z();
-                m.outer(1, 1) += d.y() * d.y();
-                m.outer(1, 2) += d.y() * d.z();
-                m.outer(2, 2) += d.z() * d.z();
+                m.add(sl::Vec3(c.x, c.y, c.z));
               }
+              m.mirror();
               moment_trace += m.outer.trace();
             }
           }

@@ -126,25 +126,7 @@ struct MomentCollector {
   double bound2;
   PointMoments* m;
   void accept(const Eigen::Vector3d& p, double d2) {
-    if (d2 > bound2) return;
-    const Eigen::Vector3d d = p - m->origin;
-    ++m->count;
-    m->sum += d;
-    // The upper triangle only (6 of 9 products); finish() mirrors it, which gives the same
-    // bits as the full outer product (d_i d_j == d_j d_i exactly).
-    Eigen::Matrix3d& o = m->outer;
-    o(0, 0) += d.x() * d.x();
-    o(0, 1) += d.x() * d.y();
-    o(0, 2) += d.x() * d.z();
-    o(1, 1) += d.y() * d.y();
-    o(1, 2) += d.y() * d.z();
-    o(2, 2) += d.z() * d.z();
-  }
-  void finish() {
-    Eigen::Matrix3d& o = m->outer;
-    o(1, 0) = o(0, 1);
-    o(2, 0) = o(0, 2);
-    o(2, 1) = o(1, 2);
+    if (d2 <= bound2) m->add(p);
   }
 };
 
@@ -642,7 +624,7 @@ void DynamicOctreeMap::radiusMoments(const Eigen::Vector3d& q, double r, PointMo
   if (!(r > 0.0) || !q.allFinite()) return;
   MomentCollector c{r * r, out};
   searchSphere(q, r, c);
-  c.finish();
+  out->mirror();
 }
 
 void DynamicOctreeMap::radius(const Eigen::Vector3d& q, double r,

@@ -57,6 +57,25 @@ struct PointMoments {
   size_t count = 0;
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();    // [m]
   Eigen::Matrix3d outer = Eigen::Matrix3d::Zero();  // [m^2]
+
+  // Adds p; only the upper triangle of `outer` (6 of 9 products): call mirror() once after the
+  // last add. The result has the same bits as the full outer product (d_i d_j == d_j d_i).
+  void add(const Eigen::Vector3d& p) {
+    const Eigen::Vector3d d = p - origin;
+    ++count;
+    sum += d;
+    outer(0, 0) += d.x() * d.x();
+    outer(0, 1) += d.x() * d.y();
+    outer(0, 2) += d.x() * d.z();
+    outer(1, 1) += d.y() * d.y();
+    outer(1, 2) += d.y() * d.z();
+    outer(2, 2) += d.z() * d.z();
+  }
+  void mirror() {
+    outer(1, 0) = outer(0, 1);
+    outer(2, 0) = outer(0, 2);
+    outer(2, 1) = outer(1, 2);
+  }
 };
 
 class DynamicOctreeMap {

@@ -87,6 +87,20 @@ struct FakeHost {
   }
 };
 
+// A submitted factor's pose (translation, quaternion x,y,z,w) and 6x6 covariance.
+Pose poseOf(const sod_factor& f) {
+  Pose T;
+  T.t = Vec3(f.translation[0], f.translation[1], f.translation[2]);
+  T.R = Eigen::Quaterniond(f.rotation[3], f.rotation[0], f.rotation[1], f.rotation[2])
+            .toRotationMatrix();
+  return T;
+}
+Mat6 covarianceOf(const sod_factor& f) {
+  Mat6 C;
+  for (int i = 0; i < 36; ++i) C(i / 6, i % 6) = f.covariance[i];
+  return C;
+}
+
 class LidarPluginTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -151,18 +165,14 @@ TEST_F(LidarPluginTest, EmitsRelativePosesNearTruthWithSpdCovariance) {
     const double t0 = static_cast<double>(f.t0) / kNsPerS, t1 = static_cast<double>(f.t1) / kNsPerS;
     const Pose truth = truePose(t0).inverse() * truePose(t1);
     const Pose pred = predictedPose(t0).inverse() * predictedPose(t1);
-    Pose est;
-    est.t = Vec3(f.translation[0], f.translation[1], f.translation[2]);
-    est.R = Eigen::Quaterniond(f.rotation[3], f.rotation[0], f.rotation[1], f.rotation[2])
-                .toRotationMatrix();
+    const Pose est = poseOf(f);
     if (std::getenv("LIDAR_TEST_VERBOSE"))
       std::cout << "factor " << t0 << "->" << t1 << " err_t " << (est.t - truth.t).transpose()
                 << " err_r " << logSO3(truth.R.transpose() * est.R).transpose() << "\n";
     worst_t = std::max(worst_t, (est.t - truth.t).norm());
     worst_r = std::max(worst_r, logSO3(truth.R.transpose() * est.R).norm());
     worst_pred_t = std::max(worst_pred_t, (pred.t - truth.t).norm());
-    Mat6 C;
-    for (int i = 0; i < 36; ++i) C(i / 6, i % 6) = f.covariance[i];
+    const Mat6 C = covarianceOf(f);
     EXPECT_LT((C - C.transpose()).cwiseAbs().maxCoeff(), 1e-12);
     EXPECT_EQ(Eigen::LLT<Mat6>(C).info(), Eigen::Success);
     EXPECT_LT(C.diagonal().maxCoeff(), 1e-3);  // the hall is well constrained
@@ -199,8 +209,7 @@ TEST_F(LidarPluginTest, CorridorReportsDegradedAlongXThenRecovers) {
   // ring arcs are not used as lines, see multi_metric_icp.cpp.)
   int degenerate_factors = 0;
   for (const auto& f : host.factors) {
-    Mat6 C;
-    for (int i = 0; i < 36; ++i) C(i / 6, i % 6) = f.covariance[i];
+    const Mat6 C = covarianceOf(f);
     EXPECT_EQ(Eigen::LLT<Mat6>(C).info(), Eigen::Success);
     const Mat3 R_W_B0 = truePose(static_cast<double>(f.t0) / kNsPerS).R;
     const Vec3 axis_B0 = R_W_B0.transpose() * Vec3::UnitX();
@@ -218,8 +227,7 @@ TEST_F(LidarPluginTest, CorridorReportsDegradedAlongXThenRecovers) {
     EXPECT_LT(across_B0.dot(Ct * across_B0), 1e-2);
   }
   EXPECT_GE(degenerate_factors, 3);
-  Mat6 L;
-  for (int i = 0; i < 36; ++i) L(i / 6, i % 6) = host.factors.back().covariance[i];
+  const Mat6 L = covarianceOf(host.factors.back());
   EXPECT_LT(L.diagonal().maxCoeff(), 1e-3);  // the end wall is in range: x is observed again
   for (const auto& h : host.health) std::cout << "health " << h.first << ": " << h.second << "\n";
 }
@@ -250,14 +258,10 @@ TEST_F(LidarPluginTest, MapPoseFactorsAreAbsoluteInTheFirstPredictedFrame) {
   for (const auto& f : host.factors) {
     EXPECT_EQ(f.kind, SOD_FACTOR_ABSOLUTE_POSE);
     const Pose truth = T_W_true * truePose(static_cast<double>(f.t1) / kNsPerS);
-    Pose est;
-    est.t = Vec3(f.translation[0], f.translation[1], f.translation[2]);
-    est.R = Eigen::Quaterniond(f.rotation[3], f.rotation[0], f.rotation[1], f.rotation[2])
-                .toRotationMatrix();
+    const Pose est = poseOf(f);
     worst_t = std::max(worst_t, (est.t - truth.t).norm());
     worst_r = std::max(worst_r, logSO3(truth.R.transpose() * est.R).norm());
-    Mat6 C;
-    for (int i = 0; i < 36; ++i) C(i / 6, i % 6) = f.covariance[i];
+    const Mat6 C = covarianceOf(f);
     EXPECT_LT((C - C.transpose()).cwiseAbs().maxCoeff(), 1e-12);
     EXPECT_EQ(Eigen::LLT<Mat6>(C).info(), Eigen::Success);
     EXPECT_LT(C.diagonal().maxCoeff(), 1e-3);  // the hall is well constrained
@@ -294,14 +298,12 @@ TEST_F(LidarPluginTest, MapPoseInACorridorHasNoInformationAlongTheAxis) {
   // see CorridorReportsDegradedAlongXThenRecovers.)
   int axis_free = 0;
   for (const auto& f : host.factors) {
-    Mat6 C;
-    for (int i = 0; i < 36; ++i) C(i / 6, i % 6) = f.covariance[i];
+    const Mat6 C = covarianceOf(f);
     EXPECT_EQ(Eigen::LLT<Mat6>(C).info(), Eigen::Success);
     axis_free += axis_W.dot(C.topLeftCorner<3, 3>() * axis_W) > 0.9e6;
   }
   EXPECT_GE(axis_free, 3);
-  Mat6 L;
-  for (int i = 0; i < 36; ++i) L(i / 6, i % 6) = host.factors.back().covariance[i];
+  const Mat6 L = covarianceOf(host.factors.back());
   EXPECT_LT(L.diagonal().maxCoeff(), 1e-3);  // the end wall is in range: x is observed again
   EXPECT_EQ(host.health.back().first, SOD_HEALTH_OK) << host.health.back().second;
   for (const auto& h : host.health) std::cout << "health " << h.first << ": " << h.second << "\n";
