@@ -186,14 +186,17 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
   const Mat6 G = extrinsicConjugationJacobian(T_B_L_, T_L0_L1) * G1;
   const Mat6 Ginv = G.inverse();
   const Mat6 N_out = Ginv.transpose() * out.icp.normal_matrix * Ginv;
-  out.degeneracy = analyzeDegeneracy(N_out, out.icp.residual_dimension,
-                                     out.icp.residual_variance * params_.residual_correlation,
-                                     params_.degeneracy);
-  out.covariance = out.degeneracy.covariance;
-  out.covariance.diagonal().head<3>().array() +=
-      params_.bias_sigma_translation * params_.bias_sigma_translation;
-  out.covariance.diagonal().tail<3>().array() +=
-      params_.bias_sigma_rotation * params_.bias_sigma_rotation;
+  const double residual_variance = out.icp.residual_variance * params_.residual_correlation;
+  // The scan-to-map bias no residual statistic sees, per factor of either kind.
+  const auto withScanToMapBias = [&](Mat6 C) {
+    C.diagonal().head<3>().array() +=
+        params_.bias_sigma_translation * params_.bias_sigma_translation;
+    C.diagonal().tail<3>().array() += params_.bias_sigma_rotation * params_.bias_sigma_rotation;
+    return C;
+  };
+  out.degeneracy =
+      analyzeDegeneracy(N_out, out.icp.residual_dimension, residual_variance, params_.degeneracy);
+  out.covariance = withScanToMapBias(out.degeneracy.covariance);
   out.T_B0_B1 = T_B_L_ * T_L0_L1 * T_L_B_;
   out.has_factor = true;
   out.T_M_B = T_M_L * T_L_B_;
@@ -204,19 +207,17 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
   //     runs in the registration's own tangent [dp_M, dtheta_L], where a corridor's axis is a
   //     pure translation; in the body tangent the lever arm mixes it with rotation, and
   //     inflating that mixed direction by map_degenerate_variance would wipe out the tilt.
-  //     The covariance is then carried to [dp_M, dtheta_B] and floored.
-  DegeneracyParams map_degeneracy = params_.degeneracy;
-  map_degeneracy.degenerate_variance = params_.map_degenerate_variance;
-  out.map_degeneracy =
-      analyzeDegeneracy(out.icp.normal_matrix, out.icp.residual_dimension,
-                        out.icp.residual_variance * params_.residual_correlation, map_degeneracy);
-  const Mat6 H = bodyPoseJacobian(T_M_L, T_L_B_);
-  out.map_covariance = H * out.map_degeneracy.covariance * H.transpose();
-  out.map_covariance = 0.5 * (out.map_covariance + out.map_covariance.transpose());
-  out.map_covariance.diagonal().head<3>().array() +=
-      params_.bias_sigma_translation * params_.bias_sigma_translation;
-  out.map_covariance.diagonal().tail<3>().array() +=
-      params_.bias_sigma_rotation * params_.bias_sigma_rotation;
+  //     The covariance is then carried to [dp_M, dtheta_B] and floored. Only computed when the
+  //     plugin emits map poses (an extra eigen-analysis per scan otherwise).
+  if (params_.factor == LidarFactor::kMapPose) {
+    DegeneracyParams map_degeneracy = params_.degeneracy;
+    map_degeneracy.degenerate_variance = params_.map_degenerate_variance;
+    out.map_degeneracy = analyzeDegeneracy(out.icp.normal_matrix, out.icp.residual_dimension,
+                                           residual_variance, map_degeneracy);
+    const Mat6 H = bodyPoseJacobian(T_M_L, T_L_B_);
+    const Mat6 C = H * out.map_degeneracy.covariance * H.transpose();
+    out.map_covariance = withScanToMapBias(0.5 * (C + C.transpose()));
+  }
 
   // 6. Map update (only the voxels this scan touches) and bounded memory.
   insertScan(T_M_L);

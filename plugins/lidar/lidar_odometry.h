@@ -46,7 +46,7 @@ struct ScanOutput {
   Pose T_M_B;  // this scan's body pose in the map frame
   // The same registration as an absolute pose T_M_B (M = W at the first scan): its covariance
   // over [dp_M, dtheta_B] (ABI ABSOLUTE_POSE convention) and its degeneracy in the registration
-  // tangent [dp_M, dtheta_L], valid with has_factor.
+  // tangent [dp_M, dtheta_L], valid with has_factor and params.factor == kMapPose.
   // The error it describes is the scan's against the map; the map's own drift is not in it.
   Mat6 map_covariance = Mat6::Zero();
   DegeneracyResult map_degeneracy;
