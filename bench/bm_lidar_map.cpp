@@ -25,6 +25,13 @@
 //   sum and outer-product sum of the hits about the query (octree radiusMoments, accumulated in
 //   the search; FLANN radiusSearch followed by the same sums over its hits). Both definitions
 //   run for {2, 16, 1500}, so old and new figures stay comparable.
+//   A fifth arg `sorted`: octree 1 = the pipeline's calls since this arg exists, one knnBatch
+//   over the pass's queries and one radiusMomentsBatch over its radius queries (answered in the
+//   map's spatial order, each k-NN warm-started by the previous query's neighbours), 0 = one
+//   knn / radius call per query in scan order (the pipeline before). KD-tree 1 = the same
+//   queries visited in the octree's spatial order (DynamicOctreeMap::spatialOrder, timed on both
+//   sides), for a like-for-like comparison, 0 = scan order. The radius queries are the same
+//   points in every variant (every radius_every-th of the pass in scan order).
 // Then the update: scan k enters the map; voxels beyond map_radius = 150 m are dropped.
 //   BM_OctreeMapUpdateQuery  DynamicOctreeMap (pipeline defaults): queries + insert + drop.
 //   BM_KdTreeRebuildQuery    PCL KdTreeFLANN rebuilt on the same local map (the octree's points
@@ -139,11 +146,12 @@ void report(benchmark::State& state, const Totals& t, size_t map_points) {
 // {passes, radius_every, points} = the old 6000 k-NN queries, the pipeline's load at c4bd9d8,
 // and its load after the per-scan speed work (e08e564).
 void mapLoads(benchmark::internal::Benchmark* b) {
-  b->ArgNames({"passes", "radius_every", "points", "moments"})
-      ->Args({1, 0, 6000, 0})
-      ->Args({4, 16, 6000, 0})
-      ->Args({2, 16, 1500, 0})
-      ->Args({2, 16, 1500, 1})
+  b->ArgNames({"passes", "radius_every", "points", "moments", "sorted"})
+      ->Args({1, 0, 6000, 0, 1})
+      ->Args({4, 16, 6000, 0, 1})
+      ->Args({2, 16, 1500, 0, 1})
+      ->Args({2, 16, 1500, 1, 0})
+      ->Args({2, 16, 1500, 1, 1})
       ->Iterations(1)
       ->UseManualTime()
       ->Unit(benchmark::kMillisecond);
@@ -155,8 +163,12 @@ void BM_OctreeMapUpdateQuery(benchmark::State& state) {
   const int radius_every = static_cast<int>(state.range(1));
   const size_t max_points = static_cast<size_t>(state.range(2));
   const bool moments = state.range(3) != 0;
+  const bool batch = state.range(4) != 0;
   for (auto _ : state) {
     sl::DynamicOctreeMap map;
+    sl::KnnBatch knn_batch;
+    std::vector<sl::Vec3> radius_queries;
+    std::vector<sl::PointMoments> batch_moments;
     sl::PointMoments m;
     double moment_trace = 0.0;  // consumed, so the sums cannot be optimised away
     std::vector<sl::Neighbor> nn;
@@ -167,7 +179,26 @@ void BM_OctreeMapUpdateQuery(benchmark::State& state) {
       for (int j = 0; k > 0 && j < passes; ++j) {
         passQueries(run, k, j, passes, max_points, &queries);  // untimed
         const double a = threadCpuSeconds();
-        for (size_t i = 0; i < queries.size(); ++i) {
+        if (batch) {
+          map.knnBatch(queries, kNeighbors, kMaxDistance, &knn_batch);
+          for (const int n : knn_batch.count) t.knn_found += static_cast<size_t>(n);
+          radius_queries.clear();
+          for (size_t i = 0; radius_every > 0 && i < queries.size(); i += radius_every)
+            radius_queries.push_back(queries[i]);
+          if (moments) {
+            map.radiusMomentsBatch(radius_queries, kRingArcRadius, &batch_moments);
+            for (const auto& bm : batch_moments) {
+              t.radius_found += bm.count;
+              moment_trace += bm.outer.trace();
+            }
+          } else {
+            for (const auto& q : radius_queries) {
+              map.radiusUnordered(q, kRingArcRadius, &nn);
+              t.radius_found += nn.size();
+            }
+          }
+        }
+        for (size_t i = 0; !batch && i < queries.size(); ++i) {
           map.knn(queries[i], kNeighbors, kMaxDistance, &nn);
           t.knn_found += nn.size();
           if (radius_every > 0 && i % radius_every == 0) {
@@ -204,8 +235,10 @@ void BM_KdTreeRebuildQuery(benchmark::State& state) {
   const int radius_every = static_cast<int>(state.range(1));
   const size_t max_points = static_cast<size_t>(state.range(2));
   const bool moments = state.range(3) != 0;
+  const bool sorted = state.range(4) != 0;
   for (auto _ : state) {
     sl::DynamicOctreeMap local_map;  // defines the local map's content (untimed)
+    std::vector<uint32_t> order;
     double moment_trace = 0.0;
     pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
     pcl::KdTreeFLANN<pcl::PointXYZ> tree(/*sorted=*/false);  // the radius hits in any order
@@ -218,7 +251,12 @@ void BM_KdTreeRebuildQuery(benchmark::State& state) {
       for (int j = 0; k > 0 && j < passes; ++j) {
         passQueries(run, k, j, passes, max_points, &queries);  // untimed
         const double a = threadCpuSeconds();
-        for (size_t i = 0; i < queries.size(); ++i) {
+        order.resize(queries.size());
+        if (sorted)
+          local_map.spatialOrder(queries, &order);
+        else
+          for (size_t i = 0; i < order.size(); ++i) order[i] = static_cast<uint32_t>(i);
+        for (const uint32_t i : order) {
           const pcl::PointXYZ p(static_cast<float>(queries[i].x()),
                                 static_cast<float>(queries[i].y()),
                                 static_cast<float>(queries[i].z()));
@@ -263,5 +301,49 @@ void BM_KdTreeRebuildQuery(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_KdTreeRebuildQuery)->Apply(mapLoads);
+
+}  // namespace
+
+namespace {
+
+// One association pass's k-NN on the map grown over the first 150 scans of the same run: the
+// 1500 even-stride points of each of scans 150..159 at their first-pass pose error, per iteration
+// (15000 queries, k = 8 within 1 m). batch 1 = knnBatch per scan (the pipeline), 0 = knn per
+// query in scan order. Isolates the query cost from the update and the 300-scan totals.
+void BM_OctreeKnnPass(benchmark::State& state) {
+  const MapRun& run = mapRun();
+  static const sl::DynamicOctreeMap map = [&run] {
+    sl::DynamicOctreeMap m;
+    for (int k = 0; k < 150; ++k) {
+      m.insert(run.scans[k]);
+      m.removeFarVoxels(run.sensor[k], kMapRadius);
+    }
+    return m;
+  }();
+  std::vector<std::vector<sl::Vec3>> passes(10);
+  for (int k = 0; k < 10; ++k) passQueries(run, 150 + k, 0, 2, 1500, &passes[k]);
+  const bool batch = state.range(0) != 0;
+  sl::KnnBatch out;
+  std::vector<sl::Neighbor> nn;
+  size_t found = 0;
+  for (auto _ : state) {
+    found = 0;
+    for (const auto& queries : passes) {
+      if (batch) {
+        map.knnBatch(queries, kNeighbors, kMaxDistance, &out);
+        for (const int n : out.count) found += static_cast<size_t>(n);
+      } else {
+        for (const auto& q : queries) {
+          map.knn(q, kNeighbors, kMaxDistance, &nn);
+          found += nn.size();
+        }
+      }
+    }
+    benchmark::DoNotOptimize(found);
+  }
+  state.counters["found"] = static_cast<double>(found);
+  state.SetItemsProcessed(state.iterations() * 15000);
+}
+BENCHMARK(BM_OctreeKnnPass)->ArgName("batch")->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 }  // namespace

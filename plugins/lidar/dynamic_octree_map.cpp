@@ -502,8 +502,44 @@ void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Col
   }
 }
 
+// One hash probe per voxel (single queries).
+struct DynamicOctreeMap::DirectLookup {
+  const DynamicOctreeMap& map;
+  int32_t operator()(uint64_t key) { return map.findVoxel(key); }
+};
+
+// The lookups of a batch: a query's candidate voxels lie in the 3x3x3 block around its own
+// voxel (r <= voxel_size), and consecutive queries of a spatially sorted batch mostly share that
+// block, so the results are kept in 27 slots indexed by the key's indices mod 3 (distinct within
+// any 3x3x3 block). The map does not change during a batch.
+struct DynamicOctreeMap::LookupCache {
+  const DynamicOctreeMap& map;
+  uint64_t key[27];
+  int32_t voxel[27];
+  explicit LookupCache(const DynamicOctreeMap& m) : map(m) {
+    std::fill(key, key + 27, ~uint64_t{0});  // never a packed key (those use 63 bits)
+  }
+  int32_t operator()(uint64_t k) {
+    constexpr uint64_t kMask = (uint64_t{1} << 21) - 1;
+    const int s = static_cast<int>(((k >> 42) & kMask) % 3 * 9 + ((k >> 21) & kMask) % 3 * 3 +
+                                   (k & kMask) % 3);
+    if (key[s] != k) {
+      key[s] = k;
+      voxel[s] = map.findVoxel(k);
+    }
+    return voxel[s];
+  }
+};
+
 template <class Collector>
 void DynamicOctreeMap::searchSphere(const Eigen::Vector3d& q, double r, Collector& c) const {
+  DirectLookup lookup{*this};
+  searchSphere(q, r, c, lookup);
+}
+
+template <class Collector, class Lookup>
+void DynamicOctreeMap::searchSphere(const Eigen::Vector3d& q, double r, Collector& c,
+                                    Lookup& lookup) const {
   if (voxels_.empty()) return;
   // The margin covers the float offsets' rounding (see searchVoxel).
   const double vs = params_.voxel_size;
@@ -556,7 +592,7 @@ void DynamicOctreeMap::searchSphere(const Eigen::Vector3d& q, double r, Collecto
         }
     for (int i = 0; i < m; ++i) {
       if (cand_d2[i] > c.bound2) break;
-      const int32_t v = findVoxel(cand_key[i]);
+      const int32_t v = lookup(cand_key[i]);
       if (v >= 0) searchVoxel(voxels_[v], q, c);
     }
     return;
@@ -639,6 +675,115 @@ std::vector<Neighbor> DynamicOctreeMap::radius(const Eigen::Vector3d& q, double 
   std::vector<Neighbor> out;
   radius(q, r, &out);
   return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Batches.
+
+namespace {
+
+// Spreads the low 21 bits of x to every third bit (Morton interleaving).
+inline uint64_t spreadBits3(uint64_t x) {
+  x &= 0x1fffff;
+  x = (x | x << 32) & 0x1f00000000ffffull;
+  x = (x | x << 16) & 0x1f0000ff0000ffull;
+  x = (x | x << 8) & 0x100f00f00f00f00full;
+  x = (x | x << 4) & 0x10c30c30c30c30c3ull;
+  x = (x | x << 2) & 0x1249249249249249ull;
+  return x;
+}
+
+}  // namespace
+
+void DynamicOctreeMap::spatialOrder(const std::vector<Eigen::Vector3d>& queries,
+                                    std::vector<uint32_t>* order) const {
+  // Cells of a quarter voxel edge (about one octree leaf of the default shape). Only locality
+  // matters here, so indices wrap modulo 2^21 (far-apart queries may interleave, never wrongly).
+  const double inv_cell = 4.0 / params_.voxel_size;
+  thread_local std::vector<std::pair<uint64_t, uint32_t>> coded;
+  coded.resize(queries.size());
+  for (size_t i = 0; i < queries.size(); ++i) {
+    const Eigen::Vector3d& q = queries[i];
+    uint64_t code = ~uint64_t{0};  // non-finite (or huge): last
+    if (q.allFinite() && q.cwiseAbs().maxCoeff() * inv_cell < 1e15) {
+      const auto cell = [&](double x) {
+        return static_cast<uint64_t>(static_cast<int64_t>(std::floor(x * inv_cell)));
+      };
+      code =
+          spreadBits3(cell(q.x())) | spreadBits3(cell(q.y())) << 1 | spreadBits3(cell(q.z())) << 2;
+    }
+    coded[i] = {code, static_cast<uint32_t>(i)};
+  }
+  std::sort(coded.begin(), coded.end());  // (code, index): ties in input order
+  order->resize(queries.size());
+  for (size_t i = 0; i < queries.size(); ++i) (*order)[i] = coded[i].second;
+}
+
+void DynamicOctreeMap::knnBatch(const std::vector<Eigen::Vector3d>& queries, int k,
+                                double max_radius, KnnBatch* out) const {
+  const size_t n = queries.size();
+  out->k = std::max(k, 0);
+  out->count.assign(n, 0);
+  out->neighbors.resize(n * static_cast<size_t>(out->k));
+  if (k <= 0 || !(max_radius > 0.0) || n == 0) return;
+  if (k > SmallKnnCollector::kMaxK) {  // not used by the pipeline: one query at a time
+    std::vector<Neighbor> found;
+    for (size_t i = 0; i < n; ++i) {
+      knn(queries[i], k, max_radius, &found);
+      std::copy(found.begin(), found.end(), out->neighbors.begin() + i * k);
+      out->count[i] = static_cast<int>(found.size());
+    }
+    return;
+  }
+  thread_local std::vector<uint32_t> order;
+  spatialOrder(queries, &order);
+  LookupCache lookup(*this);
+  const double r2 = max_radius * max_radius;
+  // Each search starts with the bound kGuessScale^2 times the previous query's k-th squared
+  // distance (the neighbour in spatial order sees about the same point density) instead of
+  // r^2, so it accepts ~20 candidates instead of ~40 and prunes boxes and voxels beyond the
+  // guess (300-scan courtyard run, 1500-point passes). If the guess holds k points, they are the
+  // k nearest: every point nearer than the k-th passes the same exact `d2 <= bound2` test, in the
+  // same visit order (pruning only drops boxes farther than the bound), so the result equals
+  // the single query's bit for bit. Else (~4 % of the queries at 1.5) the query is searched
+  // again with r^2, exactly as knn() does.
+  constexpr double kGuessScale = 1.5;
+  double prev_dk2 = -1.0;  // the previous query's k-th squared distance; -1: fewer than k
+  for (const uint32_t i : order) {
+    const Eigen::Vector3d& q = queries[i];
+    if (!q.allFinite()) continue;
+    SmallKnnCollector c;
+    c.k = k;
+    c.bound2 = r2;
+    if (prev_dk2 >= 0.0) c.bound2 = std::min(r2, kGuessScale * kGuessScale * prev_dk2);
+    const bool guessed = c.bound2 < r2;
+    searchSphere(q, max_radius, c, lookup);
+    if (guessed && c.n < k) {
+      c.n = 0;
+      c.bound2 = r2;
+      searchSphere(q, max_radius, c, lookup);
+    }
+    Neighbor* dst = out->neighbors.data() + static_cast<size_t>(i) * k;
+    for (int j = 0; j < c.n; ++j) dst[j] = Neighbor{c.pool[c.slot[j]], c.d2[j]};
+    out->count[i] = c.n;
+    prev_dk2 = c.n == k ? c.d2[k - 1] : -1.0;
+  }
+}
+
+void DynamicOctreeMap::radiusMomentsBatch(const std::vector<Eigen::Vector3d>& queries, double r,
+                                          std::vector<PointMoments>* out) const {
+  out->assign(queries.size(), PointMoments{});
+  thread_local std::vector<uint32_t> order;
+  spatialOrder(queries, &order);
+  LookupCache lookup(*this);
+  for (const uint32_t i : order) {
+    PointMoments& m = (*out)[i];
+    m.origin = queries[i];
+    if (!(r > 0.0) || !queries[i].allFinite()) continue;
+    MomentCollector c{r * r, &m};
+    searchSphere(queries[i], r, c, lookup);
+    m.mirror();
+  }
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -78,6 +78,16 @@ struct PointMoments {
   }
 };
 
+// Results of DynamicOctreeMap::knnBatch: the neighbours of query i, nearest first, are
+// neighbors[i * k, i * k + count[i]), exactly what knn(queries[i], k, max_radius) returns.
+struct KnnBatch {
+  int k = 0;
+  std::vector<Neighbor> neighbors;  // k slots per query
+  std::vector<int> count;           // per query
+  const Neighbor* begin(size_t i) const { return neighbors.data() + i * static_cast<size_t>(k); }
+  size_t size(size_t i) const { return static_cast<size_t>(count[i]); }
+};
+
 class DynamicOctreeMap {
  public:
   explicit DynamicOctreeMap(const DynamicOctreeMapParams& params = {});
@@ -101,6 +111,23 @@ class DynamicOctreeMap {
   // for callers that only need the set's mean and covariance (the ring-arc plane re-fit of the
   // ICP), it saves writing out and re-reading hundreds of neighbours.
   void radiusMoments(const Eigen::Vector3d& q, double radius, PointMoments* out) const;
+
+  // Batches of the queries above with the same results, query by query, as the single calls
+  // (out[i] / out->begin(i) belong to queries[i]). A batch is answered in a spatially coherent
+  // order (spatialOrder), which lets it (a) reuse the hash lookups of the voxels around the
+  // previous query and (b) start each k-NN with a bound guessed from the previous query's k-th
+  // distance, searching again with max_radius only when the guess holds fewer than k points
+  // (so the result is exact; see knnBatch in the .cpp). Used by the ICP association and the PCA
+  // features (one batch per pass).
+  void knnBatch(const std::vector<Eigen::Vector3d>& queries, int k, double max_radius,
+                KnnBatch* out) const;
+  void radiusMomentsBatch(const std::vector<Eigen::Vector3d>& queries, double radius,
+                          std::vector<PointMoments>* out) const;
+  // The permutation in which the batch calls answer `queries`: sorted by the Morton code of
+  // their cell of a quarter voxel edge (neighbouring queries share voxels and leaves); ties and
+  // non-finite queries keep their input order (non-finite ones last).
+  void spatialOrder(const std::vector<Eigen::Vector3d>& queries,
+                    std::vector<uint32_t>* order) const;
 
   // Drops every voxel whose centre is farther than max_distance from center [m]; returns the
   // number of voxels removed.
@@ -172,6 +199,12 @@ class DynamicOctreeMap {
   void splitLeaf(Voxel& v, int32_t node, const Eigen::Vector3f& center);
   template <class Collector>
   void searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Collector& c) const;
+  // The voxel lookups of one query; LookupCache (dynamic_octree_map.cpp) remembers those of the
+  // 3x3x3 block around the previous query of a batch.
+  struct DirectLookup;
+  struct LookupCache;
+  template <class Collector, class Lookup>
+  void searchSphere(const Eigen::Vector3d& q, double r, Collector& c, Lookup& lookup) const;
   template <class Collector>
   void searchSphere(const Eigen::Vector3d& q, double r, Collector& c) const;
 

@@ -61,54 +61,97 @@ std::vector<Correspondence> findCorrespondences(const std::vector<Feature>& feat
                                                 const IcpParams& params) {
   std::vector<Correspondence> out;
   out.reserve(features.size());
-  // Buffers reused across features: a query allocates nothing once they have grown.
-  std::vector<Neighbor> found;
-  PointMoments wide;
   const double dmax2 = params.d_max * params.d_max;
-  for (const auto& f : features) {
+  // The map queries run as batches (DynamicOctreeMap::knnBatch / radiusMomentsBatch answer them
+  // in spatial order, with the same results as one query per feature), in three phases that keep
+  // the features' order in `out`: (1) the k-NN of every feature in the map, (2) the local shape
+  // of each neighbourhood and the ring-arc test, (3) the wide moments of the ring arcs, then the
+  // correspondences. Buffers are per thread: a pass allocates nothing once they have grown.
+  thread_local std::vector<Vec3> point_queries, shape_queries, arc_queries;
+  thread_local std::vector<uint32_t> point_feature, shape_feature;
+  thread_local KnnBatch point_nn, shape_nn;
+  thread_local std::vector<PcaResult> shape_pca;
+  thread_local std::vector<int> shape_arc;  // index into arc_queries, -1: no ring arc, -2: drop
+  thread_local std::vector<PointMoments> arc_moments;
+  point_queries.clear();
+  shape_queries.clear();
+  arc_queries.clear();
+  point_feature.clear();
+  shape_feature.clear();
+  for (size_t i = 0; i < features.size(); ++i) {
+    const Feature& f = features[i];
     if (f.type == FeatureType::kInvalid) continue;
     if (f.type == FeatureType::kPoint && !params.use_point) continue;
-    const Vec3 pm = T_M_S * f.p;
     if (f.type == FeatureType::kPoint) {
-      map.knn(pm, 1, params.max_correspondence_distance, &found);
-      if (found.empty()) continue;
+      point_queries.push_back(T_M_S * f.p);
+      point_feature.push_back(static_cast<uint32_t>(i));
+    } else {
+      shape_queries.push_back(T_M_S * f.p);
+      shape_feature.push_back(static_cast<uint32_t>(i));
+    }
+  }
+  map.knnBatch(point_queries, 1, params.max_correspondence_distance, &point_nn);
+  map.knnBatch(shape_queries, params.map_neighbors, params.max_correspondence_distance, &shape_nn);
+  // Eq. w2: w = 1 - sum_i (p_i - p_bar)^T A (p_i - p_bar) / (k d_max^2). With the PCA of the
+  // map neighbours the sum over k equals k * lambda_3 for a plane (A = n n^T) and
+  // k * (lambda_2 + lambda_3) for a line (A = I - v v^T). d_max is squared so that the ratio
+  // is dimensionless (the paper leaves d_max's unit open).
+  // The metric follows the map's local shape: a 16-ring scan's own neighbourhoods on the
+  // ground are often single ring arcs (classified "line"), and a plane fitted to collinear map
+  // points has an arbitrary normal that would drag the scan onto the previous rings. So a
+  // line/plane feature is matched point-to-plane where the map is planar, point-to-line where
+  // it is linear, and not at all where it is scattered.
+  shape_pca.resize(shape_queries.size());
+  shape_arc.assign(shape_queries.size(), -2);
+  for (size_t j = 0; j < shape_queries.size(); ++j) {
+    if (static_cast<int>(shape_nn.size(j)) < params.map_neighbors) continue;
+    const PcaResult& pca = shape_pca[j] = computePca(shape_nn.begin(j), shape_nn.size(j));
+    if (!pca.valid) continue;
+    shape_arc[j] = -1;
+    // A map "line" lying in the cone that the scan point's ring sweeps (a curve of constant
+    // elevation seen from the sensor) is a ring arc on a surface, not an edge: its
+    // point-to-line residual measures where the rings happened to hit, not a misalignment (a
+    // 0.1 deg pitch moves a ring on the ground at 30 m by ~1 m, on a wall at 45 m by 8 cm),
+    // and pulls the scan onto the previous sweeps' rings. The surface is found in a wider
+    // neighbourhood that reaches the adjacent rings; it is matched point-to-plane if planar,
+    // else not at all. Only the wide set's mean and covariance are needed: moments accumulated
+    // in the search (hundreds of points, never written out).
+    if (pca.sigma_1d > pca.sigma_2d && pca.sigma_1d >= pca.sigma_3d &&
+        isRingArc(features[shape_feature[j]].p, T_M_S.R.transpose() * pca.principal,
+                  params.ring_arc_sin)) {
+      shape_arc[j] = static_cast<int>(arc_queries.size());
+      arc_queries.push_back(shape_queries[j]);
+    }
+  }
+  map.radiusMomentsBatch(arc_queries, params.ring_arc_radius, &arc_moments);
+  // Correspondences in feature order (point and shape features interleaved as they come).
+  size_t ip = 0, js = 0;
+  for (size_t i = 0; i < features.size(); ++i) {
+    if (ip < point_feature.size() && point_feature[ip] == i) {
+      const size_t n = point_nn.size(ip);
+      const Vec3 nearest = n > 0 ? point_nn.begin(ip)[0].point : Vec3::Zero();
+      ++ip;
+      if (n == 0) continue;
+      const Feature& f = features[i];
       // Eq. w1: w = sigma_3D / sigma_3Dmax (clamped to 1).
       const double w = std::min(1.0, f.sigma_3d / params.sigma_3d_max);
       if (w < params.min_weight) continue;
-      out.push_back({FeatureType::kPoint, f.p, found[0].point, Vec3::UnitZ(), w});
+      out.push_back({FeatureType::kPoint, f.p, nearest, Vec3::UnitZ(), w});
       continue;
     }
-    map.knn(pm, params.map_neighbors, params.max_correspondence_distance, &found);
-    if (static_cast<int>(found.size()) < params.map_neighbors) continue;
-    // Eq. w2: w = 1 - sum_i (p_i - p_bar)^T A (p_i - p_bar) / (k d_max^2). With the PCA of the
-    // map neighbours the sum over k equals k * lambda_3 for a plane (A = n n^T) and
-    // k * (lambda_2 + lambda_3) for a line (A = I - v v^T). d_max is squared so that the ratio
-    // is dimensionless (the paper leaves d_max's unit open).
-    // The metric follows the map's local shape: a 16-ring scan's own neighbourhoods on the
-    // ground are often single ring arcs (classified "line"), and a plane fitted to collinear map
-    // points has an arbitrary normal that would drag the scan onto the previous rings. So a
-    // line/plane feature is matched point-to-plane where the map is planar, point-to-line where
-    // it is linear, and not at all where it is scattered.
-    Correspondence c;
-    c.p = f.p;
-    PcaResult pca = computePca(found);
-    if (!pca.valid) continue;
-    if (pca.sigma_1d > pca.sigma_2d && pca.sigma_1d >= pca.sigma_3d &&
-        isRingArc(f.p, T_M_S.R.transpose() * pca.principal, params.ring_arc_sin)) {
-      // A map "line" lying in the cone that the scan point's ring sweeps (a curve of constant
-      // elevation seen from the sensor) is a ring arc on a surface, not an edge: its
-      // point-to-line residual measures where the rings happened to hit, not a misalignment (a
-      // 0.1 deg pitch moves a ring on the ground at 30 m by ~1 m, on a wall at 45 m by 8 cm),
-      // and pulls the scan onto the previous sweeps' rings. The surface is found in a wider
-      // neighbourhood that reaches the adjacent rings; it is matched point-to-plane if planar,
-      // else not at all.
-      // Only the wide set's mean and covariance are needed: moments accumulated in the search
-      // (hundreds of points, never written out).
-      map.radiusMoments(pm, params.ring_arc_radius, &wide);
+    if (js >= shape_feature.size() || shape_feature[js] != i) continue;
+    const size_t j = js++;
+    if (shape_arc[j] == -2) continue;
+    PcaResult pca = shape_pca[j];
+    if (shape_arc[j] >= 0) {
+      const PointMoments& wide = arc_moments[shape_arc[j]];
       if (static_cast<int>(wide.count) <= params.map_neighbors) continue;
       pca = computePcaFromMoments(wide);
       if (!pca.valid || !(pca.sigma_2d >= pca.sigma_1d && pca.sigma_2d >= pca.sigma_3d)) continue;
     }
+    const Vec3& pm = shape_queries[j];
+    Correspondence c;
+    c.p = features[i].p;
     c.q = pca.mean;
     if (pca.sigma_2d >= pca.sigma_1d && pca.sigma_2d >= pca.sigma_3d && params.use_plane) {
       c.type = FeatureType::kPlane;

@@ -86,8 +86,11 @@ PcaResult computePcaFromMoments(const PointMoments& m) {
 }
 
 PcaResult computePca(const std::vector<Neighbor>& neighbors) {
-  return pcaOf(neighbors.size(),
-               [&neighbors](size_t i) -> const Eigen::Vector3d& { return neighbors[i].point; });
+  return computePca(neighbors.data(), neighbors.size());
+}
+
+PcaResult computePca(const Neighbor* neighbors, size_t n) {
+  return pcaOf(n, [neighbors](size_t i) -> const Eigen::Vector3d& { return neighbors[i].point; });
 }
 
 std::vector<Feature> extractPcaFeatures(const std::vector<Eigen::Vector3d>& scan,
@@ -99,13 +102,14 @@ std::vector<Feature> extractPcaFeatures(const std::vector<Eigen::Vector3d>& scan
         "extractPcaFeatures: need k >= min_neighbors >= 3 and radius > 0 (got k=" +
         std::to_string(params.k) + ", min_neighbors=" + std::to_string(params.min_neighbors) + ")");
   std::vector<Feature> out(scan.size());
-  std::vector<Neighbor> found;  // reused: the loop allocates nothing once it has grown
+  // One batch: answered in spatial order, results per point (identical to knn() per point).
+  thread_local KnnBatch found;
+  scan_index.knnBatch(scan, params.k, params.radius, &found);
   for (size_t i = 0; i < scan.size(); ++i) {
     Feature& f = out[i];
     f.p = scan[i];
-    scan_index.knn(scan[i], params.k, params.radius, &found);
-    if (static_cast<int>(found.size()) < params.min_neighbors) continue;
-    const PcaResult pca = computePca(found);
+    if (static_cast<int>(found.size(i)) < params.min_neighbors) continue;
+    const PcaResult pca = computePca(found.begin(i), found.size(i));
     if (!pca.valid) continue;
     f.sigma_1d = pca.sigma_1d;
     f.sigma_2d = pca.sigma_2d;

@@ -38,6 +38,8 @@ struct PcaResult {
 PcaResult computePca(const std::vector<Eigen::Vector3d>& points);
 // The same over the points of a neighbour list (bit-identical to copying them out first).
 PcaResult computePca(const std::vector<Neighbor>& neighbors);
+// The same over n neighbours in an array (e.g. one query's slots of a KnnBatch).
+PcaResult computePca(const Neighbor* neighbors, size_t n);
 // The same from a set's moments (one pass over the points, e.g. DynamicOctreeMap::radiusMoments);
 // equal to the two-pass PCA to ~1e-12 relative, not bit for bit.
 PcaResult computePcaFromMoments(const PointMoments& moments);
@@ -58,7 +60,8 @@ struct Feature {
 // Classifies every point of `scan` from its neighbours in `scan_index` (a map built from the
 // same scan, or from a denser cloud that contains it: the registration points of a sweep are
 // classified among all of its downsampled points). Points with too few neighbours come back as
-// kInvalid.
+// kInvalid. The neighbourhoods are found in one DynamicOctreeMap::knnBatch (same results as one
+// query per point).
 std::vector<Feature> extractPcaFeatures(const std::vector<Eigen::Vector3d>& scan,
                                         const DynamicOctreeMap& scan_index,
                                         const PcaFeatureParams& params);

@@ -88,6 +88,56 @@ void expectQueriesEqualBruteForce(const DynamicOctreeMap& map,
   }
 }
 
+// The batch calls return exactly (same points, same bits, same order) what the single queries
+// return, query by query, so they equal brute force too. The queries are shuffled first: the batch
+// answers them in its own spatial order and must write every result back to its own query.
+void expectBatchesEqualSingleQueries(const DynamicOctreeMap& map,
+                                     std::vector<Eigen::Vector3d> queries,
+                                     const std::vector<double>& radii, const std::vector<int>& ks) {
+  std::mt19937 rng(11);
+  std::shuffle(queries.begin(), queries.end(), rng);
+  queries.emplace_back(std::numeric_limits<double>::quiet_NaN(), 0.0, 0.0);  // no results
+  queries.insert(queries.begin(), Eigen::Vector3d(0.0, std::numeric_limits<double>::infinity(), 0));
+  std::vector<uint32_t> order;
+  map.spatialOrder(queries, &order);
+  std::vector<uint32_t> sorted = order;
+  std::sort(sorted.begin(), sorted.end());
+  for (size_t i = 0; i < sorted.size(); ++i) ASSERT_EQ(sorted[i], i);  // a permutation
+  KnnBatch batch;
+  std::vector<Neighbor> single;
+  std::vector<PointMoments> moments;
+  PointMoments m;
+  size_t full = 0;  // queries with k neighbours nearer than r (where the guessed bound acts)
+  for (double r : radii) {
+    for (int k : ks) {
+      map.knnBatch(queries, k, r, &batch);
+      ASSERT_EQ(batch.k, k);
+      ASSERT_EQ(batch.count.size(), queries.size());
+      for (size_t i = 0; i < queries.size(); ++i) {
+        map.knn(queries[i], k, r, &single);
+        ASSERT_EQ(batch.size(i), single.size()) << "query " << i << " k=" << k << " r=" << r;
+        for (size_t j = 0; j < single.size(); ++j) {
+          ASSERT_EQ(batch.begin(i)[j].point, single[j].point) << i << " " << j;
+          ASSERT_EQ(batch.begin(i)[j].squared_distance, single[j].squared_distance);
+        }
+        full += single.size() == static_cast<size_t>(k);
+      }
+    }
+    map.radiusMomentsBatch(queries, r, &moments);
+    ASSERT_EQ(moments.size(), queries.size());
+    for (size_t i = 0; i < queries.size(); ++i) {
+      map.radiusMoments(queries[i], r, &m);
+      ASSERT_EQ(moments[i].count, m.count) << "query " << i << " r=" << r;
+      if (queries[i].allFinite()) {
+        ASSERT_EQ(moments[i].origin, m.origin);
+      }
+      ASSERT_EQ(moments[i].sum, m.sum);
+      ASSERT_EQ(moments[i].outer, m.outer);
+    }
+  }
+  EXPECT_GT(full, queries.size());  // the data exercise the guessed bound
+}
+
 TEST(DynamicOctreeMap, KnnAndRadiusEqualBruteForce) {
   std::mt19937 rng(42);
   DynamicOctreeMapParams params;
@@ -113,6 +163,7 @@ TEST(DynamicOctreeMap, KnnAndRadiusEqualBruteForce) {
   for (auto& q : queries) q = Eigen::Vector3d(u(rng), u(rng), 0.3 * u(rng));
   // r = 2.5 spans more than 27 voxels: the large-sphere path.
   expectQueriesEqualBruteForce(map, queries, {0.3, 1.0, 2.5}, {1, 5, 20, 32, 40});
+  expectBatchesEqualSingleQueries(map, queries, {0.3, 1.0, 2.5}, {1, 5, 20, 32, 40});
 }
 
 // Scan-like data: points on the floor and walls of a room, some on exact grid lines (ties), with
@@ -150,6 +201,42 @@ TEST(DynamicOctreeMap, ScanLikeSurfacesEqualBruteForce) {
   queries.emplace_back(0.0, 0.0, 0.0);  // exactly on voxel corners
   queries.emplace_back(2.0, -2.0, 0.0);
   expectQueriesEqualBruteForce(map, queries, {0.2, 1.0}, {1, 8, 10});
+  // Batches: the same queries plus dense ones (consecutive queries a few cm apart, the warm
+  // start's usual case, including the tied grid points).
+  for (int i = 0; i < 400; ++i)
+    queries.push_back(pts[(i * 37) % pts.size()] + Eigen::Vector3d(0.01 * (i % 5), 0.0, 0.0));
+  expectBatchesEqualSingleQueries(map, queries, {0.2, 1.0, 1.5}, {1, 8, 10});
+}
+
+// A k-NN batch guesses each query's bound from the previous query's k-th distance: a sparse
+// query right after a dense one (same quarter-voxel cell, so answered next) must be searched
+// again with the full radius and still equal the single query.
+TEST(DynamicOctreeMap, KnnBatchEqualsSingleQueriesWhenTheGuessFails) {
+  DynamicOctreeMapParams params;
+  params.min_point_spacing = 0.0;
+  DynamicOctreeMap map(params);  // voxel 2 m: cells of 0.5 m
+  std::vector<Eigen::Vector3d> pts;
+  for (int i = 0; i < 10; ++i)
+    for (int j = 0; j < 10; ++j) pts.emplace_back(0.05 + 0.005 * i, 0.05 + 0.005 * j, 0.05);
+  map.insert(pts);
+  const std::vector<Eigen::Vector3d> queries = {{0.07, 0.07, 0.05}, {0.45, 0.45, 0.45}};
+  std::vector<uint32_t> order;
+  map.spatialOrder(queries, &order);
+  ASSERT_EQ(order, std::vector<uint32_t>({0, 1}));  // the dense query is answered first
+  const auto dense = map.knn(queries[0], 8, 1.0), sparse = map.knn(queries[1], 8, 1.0);
+  ASSERT_EQ(dense.size(), 8u);
+  ASSERT_EQ(sparse.size(), 8u);
+  ASSERT_GT(sparse.back().squared_distance, 4.0 * dense.back().squared_distance);  // guess fails
+  KnnBatch batch;
+  map.knnBatch(queries, 8, 1.0, &batch);
+  for (size_t i = 0; i < 2; ++i) {
+    const auto& single = i == 0 ? dense : sparse;
+    ASSERT_EQ(batch.size(i), single.size());
+    for (size_t j = 0; j < single.size(); ++j) {
+      EXPECT_EQ(batch.begin(i)[j].point, single[j].point);
+      EXPECT_EQ(batch.begin(i)[j].squared_distance, single[j].squared_distance);
+    }
+  }
 }
 
 TEST(DynamicOctreeMap, InsertTouchesOnlyTheVoxelsItFallsIn) {
@@ -359,6 +446,15 @@ TEST(DynamicOctreeMap, RejectsBadInputAndParams) {
   EXPECT_EQ(map.insert({Eigen::Vector3d(nan, 0, 0), Eigen::Vector3d(1e300, 0, 0)}), 0u);
   EXPECT_TRUE(map.knn(Eigen::Vector3d::Zero(), 5, 1.0).empty());
   EXPECT_TRUE(map.knn(Eigen::Vector3d(nan, 0, 0), 5, 1.0).empty());
+  KnnBatch batch;
+  map.knnBatch({Eigen::Vector3d::Zero(), Eigen::Vector3d(nan, 0, 0)}, 5, 1.0, &batch);
+  EXPECT_EQ(batch.count, std::vector<int>({0, 0}));
+  map.knnBatch({Eigen::Vector3d::Zero()}, 0, 1.0, &batch);
+  EXPECT_EQ(batch.count, std::vector<int>({0}));
+  std::vector<PointMoments> moments;
+  map.radiusMomentsBatch({Eigen::Vector3d::Zero()}, 1.0, &moments);
+  ASSERT_EQ(moments.size(), 1u);
+  EXPECT_EQ(moments[0].count, 0u);
 }
 
 }  // namespace
