@@ -20,7 +20,10 @@ Eigen::Matrix3d fixCovariance(const sod_gnss_fix& fix, const GnssCovarianceConfi
   } else {
     if (fix.covariance_type == SOD_GNSS_COV_DIAGONAL_KNOWN)
       P = Eigen::Matrix3d(P.diagonal().asDiagonal());
-    P = 0.5 * (P + P.transpose());
+    // Into a temporary: P = 0.5 (P + P^T) assigned in place reads coefficients it has already
+    // overwritten (Eigen aliasing), and the result is not symmetric.
+    const Eigen::Matrix3d P_sym = 0.5 * (P + P.transpose());
+    P = P_sym;
     if (Eigen::LLT<Eigen::Matrix3d>(P).info() != Eigen::Success)
       why = "covariance not positive definite";
   }

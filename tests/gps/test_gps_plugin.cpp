@@ -202,6 +202,23 @@ TEST_F(GpsPluginTest, CovarianceFromTheFixOrTheFallback) {
   EXPECT_TRUE(host_.rejections.empty());
 }
 
+TEST_F(GpsPluginTest, AnAsymmetricCovarianceIsSymmetrisedExactly) {
+  // A receiver driver that fills the two triangles differently: the factor carries their mean.
+  // (Symmetrising in place, P = 0.5 (P + P^T), would read coefficients already overwritten.)
+  create(originParams(R"("min_sigma_m": 0.05)"));
+  sod_gnss_fix f = fixAtEnu(0.0, {0, 0, 0});
+  f.covariance_type = SOD_GNSS_COV_KNOWN;
+  const double asymmetric[9] = {1.0, 0.4, 0.2, 0.0, 2.0, 0.6, 0.0, 0.2, 4.0};
+  std::memcpy(f.position_covariance, asymmetric, sizeof(asymmetric));
+  send(f);
+  ASSERT_EQ(host_.factors.size(), 1u);
+  Eigen::Matrix3d expected;
+  expected << 1.0, 0.2, 0.1, 0.2, 2.0, 0.4, 0.1, 0.4, 4.0;
+  const Eigen::Matrix3d P = cov3(host_.factors[0]);
+  EXPECT_TRUE(P.isApprox(expected, 1e-15));
+  EXPECT_EQ(P, P.transpose());
+}
+
 TEST_F(GpsPluginTest, VerticalFloorRaisesOnlyTheUpAxis) {
   create(originParams(R"("min_sigma_vertical_m": 30.0)"));
   sod_gnss_fix f = fixAtEnu(0.0, {0, 0, 0});
