@@ -4,9 +4,9 @@
 #include "core/config/deployment_io.h"
 #include "core/estimator/run.h"
 #include "core/eval/eval_command.h"
-#include "core/sim/simulator.h"
 #include "core/host/plugin_check.h"
 #include "core/host/plugin_host.h"
+#include "core/sim/simulator.h"
 
 #include <CLI/CLI.hpp>
 
@@ -47,9 +47,8 @@ void registerPlugins(CLI::App& app) {
   cmd->callback([] {
     guarded("plugins", [] {
       const auto files = discoverPlugins(extra);
-      std::cout << std::left << std::setw(18) << "ID" << std::setw(10) << "VERSION"
-                << std::setw(6) << "ABI" << std::setw(28) << "INPUTS" << std::setw(40)
-                << "OUTPUTS"
+      std::cout << std::left << std::setw(18) << "ID" << std::setw(10) << "VERSION" << std::setw(6)
+                << "ABI" << std::setw(28) << "INPUTS" << std::setw(40) << "OUTPUTS"
                 << "PATH\n";
       int bad = 0;
       for (const auto& f : files) {
@@ -78,7 +77,8 @@ void registerValidate(CLI::App& app) {
   static std::string config;
   static bool print = false;
   cmd->add_option("CONFIG", config, "Deployment JSON file")->required();
-  cmd->add_flag("--print", print, "Print the resolved deployment (defaults filled, ${VAR} substituted)");
+  cmd->add_flag("--print", print,
+                "Print the resolved deployment (defaults filled, ${VAR} substituted)");
   cmd->callback([] {
     guarded("validate", [] {
       const Deployment d = loadDeployment(config);
@@ -136,7 +136,8 @@ void registerRun(CLI::App& app) {
 }
 
 void registerEval(CLI::App& app) {
-  auto* cmd = app.add_subcommand("eval", "Evaluate an estimated trajectory against ground truth (ATE, RPE)");
+  auto* cmd = app.add_subcommand(
+      "eval", "Evaluate an estimated trajectory against ground truth (ATE, RPE)");
   static EvalOptions opt;
   cmd->add_option("--est", opt.est, "Estimated trajectory")->required();
   cmd->add_option("--gt", opt.gt, "Ground-truth trajectory")->required();
@@ -156,21 +157,23 @@ void registerEval(CLI::App& app) {
 }
 
 void registerGnssTrack(CLI::App& app) {
-  auto* cmd = app.add_subcommand("gnss-track", "Convert a bag's NavSatFix topic into a TUM track in local ENU");
+  auto* cmd = app.add_subcommand("gnss-track",
+                                 "Convert a bag's NavSatFix topic into a TUM track in local ENU");
   static std::string bag, topic = "/fix", out;
   cmd->add_option("BAG", bag, "ROS1 bag")->required();
   cmd->add_option("--topic", topic, "sensor_msgs/NavSatFix topic")->default_val("/fix");
   cmd->add_option("--out", out, "Output TUM file")->required();
-  cmd->callback([] { guarded("gnss-track", [] { return runGnssTrack(bag, topic, out, std::cerr); }); });
+  cmd->callback(
+      [] { guarded("gnss-track", [] { return runGnssTrack(bag, topic, out, std::cerr); }); });
 }
 
 void registerSimulate(CLI::App& app) {
   auto* cmd = app.add_subcommand(
       "simulate", "Simulate a scenario of the paper's degraded environments into a ROS1 bag");
   static sim::SimulateOptions opt;
-  static bool list = false, no_lidar = false, no_camera = false, no_wheel = false,
-              no_gnss = false;
-  cmd->add_option("--scenario", opt.scenario, "corridor | dark_room | white_wall | stairwell | dust | courtyard");
+  static bool list = false, no_lidar = false, no_camera = false, no_wheel = false, no_gnss = false;
+  cmd->add_option("--scenario", opt.scenario,
+                  "corridor | dark_room | white_wall | stairwell | dust | courtyard");
   cmd->add_option("--seed", opt.seed, "Random seed (same seed, same bag)")->default_val(1);
   cmd->add_option("--duration", opt.duration_s, "Seconds (0 = the scenario's default)")
       ->check(CLI::NonNegativeNumber);

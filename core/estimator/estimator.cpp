@@ -158,7 +158,8 @@ bool Estimator::addImu(sod_time_ns t, const Eigen::Vector3d& acc, const Eigen::V
 
   // Fail-safe bookkeeping: no accepted factor for a while means IMU-only odometry.
   const sod_time_ns silence = t - std::max(last_accepted_t_, newest_node_t_);
-  const sod_time_ns limit = static_cast<sod_time_ns>(deployment_.estimator.imu_only_warning_s * 1e9);
+  const sod_time_ns limit =
+      static_cast<sod_time_ns>(deployment_.estimator.imu_only_warning_s * 1e9);
   if (!imu_only_ && silence > limit) {
     imu_only_ = true;
     addEvent(t, "core", "degraded",
@@ -217,9 +218,9 @@ void Estimator::tryInitialize() {
     P.block<3, 3>(9, 9) = Eigen::Matrix3d::Identity() * sb2;
     const double sg = std::max(1e-3, r->gyro_std.maxCoeff() / std::sqrt(n) * 3.0);
     P.block<3, 3>(12, 12) = Eigen::Matrix3d::Identity() * sg * sg;
-    initializeAt(x0, P, "static start: roll/pitch and gyro bias from " +
-                            fmtTime(static_cast<sod_time_ns>(r->duration_s * 1e9)) +
-                            " s at rest");
+    initializeAt(x0, P,
+                 "static start: roll/pitch and gyro bias from " +
+                     fmtTime(static_cast<sod_time_ns>(r->duration_s * 1e9)) + " s at rest");
     return;
   }
   // Moving start: wait for a longer window, then take gravity's direction from the mean specific
@@ -247,8 +248,8 @@ void Estimator::tryInitialize() {
   P.block<3, 3>(3, 3) =
       R0.transpose() *
       Eigen::Vector3d(tilt_sigma * tilt_sigma, tilt_sigma * tilt_sigma, 1e-6).asDiagonal() * R0;
-  P.block<3, 3>(6, 6) = Eigen::Matrix3d::Identity() * ec.moving_init_velocity_sigma *
-                        ec.moving_init_velocity_sigma;
+  P.block<3, 3>(6, 6) =
+      Eigen::Matrix3d::Identity() * ec.moving_init_velocity_sigma * ec.moving_init_velocity_sigma;
   P.block<3, 3>(9, 9) =
       Eigen::Matrix3d::Identity() * ec.initial_acc_bias_sigma * ec.initial_acc_bias_sigma;
   P.block<3, 3>(12, 12) = Eigen::Matrix3d::Identity() * 0.01 * 0.01;
@@ -295,7 +296,8 @@ std::optional<std::pair<double, Eigen::Vector3d>> Estimator::enuAlignment() cons
 bool Estimator::predictLocked(sod_time_ns t, NavState* x, Matrix15d* P) const {
   if (!initialized_ || history_.empty()) return false;
   if (t < history_.front().state.t) return false;
-  const sod_time_ns max_ahead = static_cast<sod_time_ns>(deployment_.estimator.max_prediction_ahead_s * 1e9);
+  const sod_time_ns max_ahead =
+      static_cast<sod_time_ns>(deployment_.estimator.max_prediction_ahead_s * 1e9);
   if (t >= history_.back().state.t) {
     if (t - history_.back().state.t > max_ahead) return false;
     *x = propagator_->predictAt(t);
@@ -444,8 +446,7 @@ void Estimator::reportHealth(const std::string& plugin, sod_health_state state, 
   events_.push_back({t, plugin, healthName(state), reason});
 }
 
-sod_status Estimator::getExtrinsic(const std::string&, const std::string& sensor,
-                                   sod_pose* T_B_S) {
+sod_status Estimator::getExtrinsic(const std::string&, const std::string& sensor, sod_pose* T_B_S) {
   std::lock_guard<std::recursive_mutex> lk(mu_);
   const Extrinsic* e = nullptr;
   static const Extrinsic identity;
@@ -608,7 +609,8 @@ void Estimator::addToGraph(const std::string& plugin, const sod_factor& f,
       graph_->addRelativePose(f.t0, f.t1, t, quat(f.rotation), cov, loss, w.robust_loss_param);
       break;
     case SOD_FACTOR_ABSOLUTE_POSITION:
-      graph_->addAbsolutePosition(f.t1, t, Eigen::Vector3d(f.point_B[0], f.point_B[1], f.point_B[2]),
+      graph_->addAbsolutePosition(f.t1, t,
+                                  Eigen::Vector3d(f.point_B[0], f.point_B[1], f.point_B[2]),
                                   f.frame == SOD_FRAME_ENU, cov, loss, w.robust_loss_param);
       break;
     case SOD_FACTOR_ABSOLUTE_POSE:
@@ -644,8 +646,7 @@ void Estimator::commitStaged(sod_time_ns horizon) {
     if (!passesGate(s.plugin, s.factor, cov, &d2, &bound)) {
       std::ostringstream os;
       os.precision(3);
-      os << "Mahalanobis d^2 " << d2 << " > " << bound << " at t=" << fmtTime(s.factor.t1)
-         << " s";
+      os << "Mahalanobis d^2 " << d2 << " > " << bound << " at t=" << fmtTime(s.factor.t1) << " s";
       const int reset_after = deployment_.estimator.gate_reset_after;
       int& run = consecutive_gated_[s.plugin];
       if (reset_after <= 0 || run < reset_after) {
@@ -655,8 +656,8 @@ void Estimator::commitStaged(sod_time_ns horizon) {
       }
       addEvent(s.factor.t1, "core", "degraded",
                "gate reset for " + s.plugin + " after " + std::to_string(run) +
-                   " consecutive rejections: " +
-                   os.str() + " accepted to re-anchor the IMU prediction");
+                   " consecutive rejections: " + os.str() +
+                   " accepted to re-anchor the IMU prediction");
     }
     consecutive_gated_[s.plugin] = 0;
     accepted.push_back({&s, cov});

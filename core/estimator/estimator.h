@@ -72,8 +72,8 @@ class Estimator : public HostServices {
   // --- state and outputs -----------------------------------------------------------------------
   bool initialized() const { return initialized_; }
   sod_time_ns imuTime() const { return last_imu_t_; }
-  NavState imuState() const;           // newest IMU-rate state
-  Matrix15d imuCovariance() const;     // its covariance
+  NavState imuState() const;        // newest IMU-rate state
+  Matrix15d imuCovariance() const;  // its covariance
   const std::vector<KeyframeRecord>& keyframes() const { return keyframes_; }
   std::optional<std::pair<double, Eigen::Vector3d>> enuAlignment() const;  // yaw, t of T_E_W
   const std::vector<HealthEvent>& healthEvents() const { return events_; }

@@ -212,8 +212,9 @@ void OutputWriter::finish(const Estimator& est, const RunSummary& sum) {
                              {"b_g", {x.b_g.x(), x.b_g.y(), x.b_g.z()}}};
   }
   if (align)
-    report["enu_alignment"] = {{"yaw_rad", align->first},
-                               {"t_E_W", {align->second.x(), align->second.y(), align->second.z()}}};
+    report["enu_alignment"] = {
+        {"yaw_rad", align->first},
+        {"t_E_W", {align->second.x(), align->second.y(), align->second.z()}}};
 
   // Commit: the IMU-rate trajectory first (largest), then the small files.
   if (trajectory_) {

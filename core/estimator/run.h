@@ -8,13 +8,13 @@
 namespace superodom {
 
 struct RunOptions {
-  std::string config;   // deployment JSON
-  std::string input;    // overrides source.path when not empty
-  std::string out_dir;  // overrides output.directory when not empty
-  std::string mode;     // overrides estimator.mode when not empty
-  double rate = 1.0;    // realtime mode: input seconds per wall second (0 = as fast as possible)
-  bool quiet = false;   // no progress line
-  bool verbose = false; // plugin info/debug logs too
+  std::string config;    // deployment JSON
+  std::string input;     // overrides source.path when not empty
+  std::string out_dir;   // overrides output.directory when not empty
+  std::string mode;      // overrides estimator.mode when not empty
+  double rate = 1.0;     // realtime mode: input seconds per wall second (0 = as fast as possible)
+  bool quiet = false;    // no progress line
+  bool verbose = false;  // plugin info/debug logs too
 };
 
 // Returns the process exit status (0 on success). Throws on configuration, plugin or input

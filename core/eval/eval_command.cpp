@@ -140,13 +140,13 @@ int runEval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
                         {"translation", {a.t.x(), a.t.y(), a.t.z()}},
                         {"rotation_xyzw", {qa.x(), qa.y(), qa.z(), qa.w()}}};
       j["ate"] = {{"translation_m", statsJson(ate.translation)},
-                  {"rotation_deg", gt_has_orientation ? statsJson(ate.rotation_deg)
-                                                      : nlohmann::json(nullptr)}};
+                  {"rotation_deg",
+                   gt_has_orientation ? statsJson(ate.rotation_deg) : nlohmann::json(nullptr)}};
       j["rpe"] = {{"delta", o.rpe_delta},
                   {"unit", o.rpe_unit},
                   {"translation_m", statsJson(rpe.translation)},
-                  {"rotation_deg", gt_has_orientation ? statsJson(rpe.rotation_deg)
-                                                      : nlohmann::json(nullptr)}};
+                  {"rotation_deg",
+                   gt_has_orientation ? statsJson(rpe.rotation_deg) : nlohmann::json(nullptr)}};
       j["ground_truth_has_orientation"] = gt_has_orientation;
       if (!o.plot.empty()) j["plot"] = o.plot;
       out << j.dump(2) << "\n";

@@ -12,8 +12,8 @@
 // re-alignment. The anchor is not marginalised and not part of the reported covariance, so the
 // absolute uncertainty still grows as it should.
 //
-// Parameter block: pose[7]. Residual (4) = [(p - p_a) / sigma_p; z_W^T R_a Log(q_a^-1 q) / sigma_yaw]
-// (the world-frame rotation vector's z component = the yaw change for small rotations).
+// Parameter block: pose[7]. Residual (4) = [(p - p_a) / sigma_p; z_W^T R_a Log(q_a^-1 q) /
+// sigma_yaw] (the world-frame rotation vector's z component = the yaw change for small rotations).
 #pragma once
 
 #include <ceres/sized_cost_function.h>

@@ -71,7 +71,8 @@ double castRay(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double max_ra
 }
 
 uint8_t texture(const Eigen::Vector3d& x) {
-  const int cx = static_cast<int>(std::floor(x.x() * 2)), cy = static_cast<int>(std::floor(x.y() * 2)),
+  const int cx = static_cast<int>(std::floor(x.x() * 2)),
+            cy = static_cast<int>(std::floor(x.y() * 2)),
             cz = static_cast<int>(std::floor(x.z() * 2));
   const int checker = (cx + cy + cz) & 1;
   const double stripes = 0.5 + 0.5 * std::sin(3.1 * x.x() + 1.7 * x.y() + 2.3 * x.z());
@@ -138,8 +139,7 @@ std::vector<Measurement> synthesize(uint32_t consumes, double duration_s) {
     img.encoding = SOD_IMAGE_MONO8;
     img.data.resize(img.stride * img.height);
     const double s = seconds(t);
-    const Eigen::Matrix3d R_B_C =
-        (Eigen::Matrix3d() << 0, 0, 1, -1, 0, 0, 0, -1, 0).finished();
+    const Eigen::Matrix3d R_B_C = (Eigen::Matrix3d() << 0, 0, 1, -1, 0, 0, 0, -1, 0).finished();
     const Eigen::Quaterniond q = mo.q(s);
     const Eigen::Vector3d o = mo.p(s);
     for (uint32_t v = 0; v < img.height; ++v) {
@@ -261,8 +261,8 @@ class CheckHost : public HostServices {
   }
   void factorRejected(const std::string&, const sod_factor& f, const std::string& why) override {
     std::lock_guard<std::mutex> lk(mu_);
-    rejected_.push_back("kind " + std::to_string(f.kind) + " at t1=" + std::to_string(f.t1) +
-                        ": " + why);
+    rejected_.push_back("kind " + std::to_string(f.kind) + " at t1=" + std::to_string(f.t1) + ": " +
+                        why);
   }
   void reportHealth(const std::string&, sod_health_state, sod_time_ns,
                     const std::string&) override {
@@ -382,13 +382,12 @@ PluginCheckResult runPluginCheck(const PluginCheckOptions& opt) {
     if (d.consumes & ~0x3Fu) problems.push_back("consumes unknown kind bits");
     if (d.emits & ~0xFu) problems.push_back("emits unknown factor kind bits");
     if (!d.start || !d.stop) problems.push_back("no start/stop (allowed, but unusual)");
-    std::string detail = "consumes " + measurementKindNames(d.consumes) + "; emits " +
-                         factorKindNames(d.emits);
+    std::string detail =
+        "consumes " + measurementKindNames(d.consumes) + "; emits " + factorKindNames(d.emits);
     for (const auto& p : problems) detail += "; " + p;
-    add(problems.empty() ? V::kPass : (d.consumes == 0 || (d.consumes & ~0x3Fu) ||
-                                               (d.emits & ~0xFu)
-                                           ? V::kFail
-                                           : V::kWarn),
+    add(problems.empty()
+            ? V::kPass
+            : (d.consumes == 0 || (d.consumes & ~0x3Fu) || (d.emits & ~0xFu) ? V::kFail : V::kWarn),
         "descriptor", detail);
   }
   // Lifecycle edge: create followed directly by destroy.
@@ -411,21 +410,21 @@ PluginCheckResult runPluginCheck(const PluginCheckOptions& opt) {
         "create -> start -> " + std::to_string(input.size()) + " measurements -> stop -> destroy");
   }
   add(serial.measurement_errors ? V::kFail : V::kPass, "measurements",
-      serial.measurement_errors
-          ? std::to_string(serial.measurement_errors) + " returned an error, first: " +
-                serial.first_measurement_error
-          : "every on_measurement returned SOD_OK");
+      serial.measurement_errors ? std::to_string(serial.measurement_errors) +
+                                      " returned an error, first: " + serial.first_measurement_error
+                                : "every on_measurement returned SOD_OK");
   res.factors = serial.factors.size();
   if (serial.factors.empty() && d.emits) {
-    add(V::kWarn, "factors", "no factor emitted in " + std::to_string(opt.duration_s) +
-                                 " s of synthetic input");
+    add(V::kWarn, "factors",
+        "no factor emitted in " + std::to_string(opt.duration_s) + " s of synthetic input");
   }
   if (!serial.rejected.empty()) {
     add(V::kFail, "factors valid",
         std::to_string(serial.rejected.size()) + " invalid, first: " + serial.rejected.front());
   } else if (!serial.factors.empty()) {
     add(V::kPass, "factors valid",
-        std::to_string(serial.factors.size()) + " factors finite, unit quaternions, SPD covariance");
+        std::to_string(serial.factors.size()) +
+            " factors finite, unit quaternions, SPD covariance");
   }
   {
     std::map<uint32_t, sod_time_ns> last;
@@ -436,8 +435,7 @@ PluginCheckResult runPluginCheck(const PluginCheckOptions& opt) {
       auto it = last.find(f.kind);
       if (it != last.end() && f.t1 < it->second) ++backwards;
       last[f.kind] = f.t1;
-      if (f.t1 < kStart || f.t1 > t_end ||
-          (f.kind == SOD_FACTOR_RELATIVE_POSE && f.t0 < kStart))
+      if (f.t1 < kStart || f.t1 > t_end || (f.kind == SOD_FACTOR_RELATIVE_POSE && f.t0 < kStart))
         ++outside;
     }
     if (!serial.factors.empty()) {

@@ -68,7 +68,8 @@ bool validateFactor(const sod_factor& f, std::string* reason) {
   const int dim = factorDimension(f.kind);
   if (dim == 0) return fail("unknown factor kind " + std::to_string(f.kind));
   if (!allFinite(f.translation, 3)) return fail("non-finite translation/position/velocity");
-  const bool has_rotation = f.kind == SOD_FACTOR_RELATIVE_POSE || f.kind == SOD_FACTOR_ABSOLUTE_POSE;
+  const bool has_rotation =
+      f.kind == SOD_FACTOR_RELATIVE_POSE || f.kind == SOD_FACTOR_ABSOLUTE_POSE;
   if (has_rotation) {
     if (!allFinite(f.rotation, 4)) return fail("non-finite quaternion");
     const double n = std::sqrt(f.rotation[0] * f.rotation[0] + f.rotation[1] * f.rotation[1] +
@@ -131,7 +132,7 @@ std::shared_ptr<PluginLibrary> PluginLibrary::load(const fs::path& path) {
   }
   if (!lib->impl_->library.has(SOD_PLUGIN_ENTRY_SYMBOL))
     throw PluginHostError("'" + where + "' is not a superodom plugin (no exported symbol '" +
-                      SOD_PLUGIN_ENTRY_SYMBOL + "')");
+                          SOD_PLUGIN_ENTRY_SYMBOL + "')");
   sod_plugin_entry_fn entry = nullptr;
   try {
     entry = &lib->impl_->library.get<const sod_plugin_descriptor*()>(SOD_PLUGIN_ENTRY_SYMBOL);
@@ -143,21 +144,22 @@ std::shared_ptr<PluginLibrary> PluginLibrary::load(const fs::path& path) {
   // The handshake reads only the leading fields that every ABI major shares.
   if (d->struct_size < offsetof(sod_plugin_descriptor, abi_minor) + sizeof(uint32_t))
     throw PluginHostError("'" + where + "': descriptor is too small (struct_size " +
-                      std::to_string(d->struct_size) + ")");
+                          std::to_string(d->struct_size) + ")");
   if (d->abi_major != SOD_ABI_VERSION_MAJOR)
     throw PluginHostError("'" + where + "': ABI major mismatch: the plugin was built for ABI " +
-                      std::to_string(d->abi_major) + "." + std::to_string(d->abi_minor) +
-                      ", this host implements ABI " + std::to_string(SOD_ABI_VERSION_MAJOR) +
-                      "." + std::to_string(SOD_ABI_VERSION_MINOR) +
-                      " (the major version must match)");
+                          std::to_string(d->abi_major) + "." + std::to_string(d->abi_minor) +
+                          ", this host implements ABI " + std::to_string(SOD_ABI_VERSION_MAJOR) +
+                          "." + std::to_string(SOD_ABI_VERSION_MINOR) +
+                          " (the major version must match)");
   // Versioning rule: read min(struct_size, known size), zero the rest.
   std::memset(&lib->descriptor_, 0, sizeof(lib->descriptor_));
-  std::memcpy(&lib->descriptor_, d, std::min<size_t>(d->struct_size, sizeof(sod_plugin_descriptor)));
+  std::memcpy(&lib->descriptor_, d,
+              std::min<size_t>(d->struct_size, sizeof(sod_plugin_descriptor)));
   const sod_plugin_descriptor& dd = lib->descriptor_;
   if (!dd.id || !*dd.id) throw PluginHostError("'" + where + "': descriptor has no plugin id");
   if (!dd.create || !dd.on_measurement || !dd.destroy)
     throw PluginHostError("plugin '" + std::string(dd.id) + "' (" + where +
-                      "): descriptor lacks create, on_measurement or destroy");
+                          "): descriptor lacks create, on_measurement or destroy");
   return lib;
 }
 
@@ -345,8 +347,8 @@ PluginInstance::PluginInstance(std::shared_ptr<PluginLibrary> library, std::stri
   const int32_t st = descriptor().create(&api_, params_json.c_str(), &instance_, err, sizeof(err));
   if (st != SOD_OK || !instance_) {
     instance_ = nullptr;
-    throw PluginHostError("plugin '" + name_ + "' (" + descriptor().id + "): create failed: " +
-                      messageOf(err));
+    throw PluginHostError("plugin '" + name_ + "' (" + descriptor().id +
+                          "): create failed: " + messageOf(err));
   }
 }
 

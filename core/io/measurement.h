@@ -16,7 +16,7 @@ struct ImuData {
 };
 
 struct PointCloudData {
-  std::vector<float> xyz;           // 3*N, sensor frame [m]
+  std::vector<float> xyz;            // 3*N, sensor frame [m]
   std::vector<int64_t> time_offset;  // N or empty [ns] relative to the stamp
   std::vector<uint16_t> ring;        // N or empty
   std::vector<float> intensity;      // N or empty

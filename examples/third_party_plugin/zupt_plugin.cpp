@@ -28,7 +28,8 @@ double numberParam(const std::string& json, const std::string& key, double fallb
   const size_t k = json.find(quoted);
   if (k == std::string::npos) return fallback;
   const size_t colon = json.find(':', k + quoted.size());
-  if (colon == std::string::npos) throw superodom::PluginError("params: '" + key + "' has no value");
+  if (colon == std::string::npos)
+    throw superodom::PluginError("params: '" + key + "' has no value");
   char* end = nullptr;
   const double v = std::strtod(json.c_str() + colon + 1, &end);
   if (end == json.c_str() + colon + 1 || !std::isfinite(v))
@@ -48,8 +49,8 @@ class ZuptPlugin : public superodom::Plugin {
   ZuptPlugin(const superodom::Host& host, const std::string& params) : host_(host) {
     window_s_ = numberParam(params, "window_s", 0.25);
     threshold_ = numberParam(params, "threshold", 3.0);
-    sigma_a_ = numberParam(params, "acc_sigma", 0.05);      // [m/s^2] accel noise at rest
-    sigma_g_ = numberParam(params, "gyro_sigma", 0.005);    // [rad/s] gyro noise at rest
+    sigma_a_ = numberParam(params, "acc_sigma", 0.05);              // [m/s^2] accel noise at rest
+    sigma_g_ = numberParam(params, "gyro_sigma", 0.005);            // [rad/s] gyro noise at rest
     velocity_sigma_ = numberParam(params, "velocity_sigma", 0.01);  // [m/s]
     interval_s_ = numberParam(params, "interval_s", 0.1);
     if (window_s_ <= 0 || threshold_ <= 0 || sigma_a_ <= 0 || sigma_g_ <= 0 ||

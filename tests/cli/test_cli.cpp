@@ -48,9 +48,11 @@ std::string eurocZupt(const std::string& extra_plugin_fields = "",
   "source": {"type": "euroc", "path": "${SUPERODOM_DATA}/euroc_v1_01_micro_kimera",
              "topics": {"imu0": "imu"}, "duration_s": 12},
   "imu": {"sensor": "imu",
-          "noise": {")" + noise_key + R"(": 1.6968e-4, "acc_noise_density": 2.0e-3,
+          "noise": {")" +
+         noise_key + R"(": 1.6968e-4, "acc_noise_density": 2.0e-3,
                     "gyro_random_walk": 1.9393e-5, "acc_random_walk": 3.0e-3}},
-  "plugins": [{"name": "zupt", "library": ")" + kTestPlugins + R"(/libsuperodom_zupt.so",
+  "plugins": [{"name": "zupt", "library": ")" +
+         kTestPlugins + R"(/libsuperodom_zupt.so",
                "inputs": ["imu"], "params": {}, "weighting": {"gate_sigmas": 5})" +
          extra_plugin_fields + R"(}]
 })";
@@ -60,8 +62,10 @@ std::string eurocZupt(const std::string& extra_plugin_fields = "",
 // folder of the calling test's own: ctest runs test cases as parallel processes.
 std::string simulatedWheelDeployment(const std::string& name) {
   const std::string dir = tempDir("sim_" + name);
-  const Result sim = run("simulate --scenario courtyard --duration 12 --seed 3 --no-camera "
-                         "--no-lidar --no-gnss --out " + dir + "/sim.bag --gt " + dir + "/gt.tum");
+  const Result sim =
+      run("simulate --scenario courtyard --duration 12 --seed 3 --no-camera "
+          "--no-lidar --no-gnss --out " +
+          dir + "/sim.bag --gt " + dir + "/gt.tum");
   if (sim.status != 0) throw std::runtime_error("simulate failed: " + sim.output);
   return writeFile(dir, "sim_wheel.json", R"({
   "name": "sim-wheel",
@@ -99,8 +103,8 @@ TEST(Cli, PluginsListsInTreePluginsWithAbi) {
   const Result r = run("plugins");
   EXPECT_EQ(r.status, 0) << r.output;
   for (const char* id : {"lidar", "wheel", "gps"}) {
-    const std::string lib = std::string(SUPERODOM_BINARY_DIR) +
-                            "/lib/superodom/plugins/libsuperodom_" + id + ".so";
+    const std::string lib =
+        std::string(SUPERODOM_BINARY_DIR) + "/lib/superodom/plugins/libsuperodom_" + id + ".so";
     if (!fs::exists(lib)) continue;  // a plugin not built in this tree
     EXPECT_NE(r.output.find(std::string("\n") + id + " "), std::string::npos) << r.output;
   }
@@ -140,8 +144,7 @@ TEST(Cli, MissingLibraryListsTheSearchedPaths) {
   text.replace(text.find(lib), lib.size(), "no_such_sensor_plugin");
   const Result r = run("validate " + writeFile(dir, "d.json", text));
   EXPECT_NE(r.status, 0);
-  EXPECT_NE(r.output.find("plugin 'no_such_sensor_plugin' not found; searched:"),
-            std::string::npos)
+  EXPECT_NE(r.output.find("plugin 'no_such_sensor_plugin' not found; searched:"), std::string::npos)
       << r.output;
   EXPECT_NE(r.output.find("lib/superodom/plugins/libsuperodom_no_such_sensor_plugin.so"),
             std::string::npos)
@@ -161,7 +164,8 @@ TEST(Cli, WrongAbiPluginNamesBothVersions) {
 }
 
 TEST(Cli, PluginCheckPassesAndFails) {
-  Result r = run("plugin-check " + kTestPlugins + "/libsuperodom_zupt.so --params '{\"threshold\": 1e9}'");
+  Result r =
+      run("plugin-check " + kTestPlugins + "/libsuperodom_zupt.so --params '{\"threshold\": 1e9}'");
   EXPECT_EQ(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("plugin-check passed"), std::string::npos) << r.output;
   r = run("plugin-check " + kTestPlugins + "/libsuperodom_bad_factor.so");
@@ -193,8 +197,8 @@ TEST(Cli, RunWritesEveryOutputAndIsDeterministic) {
   for (const auto& e : fs::directory_iterator(dir + "/a"))
     EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
   // The estimate follows the simulator's ground truth (IMU + wheel, 12 s, about 13 m).
-  const Result ev = run("eval --est " + dir + "/a/keyframes.tum --gt " + dir +
-                        "/gt.tum --align se3 --json");
+  const Result ev =
+      run("eval --est " + dir + "/a/keyframes.tum --gt " + dir + "/gt.tum --align se3 --json");
   ASSERT_EQ(ev.status, 0) << ev.output;
   const size_t trans = ev.output.find("\"translation_m\"");
   ASSERT_NE(trans, std::string::npos) << ev.output;

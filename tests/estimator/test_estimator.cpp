@@ -14,19 +14,21 @@ namespace superodom {
 namespace {
 
 constexpr sod_time_ns kT0 = 1'000'000'000'000;  // 1000 s
-constexpr double kStatic = 2.0;                // s at rest before moving
+constexpr double kStatic = 2.0;                 // s at rest before moving
 
 // Smooth motion after a static start (velocity continuous; acceleration steps at the start).
 struct Truth {
   Eigen::Quaterniond q_tilt = Eigen::Quaterniond::Identity();
   Eigen::Vector3d p(double t) const {
     const double s = std::max(0.0, t - kStatic);
-    return {3 * (1 - std::cos(0.4 * s)), 2 * (1 - std::cos(0.3 * s)), 0.3 * (1 - std::cos(0.5 * s))};
+    return {3 * (1 - std::cos(0.4 * s)), 2 * (1 - std::cos(0.3 * s)),
+            0.3 * (1 - std::cos(0.5 * s))};
   }
   Eigen::Vector3d a(double t) const {
     const double s = t - kStatic;
     if (s < 0) return Eigen::Vector3d::Zero();
-    return {3 * 0.16 * std::cos(0.4 * s), 2 * 0.09 * std::cos(0.3 * s), 0.3 * 0.25 * std::cos(0.5 * s)};
+    return {3 * 0.16 * std::cos(0.4 * s), 2 * 0.09 * std::cos(0.3 * s),
+            0.3 * 0.25 * std::cos(0.5 * s)};
   }
   double yaw(double t) const {
     const double s = std::max(0.0, t - kStatic);

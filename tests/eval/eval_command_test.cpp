@@ -132,7 +132,8 @@ TEST(EvalCommand, TableOutputAndPlots) {
 // A position-only reference (a GNSS track: identity orientations) gets no rotation rows.
 TEST(EvalCommand, PositionOnlyGroundTruthReportsNoRotationError) {
   const auto dir = scratch("eval_position_only");
-  const auto gt = superodom::readTumTrajectory(dataDir() + "/evo_test_data/fr2_desk_groundtruth.txt");
+  const auto gt =
+      superodom::readTumTrajectory(dataDir() + "/evo_test_data/fr2_desk_groundtruth.txt");
   std::vector<superodom::StampedPose> positions = gt;
   for (auto& p : positions) p.q = Eigen::Quaterniond::Identity();
   const std::string gt_path = (dir / "positions.tum").string();
@@ -160,7 +161,8 @@ TEST(EvalCommand, PositionOnlyGroundTruthReportsNoRotationError) {
 // it is none.
 TEST(EvalCommand, HorizontalIgnoresVerticalDrift) {
   const auto dir = scratch("eval_horizontal");
-  const auto gt = superodom::readTumTrajectory(dataDir() + "/evo_test_data/fr2_desk_groundtruth.txt");
+  const auto gt =
+      superodom::readTumTrajectory(dataDir() + "/evo_test_data/fr2_desk_groundtruth.txt");
   std::vector<superodom::StampedPose> est = gt;
   for (auto& p : est) p.p.z() += 1e-10 * static_cast<double>(p.t - gt.front().t);  // 0.1 m/s
   const std::string est_path = (dir / "est.tum").string();

@@ -227,8 +227,9 @@ TEST_F(GpsPluginTest, VerticalFloorRaisesOnlyTheUpAxis) {
   std::memcpy(f.position_covariance, diag, sizeof(diag));
   send(f);
   ASSERT_EQ(host_.factors.size(), 1u);
-  EXPECT_TRUE(cov3(host_.factors[0])
-                  .isApprox(Eigen::Vector3d(0.81, 0.81, 900.0).asDiagonal().toDenseMatrix(), 1e-12));
+  EXPECT_TRUE(
+      cov3(host_.factors[0])
+          .isApprox(Eigen::Vector3d(0.81, 0.81, 900.0).asDiagonal().toDenseMatrix(), 1e-12));
 }
 
 TEST_F(GpsPluginTest, JumpCheckSkipsImplausibleFixes) {

@@ -24,7 +24,8 @@ class RecordingHost : public HostServices {
     accepted.push_back(f);
     return SOD_OK;
   }
-  void factorRejected(const std::string& plugin, const sod_factor&, const std::string& why) override {
+  void factorRejected(const std::string& plugin, const sod_factor&,
+                      const std::string& why) override {
     std::lock_guard<std::mutex> lk(mu);
     rejected.push_back(plugin + ": " + why);
   }
@@ -49,7 +50,8 @@ TEST(PluginHost, RefusesWrongAbiMajorNamingBothVersions) {
   } catch (const PluginHostError& e) {
     const std::string msg = e.what();
     EXPECT_NE(msg.find("ABI major mismatch"), std::string::npos) << msg;
-    EXPECT_NE(msg.find(std::to_string(SOD_ABI_VERSION_MAJOR + 98) + ".7"), std::string::npos) << msg;
+    EXPECT_NE(msg.find(std::to_string(SOD_ABI_VERSION_MAJOR + 98) + ".7"), std::string::npos)
+        << msg;
     EXPECT_NE(msg.find("host implements ABI " + std::to_string(SOD_ABI_VERSION_MAJOR) + "."),
               std::string::npos)
         << msg;
@@ -61,7 +63,8 @@ TEST(PluginHost, RefusesLibraryWithoutEntrySymbol) {
     PluginLibrary::load(kDir + "/libsuperodom_not_a_plugin.so");
     FAIL();
   } catch (const PluginHostError& e) {
-    EXPECT_NE(std::string(e.what()).find("is not a superodom plugin"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("is not a superodom plugin"), std::string::npos)
+        << e.what();
   }
 }
 

@@ -27,7 +27,6 @@ inline ImuNoise eurocNoise() {
   return n;
 }
 
-
 struct SimTrajectory {
   double gravity = 9.81;
   // Position: p(t) = c + A .* sin(w .* t + ph) (per axis), orientation phi(t) = B .* sin(u .* t).

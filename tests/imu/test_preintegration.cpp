@@ -188,9 +188,12 @@ TEST(ImuPreintegration, IntegrateSamplesSplitsExactlyAtArbitraryTimes) {
   test::SimTrajectory traj;
   const auto sim = test::simulateImu(traj, 200.0, 2.0, test::eurocNoise(), kZero, kZero, 3, true);
   const int64_t t0 = 123456789, tm = 777777777, t1 = 1543210987;  // not on sample times
-  const auto whole = ImuPreintegration::fromSamples(sim.samples, t0, t1, kZero, kZero, test::eurocNoise());
-  const auto a = ImuPreintegration::fromSamples(sim.samples, t0, tm, kZero, kZero, test::eurocNoise());
-  const auto b = ImuPreintegration::fromSamples(sim.samples, tm, t1, kZero, kZero, test::eurocNoise());
+  const auto whole =
+      ImuPreintegration::fromSamples(sim.samples, t0, t1, kZero, kZero, test::eurocNoise());
+  const auto a =
+      ImuPreintegration::fromSamples(sim.samples, t0, tm, kZero, kZero, test::eurocNoise());
+  const auto b =
+      ImuPreintegration::fromSamples(sim.samples, tm, t1, kZero, kZero, test::eurocNoise());
   EXPECT_NEAR(whole.deltaTime(), 1e-9 * (t1 - t0), 1e-12);
   EXPECT_NEAR(a.deltaTime() + b.deltaTime(), whole.deltaTime(), 1e-12);
   // Composition of deltas: alpha = a.alpha + a.beta dt_b + a.gamma b.alpha, etc. Exact except

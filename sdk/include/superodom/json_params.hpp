@@ -481,8 +481,8 @@ class Reader {
     const auto it = j_->find(key);
     if (it == j_->end()) {
       if (default_value) return *default_value;
-      missing(key, "required field is missing (expected one of " + detail::quotedList(choices) +
-                       ")");
+      missing(key,
+              "required field is missing (expected one of " + detail::quotedList(choices) + ")");
     }
     const std::string v = convert<std::string>(*it, key, std::nullopt);
     if (std::find(choices.begin(), choices.end(), v) != choices.end()) return v;

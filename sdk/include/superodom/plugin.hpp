@@ -259,7 +259,8 @@ struct Trampolines {
 }  // namespace superodom
 
 // Registers plugin class CLASS and exports the entry symbol. Use once per shared library, at
-// global namespace scope.
+// global namespace scope. (Hand-formatted: clang-format would put one initialiser per line.)
+// clang-format off
 #define SUPERODOM_REGISTER_PLUGIN(CLASS, ID, VERSION, DESCRIPTION, CONSUMES, EMITS)         \
   extern "C" SOD_EXPORT const sod_plugin_descriptor* superodom_plugin_entry(void) {         \
     using T_ = ::superodom::detail::Trampolines<CLASS>;                                     \
@@ -269,5 +270,6 @@ struct Trampolines {
         &T_::start, &T_::on_measurement, &T_::stop, &T_::destroy};                          \
     return &descriptor;                                                                     \
   }
+// clang-format on
 
 #endif  // SUPERODOM_PLUGIN_HPP

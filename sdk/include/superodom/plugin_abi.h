@@ -122,7 +122,7 @@ typedef struct sod_imu_sample {
 /* A point cloud (one LiDAR sweep). Optional arrays are NULL when the sensor has none. */
 typedef struct sod_point_cloud {
   uint32_t struct_size;
-  sod_time_ns t;              /* reference stamp of the sweep */
+  sod_time_ns t; /* reference stamp of the sweep */
   uint32_t num_points;
   const float* xyz;           /* 3*num_points, point coordinates in S [m] */
   const int64_t* time_offset; /* num_points or NULL: point time = t + time_offset[i] [ns] */
@@ -270,10 +270,7 @@ typedef struct sod_imu_delta {
  * Every submitted factor is validated by the host: finite values, unit quaternion (|q| within
  * 1e-6 after the host's own normalisation check), symmetric positive-definite covariance,
  * t0 < t1 for relative poses. Invalid factors are rejected with a logged reason. */
-typedef enum sod_frame {
-  SOD_FRAME_WORLD = 0,
-  SOD_FRAME_ENU = 1
-} sod_frame;
+typedef enum sod_frame { SOD_FRAME_WORLD = 0, SOD_FRAME_ENU = 1 } sod_frame;
 
 typedef struct sod_factor {
   uint32_t struct_size;
@@ -329,8 +326,8 @@ typedef struct sod_plugin_descriptor {
 
   /* params_json: the deployment's "params" object for this plugin, as JSON text. The host API
    * pointer stays valid until destroy returns. */
-  int32_t (*create)(const sod_host_api* host, const char* params_json, void** instance,
-                    char* err, size_t err_cap);
+  int32_t (*create)(const sod_host_api* host, const char* params_json, void** instance, char* err,
+                    size_t err_cap);
   int32_t (*start)(void* instance, char* err, size_t err_cap);
   int32_t (*on_measurement)(void* instance, const sod_measurement* m, char* err, size_t err_cap);
   /* Finish pending work (e.g. write a map) and stop emitting. */

@@ -41,5 +41,5 @@ class BadFactorPlugin : public superodom::Plugin {
   sod_time_ns last_ = 0;
 };
 
-SUPERODOM_REGISTER_PLUGIN(BadFactorPlugin, "bad_factor", "0.0.1",
-                          "test: emits invalid factors", SOD_MEAS_IMU, SOD_FACTOR_BODY_VELOCITY)
+SUPERODOM_REGISTER_PLUGIN(BadFactorPlugin, "bad_factor", "0.0.1", "test: emits invalid factors",
+                          SOD_MEAS_IMU, SOD_FACTOR_BODY_VELOCITY)
