@@ -576,11 +576,18 @@ void DynamicOctreeMap::searchSphere(const Eigen::Vector3d& q, double r, Collecto
     double cand_d2[kSmall];
     uint64_t cand_key[kSmall];
     int m = 0;
-    for (int32_t x = lo[0]; x <= hi[0]; ++x)
-      for (int32_t y = lo[1]; y <= hi[1]; ++y)
+    // Only voxels within the collector's bound at entry can be searched (it only shrinks): a
+    // k-NN of a batch starts with a guessed bound of a few decimetres, which leaves 1-2 of the
+    // 8 voxels of a 1 m sphere. The kept candidates keep their order, so the search is the same.
+    const double b0 = std::min(r2, c.bound2);
+    for (int32_t x = lo[0]; x <= hi[0]; ++x) {
+      if (gap[0][x - lo[0]] > b0) continue;
+      for (int32_t y = lo[1]; y <= hi[1]; ++y) {
+        const double gxy = gap[0][x - lo[0]] + gap[1][y - lo[1]];
+        if (gxy > b0) continue;
         for (int32_t z = lo[2]; z <= hi[2]; ++z) {
-          const double d2 = gap[0][x - lo[0]] + gap[1][y - lo[1]] + gap[2][z - lo[2]];
-          if (d2 > r2) continue;
+          const double d2 = gxy + gap[2][z - lo[2]];
+          if (d2 > b0) continue;
           int j = m++;
           while (j > 0 && cand_d2[j - 1] > d2) {
             cand_d2[j] = cand_d2[j - 1];
@@ -590,6 +597,8 @@ void DynamicOctreeMap::searchSphere(const Eigen::Vector3d& q, double r, Collecto
           cand_d2[j] = d2;
           cand_key[j] = pack(Index{x, y, z});
         }
+      }
+    }
     for (int i = 0; i < m; ++i) {
       if (cand_d2[i] > c.bound2) break;
       const int32_t v = lookup(cand_key[i]);
