@@ -43,6 +43,23 @@ Eigen::Isometry3d toIsometry(const sod_pose& p) {
   return T;
 }
 
+// One debug line per factor: "visual: <tag> t0 t1 tx ty tz qx qy qz qw c00 .. c55" (t [ns], T_B0_B1
+// [m], covariance row-major over [dp_B0, dtheta]); `superodom run --verbose` prints it and
+// tools/factor_errors.py compares it with the ground truth. 17 digits: the values as submitted.
+std::string factorLine(const char* tag, const sod_factor& f) {
+  std::string s =
+      std::string("visual: ") + tag + " " + std::to_string(f.t0) + " " + std::to_string(f.t1);
+  char b[32];
+  const auto put = [&](double v) {
+    std::snprintf(b, sizeof(b), " %.17g", v);
+    s += b;
+  };
+  for (double v : f.translation) put(v);
+  for (double v : f.rotation) put(v);
+  for (double v : f.covariance) put(v);
+  return s;
+}
+
 }  // namespace
 
 VisualOdometryParams parseVisualParams(const std::string& params_json) {
@@ -486,6 +503,7 @@ void VisualOdometry::flushHeld(sod_time_ns now) {
     // the core's nodes; the chain stays contiguous (the next factor starts at that sweep).
     if (*s1 <= *s0) continue;
     if (*s0 != f.t0 || *s1 != f.t1) {
+      host_.debug(factorLine("factor before retiming", f));
       if (!retime(&f, *s0, *s1)) {
         host_.debug("visual: no IMU prediction to move a factor onto the LiDAR stamps");
         continue;
@@ -497,6 +515,7 @@ void VisualOdometry::flushHeld(sod_time_ns now) {
 }
 
 void VisualOdometry::submit(const sod_factor& f) {
+  host_.debug(factorLine("factor", f));
   if (host_.submit(f) == SOD_OK) ++counters_.factors;
 }
 

@@ -8,6 +8,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <opencv2/imgproc.hpp>
+#include <sstream>
 
 #include "vio_fake_host.h"
 
@@ -114,6 +115,27 @@ TEST(VioPlugin, DegradesOnDarkAndTexturelessAndRecovers) {
     EXPECT_LT(std::sqrt(C(0, 0)), 0.05);
     EXPECT_LT(std::sqrt(C(3, 3)), 0.05);
   }
+  // Every submitted factor is in the debug log with its exact values, in order (what
+  // tools/factor_errors.py reads from `superodom run --verbose`): t0 t1 [ns], t, q (x, y, z, w),
+  // the 36 covariance entries.
+  const std::string tag = "visual: factor ";
+  size_t k = 0;
+  for (const auto& line : fh.logs) {
+    if (line.rfind(tag, 0) != 0 || line.compare(tag.size(), 6, "before") == 0) continue;
+    ASSERT_LT(k, fh.factors.size()) << "more factor lines than factors: " << line;
+    const auto& f = fh.factors[k++];
+    std::istringstream in(line.substr(tag.size()));
+    long long t0 = 0, t1 = 0;
+    in >> t0 >> t1;
+    EXPECT_EQ(t0, f.t0);
+    EXPECT_EQ(t1, f.t1);
+    std::vector<double> v, want(f.translation, f.translation + 3);
+    want.insert(want.end(), f.rotation, f.rotation + 4);
+    want.insert(want.end(), f.covariance, f.covariance + 36);
+    for (double x; in >> x;) v.push_back(x);
+    EXPECT_EQ(v, want) << line;
+  }
+  EXPECT_EQ(k, fh.factors.size());
 }
 
 TEST(VioPlugin, RejectsBadParamsWithPath) {

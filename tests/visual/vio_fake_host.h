@@ -35,6 +35,7 @@ class VioFakeHost {
   std::vector<sod_factor> factors;
   std::vector<Health> health;
   std::vector<std::string> rejections;
+  std::vector<std::string> logs;  // every message the plugin logged, any level
 
   VioFakeHost() {
     std::memset(&api, 0, sizeof(api));
@@ -42,7 +43,9 @@ class VioFakeHost {
     api.abi_major = SOD_ABI_VERSION_MAJOR;
     api.abi_minor = SOD_ABI_VERSION_MINOR;
     api.ctx = this;
-    api.log = [](void*, int32_t, const char*) {};
+    api.log = [](void* c, int32_t, const char* m) {
+      static_cast<VioFakeHost*>(c)->logs.push_back(m ? m : "");
+    };
     api.predict_state = [](void* c, sod_time_ns t, sod_imu_state* o) -> int32_t {
       return static_cast<VioFakeHost*>(c)->predict(t, o);
     };
