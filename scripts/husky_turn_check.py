@@ -8,7 +8,10 @@ rad/s for at least 8 s), compares
   - the gyro's heading change: the yaw-axis rate (IMU y = base z) minus the bias measured at the
     stop at 236.6-246.8 s (-0.27 mrad/s), integrated, averaged over each straight;
   - the wheels' heading change: the odometry twist's yaw rate (0.3 s late, docs/husky.md),
-    integrated the same way.
+    integrated the same way;
+  - the IMU's own attitude output (the quaternion of /imu/data, magnetometer-aided): the yaw of
+    base_link through the launch file's mounting (base_link to imu_link: yaw -pi/2, roll +pi/2),
+    unwrapped and averaged the same way. It is an absolute heading, not an integrated rate.
 A skid-steer base does not crab on a straight, so its course there is its heading: the three
 changes should agree within the course fit's standard deviation. The script prints them per turn,
 the rms residuals, and the method-of-moments angle random walk per turned angle that the
@@ -51,6 +54,31 @@ def integrate(samples, bias):
     return t, h, a
 
 
+def matmul(a, b):
+    return [[sum(a[i][k] * b[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+
+
+def ahrs_heading(samples):
+    """Yaw of base_link [rad], unwrapped, and cumulative |change| from (t, qx, qy, qz, qw)."""
+    # R_base_imu = Rz(-pi/2) Rx(+pi/2) (ROS rpy order); R_W_base = R_W_imu R_base_imu^T.
+    r_imu_base = [[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]]
+    t, h, a = [], [], []
+    for ts, x, y, z, w in samples:
+        r_w_imu = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                   [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                   [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+        r = matmul(r_w_imu, r_imu_base)
+        yaw = math.atan2(r[1][0], r[0][0])
+        if h:
+            yaw = h[-1] + wrap(yaw - h[-1])
+            a.append(a[-1] + abs(yaw - h[-1]))
+        else:
+            a.append(0.0)
+        t.append(ts)
+        h.append(yaw)
+    return t, h, a
+
+
 def interp(t, y, x):
     j = min(max(1, bisect.bisect_left(t, x)), len(t) - 1)
     u = (x - t[j - 1]) / (t[j] - t[j - 1])
@@ -81,6 +109,7 @@ def main():
     sensors = {
         'gyro': integrate(gyro, GYRO_BIAS),
         'wheel': integrate([(t, w) for t, _, w in wheel], 0.0),
+        'ahrs': ahrs_heading(read_csv(os.path.join(data, 'imu.csv'), (0, 2, 3, 4, 5))),
     }
 
     straights, run = [], []
@@ -117,7 +146,7 @@ def main():
         stretches.append((a - t0, b - t0, course, course_sd, means))
 
     print('between straights [s]  GPS dpsi | gyro dpsi  r_gyro | wheel dpsi  r_wheel | '
-          'turned [rad]  course sd a/b')
+          'ahrs dpsi  r_ahrs | turned [rad]  course sd a/b')
     res = {name: [] for name in sensors}
     moments = {name: [0.0, 0.0] for name in sensors}
     for s1, s2 in zip(stretches, stretches[1:]):
@@ -131,9 +160,9 @@ def main():
             moments[name][0] += r * r - s1[3] ** 2 - s2[3] ** 2
             moments[name][1] += turned
             row.append((d_gps, d_sensor, r, turned))
-        print('%7.1f - %7.1f     %8.3f | %9.3f %7.3f | %10.3f %8.3f | %8.2f  %10.3f %.3f' %
-              (s1[1], s2[0], row[0][0], row[0][1], row[0][2], row[1][1], row[1][2], row[0][3],
-               s1[3], s2[3]))
+        print('%7.1f - %7.1f     %8.3f | %9.3f %7.3f | %10.3f %8.3f | %9.3f %7.3f | %8.2f  '
+              '%10.3f %.3f' % (s1[1], s2[0], row[0][0], row[0][1], row[0][2], row[1][1],
+                               row[1][2], row[2][1], row[2][2], row[0][3], s1[3], s2[3]))
     g, w = res['gyro'], res['wheel']
     n = len(g)
     mg, mw = sum(g) / n, sum(w) / n
@@ -143,7 +172,9 @@ def main():
     print('turns %d: rms r_gyro %.3f rad, rms r_wheel %.3f rad, rms gyro - wheel %.3f rad, '
           'correlation of r_gyro and r_wheel %.2f' %
           (n, rms(g), rms(w), rms([a - b for a, b in zip(g, w)]), corr))
-    for name, (num, den) in moments.items():
+    print('rms r_ahrs %.3f rad (the IMU\'s magnetometer-aided attitude output)' % rms(res['ahrs']))
+    for name in ('gyro', 'wheel'):
+        num, den = moments[name]
         print('%s: implied angle random walk per turned angle q = %.3f rad/sqrt(rad)' %
               (name, math.sqrt(max(num, 0.0) / den)))
 
