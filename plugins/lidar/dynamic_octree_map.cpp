@@ -108,8 +108,14 @@ struct SmallKnnCollector {
     slot[i] = static_cast<uint8_t>(s);
     if (n == k) bound2 = d2[k - 1];
   }
+  // The n neighbours found, nearest first, into dst[0, n).
+  void write(Neighbor* dst) const {
+    for (int i = 0; i < n; ++i) dst[i] = Neighbor{pool[slot[i]], d2[i]};
+  }
   void write(std::vector<Neighbor>* out) const {
-    for (int i = 0; i < n; ++i) out->push_back(Neighbor{pool[slot[i]], d2[i]});
+    const size_t start = out->size();
+    out->resize(start + static_cast<size_t>(n));
+    write(out->data() + start);
   }
 };
 
@@ -772,8 +778,7 @@ void DynamicOctreeMap::knnBatch(const std::vector<Eigen::Vector3d>& queries, int
       c.bound2 = r2;
       searchSphere(q, max_radius, c, lookup);
     }
-    Neighbor* dst = out->neighbors.data() + static_cast<size_t>(i) * k;
-    for (int j = 0; j < c.n; ++j) dst[j] = Neighbor{c.pool[c.slot[j]], c.d2[j]};
+    c.write(out->neighbors.data() + static_cast<size_t>(i) * k);
     out->count[i] = c.n;
     prev_dk2 = c.n == k ? c.d2[k - 1] : -1.0;
   }
