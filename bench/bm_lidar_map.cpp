@@ -20,6 +20,8 @@
 //   4 passes of ~5300 k = 8 queries and ~370 radius queries per pass (6000 / 16 = 375).
 //   {2, 16, 1500}: the pipeline at e08e564 (at most 1500 registration points, re-association
 //   only after large steps): ~2300 k = 8 and ~160 radius queries per scan.
+//   {2, 16, 1200}: the pipeline since max_registration_points = 1200 (the same passes over at
+//   most 1200 registration points).
 //   A fourth arg `moments` says what a radius query delivers: 0 = the hits themselves (octree
 //   radiusUnordered, FLANN radiusSearch), 1 = what the pipeline uses since 21ced47, the count,
 //   sum and outer-product sum of the hits about the query (octree radiusMoments, accumulated in
@@ -152,6 +154,7 @@ void mapLoads(benchmark::internal::Benchmark* b) {
       ->Args({2, 16, 1500, 0, 1})
       ->Args({2, 16, 1500, 1, 0})
       ->Args({2, 16, 1500, 1, 1})
+      ->Args({2, 16, 1200, 1, 1})
       ->Iterations(1)
       ->UseManualTime()
       ->Unit(benchmark::kMillisecond);

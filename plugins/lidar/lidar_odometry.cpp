@@ -73,21 +73,34 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
                               ? rangeFilter(scan.points, params_.min_range, params_.max_range)
                               : rangeFilter(scan.points, scan.time_offset, params_.min_range,
                                             params_.max_range, &offsets);
-  // 2. Deskew into the LiDAR frame at the scan's reference time with the IMU prediction.
+  // The self-body box applies to the raw points: the body moves with the sensor, so a body
+  // return belongs where it was measured, not where the deskew would carry a static point.
+  std::vector<size_t> keep;
+  if ((params_.body_box_min.array() < params_.body_box_max.array()).all()) {  // else no copy
+    pts = bodyBoxFilter(pts, T_B_L_, params_.body_box_min, params_.body_box_max, &keep);
+    if (!offsets.empty())
+      for (size_t i = 0; i < keep.size(); ++i) offsets[i] = offsets[keep[i]];  // keep[i] >= i
+    offsets.resize(offsets.empty() ? 0 : keep.size());
+  }
+  out.points_filtered = pts.size();
+  // 2. Downsampling (one measured point per voxel), then the deskew of the kept points only,
+  //    into the LiDAR frame at the scan's reference time with the IMU prediction. The voxel a
+  //    point is drawn from is chosen on the raw sweep (the motion within a sweep moves a point
+  //    by a few cm, which only changes which point of a 0.3 m voxel is kept); deskewing the
+  //    <= max_points kept points instead of the ~28k of a VLP-16 sweep saves ~3/4 of its cost.
+  std::vector<Vec3> ds = voxelDownsample(pts, params_.voxel_size, params_.max_points, &keep);
   if (params_.deskew && !offsets.empty()) {
+    std::vector<int64_t> ds_offsets(keep.size());
+    for (size_t i = 0; i < keep.size(); ++i) ds_offsets[i] = offsets[keep[i]];
     const BodyPoseAt at = [&](sod_time_ns t, Pose* T) {
       PredictedPose p;
       if (!predict(t, &p)) return false;
       *T = p.T_W_B;
       return true;
     };
-    out.deskewed = deskewScan(pts, offsets, scan.t, T_B_L_, at,
+    out.deskewed = deskewScan(ds, ds_offsets, scan.t, T_B_L_, at,
                               static_cast<int64_t>(params_.deskew_sample_interval * 1e9));
   }
-  if ((params_.body_box_min.array() < params_.body_box_max.array()).all())  // else no copy
-    pts = bodyBoxFilter(pts, T_B_L_, params_.body_box_min, params_.body_box_max);
-  out.points_filtered = pts.size();
-  const std::vector<Vec3> ds = voxelDownsample(pts, params_.voxel_size, params_.max_points);
   out.points_downsampled = ds.size();
 
   PredictedPose pred_cur;

@@ -32,9 +32,10 @@ struct LidarParams {
   double voxel_size = 0.3;   // scan downsampling [m]
   size_t max_points = 6000;  // bound after downsampling (all of them go into the map)
   // Bound on the points registered to the map (even stride over the downsampled ones): the cost
-  // of the ICP is linear in it, and ~1500 well-spread points constrain 6 DoF far beyond the
-  // scan-to-map bias (bias_sigma_*).
-  size_t max_registration_points = 1500;
+  // of the ICP and the PCA features is linear in it, and ~1200 well-spread points constrain
+  // 6 DoF far beyond the scan-to-map bias (bias_sigma_*): over 10 seeds x 6 scenarios the ATE
+  // with 1200 equals that with 1500 within the seed spread (plugins/lidar/README.md).
+  size_t max_registration_points = 1200;
   bool deskew = true;
   double deskew_sample_interval = 0.01;  // [s] between IMU pose samples across a sweep
   PcaFeatureParams features;

@@ -87,6 +87,17 @@ bool deskewScan(std::vector<Vec3>& points_L, const std::vector<int64_t>& time_of
 }
 
 namespace {
+// At most max_points of `items` at an even stride, in order (see evenSubset).
+template <typename T>
+std::vector<T> evenSubsetOf(const std::vector<T>& items, size_t max_points) {
+  if (max_points == 0 || items.size() <= max_points) return items;
+  std::vector<T> out;
+  out.reserve(max_points);
+  const double stride = static_cast<double>(items.size()) / static_cast<double>(max_points);
+  for (size_t i = 0; i < max_points; ++i) out.push_back(items[static_cast<size_t>(i * stride)]);
+  return out;
+}
+
 // Finite points with min_range <= |p| <= max_range, in order; on_keep(i) for each kept index.
 template <typename OnKeep>
 std::vector<Vec3> rangeFilterImpl(const std::vector<Vec3>& points_L, double min_range,
@@ -127,21 +138,31 @@ std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L,
 }
 
 std::vector<Vec3> bodyBoxFilter(const std::vector<Vec3>& points_L, const Pose& T_B_L,
-                                const Vec3& box_min_B, const Vec3& box_max_B) {
-  if (!(box_min_B.array() < box_max_B.array()).all()) return points_L;
+                                const Vec3& box_min_B, const Vec3& box_max_B,
+                                std::vector<size_t>* keep) {
+  const bool empty_box = !(box_min_B.array() < box_max_B.array()).all();
+  if (keep) {
+    keep->clear();
+    keep->reserve(points_L.size());
+  }
   std::vector<Vec3> out;
   out.reserve(points_L.size());
-  for (const auto& p : points_L) {
-    const Vec3 pb = T_B_L * p;
-    const bool inside =
-        (pb.array() >= box_min_B.array()).all() && (pb.array() <= box_max_B.array()).all();
-    if (!inside) out.push_back(p);
+  for (size_t i = 0; i < points_L.size(); ++i) {
+    const Vec3& p = points_L[i];
+    if (!empty_box) {
+      const Vec3 pb = T_B_L * p;
+      const bool inside =
+          (pb.array() >= box_min_B.array()).all() && (pb.array() <= box_max_B.array()).all();
+      if (inside) continue;
+    }
+    out.push_back(p);
+    if (keep) keep->push_back(i);
   }
   return out;
 }
 
 std::vector<Vec3> voxelDownsample(const std::vector<Vec3>& points, double voxel_size,
-                                  size_t max_points) {
+                                  size_t max_points, std::vector<size_t>* kept_index) {
   if (!(voxel_size > 0.0))
     throw std::invalid_argument("voxelDownsample: voxel_size must be > 0, got " +
                                 std::to_string(voxel_size));
@@ -181,6 +202,8 @@ std::vector<Vec3> voxelDownsample(const std::vector<Vec3>& points, double voxel_
   std::set<std::array<int64_t, 3>> far_keys;
   std::vector<Vec3> kept;
   kept.reserve(std::min<size_t>(points.size(), 8192));
+  thread_local std::vector<size_t> kept_at;  // input index of kept[j]
+  kept_at.clear();
   const double inv = 1.0 / voxel_size;
   // The keys of the last kRecent points (0 = none; a packed key is never 0). A spinning LiDAR
   // delivers its points column by column (VLP-16: 16 lasers per firing), so a point usually
@@ -189,7 +212,8 @@ std::vector<Vec3> voxelDownsample(const std::vector<Vec3>& points, double voxel_
   constexpr size_t kRecent = 16;
   uint64_t recent[kRecent] = {};
   size_t n_seen = 0;
-  for (const auto& p : points) {
+  for (size_t pi = 0; pi < points.size(); ++pi) {
+    const Vec3& p = points[pi];
     if (!p.allFinite()) continue;
     const int64_t k[3] = {floorIndex(p.x() * inv), floorIndex(p.y() * inv),
                           floorIndex(p.z() * inv)};
@@ -199,7 +223,10 @@ std::vector<Vec3> voxelDownsample(const std::vector<Vec3>& points, double voxel_
     if (std::abs(k[0]) >= kPackLimit || std::abs(k[1]) >= kPackLimit ||
         std::abs(k[2]) >= kPackLimit) {
       back = 0;
-      if (far_keys.insert({k[0], k[1], k[2]}).second) kept.push_back(p);
+      if (far_keys.insert({k[0], k[1], k[2]}).second) {
+        kept.push_back(p);
+        kept_at.push_back(pi);
+      }
       continue;
     }
     const uint64_t key = (static_cast<uint64_t>(k[0] + kPackLimit + 1) << 42) |
@@ -213,23 +240,23 @@ std::vector<Vec3> voxelDownsample(const std::vector<Vec3>& points, double voxel_
       if (slots[slot] == 0) {
         slots[slot] = key;
         kept.push_back(p);
+        kept_at.push_back(pi);
         if (2 * ++occupied > slots.size()) grow();
         break;
       }
       if (slots[slot] == key) break;
     }
   }
-  if (max_points == 0 || kept.size() <= max_points) return kept;
+  if (max_points == 0 || kept.size() <= max_points) {
+    if (kept_index) kept_index->assign(kept_at.begin(), kept_at.end());
+    return kept;
+  }
+  if (kept_index) *kept_index = evenSubsetOf(kept_at, max_points);
   return evenSubset(kept, max_points);
 }
 
 std::vector<Vec3> evenSubset(const std::vector<Vec3>& points, size_t max_points) {
-  if (max_points == 0 || points.size() <= max_points) return points;
-  std::vector<Vec3> out;
-  out.reserve(max_points);
-  const double stride = static_cast<double>(points.size()) / static_cast<double>(max_points);
-  for (size_t i = 0; i < max_points; ++i) out.push_back(points[static_cast<size_t>(i * stride)]);
-  return out;
+  return evenSubsetOf(points, max_points);
 }
 
 }  // namespace lidar

@@ -37,15 +37,18 @@ std::vector<Vec3> rangeFilter(const std::vector<Vec3>& points_L,
                               double max_range, std::vector<int64_t>* kept_offsets);
 
 // Drops points inside the axis-aligned box [box_min, box_max] of the body frame B (the robot or
-// the operator carrying the sensor). An empty box (any min >= max) keeps everything.
+// the operator carrying the sensor). An empty box (any min >= max) keeps everything. `keep`
+// receives the surviving input indices when not null.
 std::vector<Vec3> bodyBoxFilter(const std::vector<Vec3>& points_L, const Pose& T_B_L,
-                                const Vec3& box_min_B, const Vec3& box_max_B);
+                                const Vec3& box_min_B, const Vec3& box_max_B,
+                                std::vector<size_t>* keep = nullptr);
 
 // Voxel-grid downsampling: the first point of every occupied voxel of edge `voxel_size` [m], in
 // order of first occurrence (deterministic); then, if more than max_points remain, an even stride
-// keeps max_points of them.
+// keeps max_points of them. `kept` receives the input index of every returned point when not
+// null (e.g. to look up the kept points' firing times).
 std::vector<Vec3> voxelDownsample(const std::vector<Vec3>& points, double voxel_size,
-                                  size_t max_points);
+                                  size_t max_points, std::vector<size_t>* kept = nullptr);
 
 // At most max_points of `points` at an even stride, in order (all of them when max_points is 0
 // or not exceeded).

@@ -96,12 +96,70 @@ TEST(LidarOdometry, DeskewRecoversTheSweepAtItsReferenceTime) {
   EXPECT_THROW(deskewScan(copy, {}, t, kT_B_L, at, 10000000), std::invalid_argument);
 }
 
+// Self-body returns, interleaved with the sweep at firing times of their own, leave together
+// with their times: the pipeline's result equals that of the sweep without them, bit for bit
+// (the deskew after downsampling looks up each kept point's time by its index).
+TEST(LidarOdometry, BodyBoxPointsLeaveWithTheirFiringTimes) {
+  using namespace synthetic;  // NOLINT
+  LidarParams params;
+  params.min_range = 0.05;
+  params.body_box_min = Vec3(0.0, -0.2, 0.2);  // around the sensor's mount (t_B_L below) [m]
+  params.body_box_max = Vec3(0.3, 0.1, 0.4);
+  const PosePredictor predict = [](sod_time_ns tt, PredictedPose* out) {
+    out->T_W_B = truePose(static_cast<double>(tt) / kNsPerS);
+    return true;
+  };
+  auto toScan = [](const Sweep& s, int64_t t) {
+    ScanInput in;
+    in.t = t;
+    for (size_t i = 0; i < s.offset.size(); ++i)
+      in.points.emplace_back(s.xyz[3 * i], s.xyz[3 * i + 1], s.xyz[3 * i + 2]);
+    in.time_offset = s.offset;
+    return in;
+  };
+  LidarOdometry clean(params, kT_B_L), with_body(params, kT_B_L);
+  const Pose T_L_B = kT_B_L.inverse();
+  size_t injected = 0;
+  for (int k = 0; k < 2; ++k) {
+    const int64_t t = 300000000 + k * 100000000;
+    const ScanInput scan = toScan(makeSweep(t, 1.0), t);
+    ScanInput dirty;
+    dirty.t = t;
+    for (size_t i = 0; i < scan.points.size(); ++i) {
+      dirty.points.push_back(scan.points[i]);
+      dirty.time_offset.push_back(scan.time_offset[i]);
+      if (i % 50 == 0) {  // a body return inside the box, fired at another column's time
+        const double a = static_cast<double>(i % 7) / 7.0;
+        dirty.points.push_back(T_L_B * Vec3(0.05 + 0.2 * a, -0.15 + 0.2 * a, 0.25 + 0.1 * a));
+        dirty.time_offset.push_back(static_cast<int64_t>((i * 7919) % 100000) * 1000);
+        ++injected;
+      }
+    }
+    const ScanOutput a = clean.process(scan, predict);
+    const ScanOutput b = with_body.process(dirty, predict);
+    EXPECT_EQ(b.points_filtered, a.points_filtered);
+    EXPECT_EQ(b.points_downsampled, a.points_downsampled);
+    ASSERT_EQ(a.has_factor, k == 1);
+    ASSERT_EQ(b.has_factor, a.has_factor);
+    EXPECT_TRUE(a.deskewed && b.deskewed);
+    EXPECT_EQ(b.T_B0_B1.t, a.T_B0_B1.t);
+    EXPECT_EQ(b.T_B0_B1.R, a.T_B0_B1.R);
+    EXPECT_EQ(b.covariance, a.covariance);
+  }
+  EXPECT_GT(injected, 100u);
+}
+
 TEST(LidarOdometry, FiltersAndDownsamplingBounds) {
   std::vector<Vec3> pts = {
       {0.5, 0, 0}, {5, 0, 0}, {200, 0, 0}, {0.1, 0.1, 0.2}, {std::nan(""), 0, 0}};
   EXPECT_EQ(rangeFilter(pts, 1.0, 100.0).size(), 1u);
   const auto kept = bodyBoxFilter(pts, Pose{}, Vec3(-1, -1, -1), Vec3(1, 1, 1));
   EXPECT_EQ(kept.size(), 3u);  // the two points inside the body box are gone (NaN is not inside)
+  std::vector<size_t> keep;
+  EXPECT_EQ(bodyBoxFilter(pts, Pose{}, Vec3(-1, -1, -1), Vec3(1, 1, 1), &keep).size(), 3u);
+  EXPECT_EQ(keep, (std::vector<size_t>{1, 2, 4}));
+  EXPECT_EQ(bodyBoxFilter(pts, Pose{}, Vec3::Zero(), Vec3::Zero(), &keep).size(), pts.size());
+  EXPECT_EQ(keep, (std::vector<size_t>{0, 1, 2, 3, 4}));  // an empty box keeps everything
   std::mt19937 rng(4);
   std::uniform_real_distribution<double> u(-10, 10);
   std::vector<Vec3> cloud(200000);
@@ -160,6 +218,20 @@ TEST(LidarOdometry, DownsamplingAndTimedRangeFilterEqualReferences) {
       if (seen.emplace(k, 0).second) ref.push_back(p);
     }
     EXPECT_EQ(voxelDownsample(cloud, voxel, 0), ref) << "voxel " << voxel;
+    // The kept points' input indices (the pipeline looks up their firing times with them), also
+    // through the even stride when max_points binds.
+    for (size_t max_points : {size_t{0}, ref.size() / 3}) {
+      std::vector<size_t> idx;
+      const auto ds = voxelDownsample(cloud, voxel, max_points, &idx);
+      ASSERT_EQ(idx.size(), ds.size()) << "voxel " << voxel << " max_points " << max_points;
+      EXPECT_EQ(ds, evenSubset(ref, max_points));
+      for (size_t i = 0; i < ds.size(); ++i) {
+        EXPECT_EQ(cloud[idx[i]], ds[i]) << i;
+        if (i > 0) {
+          EXPECT_LT(idx[i - 1], idx[i]) << i;
+        }
+      }
+    }
   }
   std::vector<size_t> keep;
   const auto a = rangeFilter(cloud, 1.0, 50.0, &keep);
