@@ -50,6 +50,16 @@ struct BackEndParams {
   // With this on the emitted covariance is multiplied by the window's mean (n - 1) over the
   // reprojection terms (the information each factor may claim as its own share).
   bool share_track_information = true;
+  // Along-track correlation of consecutive factors (applied to the emitted factor, see
+  // inflateAlongTrack in visual_odometry.h): the lag-1 correlation rho of consecutive factors'
+  // translation errors along the motion. The core takes consecutive factors as independent, so
+  // along the motion it over-counts their information by (1 + rho) / (1 - rho) (the variance of
+  // a long sum of an AR(1) sequence); the translational variance along the factor's own
+  // translation is multiplied by that, the orthogonal directions and the rotation keep theirs.
+  // 0 = off; in [0, 0.95]. Factors that move less than along_track_min_translation [m] are
+  // left as they are (no direction to speak of).
+  double along_track_correlation = 0.0;
+  double along_track_min_translation = 0.01;  // [m]
   // Used when the host's predicted covariance is not positive definite.
   double fallback_position_sigma = 0.1;   // [m]
   double fallback_rotation_sigma = 0.05;  // [rad]

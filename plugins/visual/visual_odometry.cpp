@@ -62,6 +62,21 @@ std::string factorLine(const char* tag, const sod_factor& f) {
 
 }  // namespace
 
+Eigen::Matrix<double, 6, 6> inflateAlongTrack(const Eigen::Matrix<double, 6, 6>& C,
+                                              const Eigen::Vector3d& t, double rho,
+                                              double min_translation) {
+  const double n = t.norm();
+  if (!(rho > 0) || !(n >= min_translation) || !(n > 0)) return C;
+  const Eigen::Vector3d u = t / n;
+  const double f = (1 + rho) / (1 - rho);
+  const double var_u = u.dot(C.topLeftCorner<3, 3>() * u);
+  Eigen::Matrix<double, 6, 6> out = C;
+  // Rank-one PSD update: u^T S' u = f u^T S u; v^T S' w = v^T S w for v, w orthogonal to u, and
+  // the rotation block and the translation-rotation cross terms are unchanged.
+  out.topLeftCorner<3, 3>() += ((f - 1) * var_u) * (u * u.transpose());
+  return out;
+}
+
 VisualOdometryParams parseVisualParams(const std::string& params_json) {
   const nlohmann::json j = jp::parse(params_json, "params");
   jp::Reader r(j, "");
@@ -100,6 +115,10 @@ VisualOdometryParams parseVisualParams(const std::string& params_json) {
         b.get<double>("max_output_sigma_rotation", q.max_output_sigma_rotation, pos);
     q.visual_only_estimate = b.get<bool>("visual_only_estimate", q.visual_only_estimate);
     q.share_track_information = b.get<bool>("share_track_information", q.share_track_information);
+    q.along_track_correlation =
+        b.get<double>("along_track_correlation", q.along_track_correlation, jp::Range{0, 0.95});
+    q.along_track_min_translation = b.get<double>(
+        "along_track_min_translation_m", q.along_track_min_translation, jp::Range::atLeast(0));
     b.finish();
   }
   {
@@ -459,7 +478,9 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
   f.rotation[1] = q.y();
   f.rotation[2] = q.z();
   f.rotation[3] = q.w();
-  Eigen::Matrix<double, 6, 6> C = res.covariance * inflation;
+  Eigen::Matrix<double, 6, 6> C = inflateAlongTrack(
+      res.covariance * inflation, res.T_B0_B1.translation(), p_.back_end.along_track_correlation,
+      p_.back_end.along_track_min_translation);
   C = 0.5 * (C + C.transpose()).eval();
   Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(C);
   if (!C.allFinite() || llt.info() != Eigen::Success) {

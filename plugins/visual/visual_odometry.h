@@ -69,6 +69,16 @@ struct VisualOdometryParams {
 // Parses the plugin's params JSON (validated: JSON path + problem, unknown keys are errors).
 VisualOdometryParams parseVisualParams(const std::string& params_json);
 
+// The emitted relative-pose covariance C over [dp_B0, dtheta] with the variance of the
+// translation along u = t / |t| (t = the factor's translation in B0) multiplied by
+// f = (1 + rho) / (1 - rho): C_tt' = C_tt + (f - 1) (u^T C_tt u) u u^T. Directions orthogonal to
+// u, the rotation block and the cross terms are unchanged; the update is rank one and positive
+// semi-definite, so an SPD C stays SPD. Returns C unchanged for rho = 0 or |t| < min_translation
+// (BackEndParams::along_track_correlation).
+Eigen::Matrix<double, 6, 6> inflateAlongTrack(const Eigen::Matrix<double, 6, 6>& C,
+                                              const Eigen::Vector3d& t, double rho,
+                                              double min_translation);
+
 // Image quality of a frame (mean and standard deviation of the intensity, 0..255).
 struct ImageQuality {
   double brightness = 0, contrast = 0;

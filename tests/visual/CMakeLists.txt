@@ -1,5 +1,5 @@
 # Visual plugin tests: algorithms linked from superodom_visual_core, the module through dlopen.
-foreach(_t test_camera_model test_front_end test_vio_jacobians)
+foreach(_t test_camera_model test_front_end test_vio_jacobians test_vio_along_track)
   superodom_add_test(${_t} SOURCES ${_t}.cpp LIBS superodom_visual_core)
 endforeach()
 # Tests may use core (the fake host preintegrates the real IMU with core's ImuPreintegration).
