@@ -60,6 +60,12 @@ struct BackEndParams {
   // left as they are (no direction to speak of).
   double along_track_correlation = 0.0;
   double along_track_min_translation = 0.01;  // [m]
+  // false: the marginal variance along u is multiplied (u^T C_tt u). true: the conditional one
+  // (1 / u^T C^-1 u, the information along u when the other five components are known), i.e.
+  // the information the core gets along the motion is divided by the factor; for a covariance
+  // with strong translation-rotation correlation the marginal form also removes most of the
+  // lateral and rotation information (corridor: marginal 2.4 m, conditional 0.11 m).
+  bool along_track_conditional = false;
   // Used when the host's predicted covariance is not positive definite.
   double fallback_position_sigma = 0.1;   // [m]
   double fallback_rotation_sigma = 0.05;  // [rad]

@@ -64,12 +64,24 @@ std::string factorLine(const char* tag, const sod_factor& f) {
 
 Eigen::Matrix<double, 6, 6> inflateAlongTrack(const Eigen::Matrix<double, 6, 6>& C,
                                               const Eigen::Vector3d& t, double rho,
-                                              double min_translation) {
+                                              double min_translation, bool conditional) {
   const double n = t.norm();
   if (!(rho > 0) || !(n >= min_translation) || !(n > 0)) return C;
   const Eigen::Vector3d u = t / n;
   const double f = (1 + rho) / (1 - rho);
-  const double var_u = u.dot(C.topLeftCorner<3, 3>() * u);
+  double var_u = u.dot(C.topLeftCorner<3, 3>() * u);
+  if (conditional) {
+    // 1 / (u6^T C^-1 u6), u6 = [u; 0]: by Sherman-Morrison the update below then scales the
+    // information along u6 by 1 / f and leaves it unchanged on every direction C^-1-orthogonal
+    // to it.
+    const Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(C);
+    if (llt.info() != Eigen::Success) return C;
+    Eigen::Matrix<double, 6, 1> u6 = Eigen::Matrix<double, 6, 1>::Zero();
+    u6.head<3>() = u;
+    const double info_u = u6.dot(llt.solve(u6));
+    if (!(info_u > 0)) return C;
+    var_u = 1 / info_u;
+  }
   Eigen::Matrix<double, 6, 6> out = C;
   // Rank-one PSD update: u^T S' u = f u^T S u; v^T S' w = v^T S w for v, w orthogonal to u, and
   // the rotation block and the translation-rotation cross terms are unchanged.
@@ -119,6 +131,7 @@ VisualOdometryParams parseVisualParams(const std::string& params_json) {
         b.get<double>("along_track_correlation", q.along_track_correlation, jp::Range{0, 0.95});
     q.along_track_min_translation = b.get<double>(
         "along_track_min_translation_m", q.along_track_min_translation, jp::Range::atLeast(0));
+    q.along_track_conditional = b.get<bool>("along_track_conditional", q.along_track_conditional);
     b.finish();
   }
   {
@@ -480,7 +493,7 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
   f.rotation[3] = q.w();
   Eigen::Matrix<double, 6, 6> C = inflateAlongTrack(
       res.covariance * inflation, res.T_B0_B1.translation(), p_.back_end.along_track_correlation,
-      p_.back_end.along_track_min_translation);
+      p_.back_end.along_track_min_translation, p_.back_end.along_track_conditional);
   C = 0.5 * (C + C.transpose()).eval();
   Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(C);
   if (!C.allFinite() || llt.info() != Eigen::Success) {

@@ -74,10 +74,12 @@ VisualOdometryParams parseVisualParams(const std::string& params_json);
 // f = (1 + rho) / (1 - rho): C_tt' = C_tt + (f - 1) (u^T C_tt u) u u^T. Directions orthogonal to
 // u, the rotation block and the cross terms are unchanged; the update is rank one and positive
 // semi-definite, so an SPD C stays SPD. Returns C unchanged for rho = 0 or |t| < min_translation
-// (BackEndParams::along_track_correlation).
+// (BackEndParams::along_track_correlation). With `conditional` the conditional variance
+// 1 / ([u; 0]^T C^-1 [u; 0]) replaces u^T C_tt u: the information along u is divided by f, the
+// information on directions C^-1-orthogonal to [u; 0] is unchanged.
 Eigen::Matrix<double, 6, 6> inflateAlongTrack(const Eigen::Matrix<double, 6, 6>& C,
                                               const Eigen::Vector3d& t, double rho,
-                                              double min_translation);
+                                              double min_translation, bool conditional = false);
 
 // Image quality of a frame (mean and standard deviation of the intensity, 0..255).
 struct ImageQuality {

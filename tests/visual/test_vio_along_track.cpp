@@ -2,7 +2,8 @@
 // translational variance along the factor's translation multiplied by (1 + rho) / (1 - rho);
 // the orthogonal directions, the rotation and the cross terms keep theirs, the result stays
 // SPD, tiny translations and rho = 0 leave the covariance bit-identical, and the params parse
-// strictly (range [0, 0.95], min translation >= 0).
+// strictly (range [0, 0.95], min translation >= 0). The conditional form divides the
+// information along u by the factor and keeps it on the C^-1-orthogonal directions.
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
@@ -82,6 +83,36 @@ TEST(AlongTrack, LeavesTinyTranslationsAndRhoZeroUntouched) {
   EXPECT_NE(inflateAlongTrack(C, Eigen::Vector3d(0.006, 0.008, 0), 0.5, 0.01), C);  // 10 mm
 }
 
+TEST(AlongTrack, ConditionalFormDividesTheInformationAlongU) {
+  // A covariance whose translation along u is strongly correlated with the rotation: marginal
+  // variance large, conditional variance small (as in the corridor).
+  M6 C = denseCovariance();
+  const Eigen::Vector3d t(0.2, 0.1, 0.0);
+  const Eigen::Vector3d u = t.normalized();
+  Eigen::Matrix<double, 6, 1> u6 = Eigen::Matrix<double, 6, 1>::Zero();
+  u6.head<3>() = u;
+  Eigen::Matrix<double, 6, 1> g;
+  g << 10 * u, 0.0, 0.0, 1.0;
+  C += 0.05 * g * g.transpose();
+  const M6 L = C.inverse();
+  const double f = 3;  // rho = 0.5
+  const M6 D = inflateAlongTrack(C, t, 0.5, 0.01, true);
+  const M6 L2 = D.inverse();
+  EXPECT_NEAR(u6.dot(L2 * u6), u6.dot(L * u6) / f, 1e-9 * u6.dot(L * u6));
+  // Directions C^-1-orthogonal to u6 keep their information.
+  const Eigen::Matrix<double, 6, 1> a = L * u6;
+  for (int k = 0; k < 6; ++k) {
+    Eigen::Matrix<double, 6, 1> v = Eigen::Matrix<double, 6, 1>::Unit(k);
+    v -= (v.dot(a) / u6.dot(a)) * u6;  // v^T L u6 = 0
+    EXPECT_NEAR(v.dot(L2 * v), v.dot(L * v), 1e-9 * v.dot(L * v)) << k;
+  }
+  EXPECT_EQ(Eigen::LLT<M6>(D).info(), Eigen::Success);
+  EXPECT_TRUE((D.bottomRows<3>().array() == C.bottomRows<3>().array()).all());
+  // The marginal form, by contrast, removes far more than the along-u information here.
+  const M6 Dm = inflateAlongTrack(C, t, 0.5, 0.01, false);
+  EXPECT_LT(u6.dot(Dm.inverse() * u6), u6.dot(L2 * u6) / 10);
+}
+
 std::string paramsWith(const std::string& back_end) {
   return "{\"camera\":{\"resolution\":[640,480],\"intrinsics\":[400,400,320,240]},"
          "\"back_end\":{" +
@@ -105,6 +136,11 @@ TEST(AlongTrack, ParamsParseStrictly) {
       paramsWith("\"along_track_correlation\": 0.5, \"along_track_min_translation_m\": 0.02"));
   EXPECT_EQ(q.back_end.along_track_correlation, 0.5);
   EXPECT_EQ(q.back_end.along_track_min_translation, 0.02);
+  EXPECT_FALSE(q.back_end.along_track_conditional);
+  EXPECT_TRUE(parseVisualParams(paramsWith("\"along_track_conditional\": true"))
+                  .back_end.along_track_conditional);
+  EXPECT_NE(parseError("\"along_track_conditional\": 1").find("/back_end/along_track_conditional"),
+            std::string::npos);
   EXPECT_EQ(parseVisualParams(paramsWith("\"along_track_correlation\": 0.95"))
                 .back_end.along_track_correlation,
             0.95);
