@@ -75,23 +75,23 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
                                             params_.max_range, &offsets);
   // The self-body box applies to the raw points: the body moves with the sensor, so a body
   // return belongs where it was measured, not where the deskew would carry a static point.
-  std::vector<size_t> keep;
-  if ((params_.body_box_min.array() < params_.body_box_max.array()).all()) {  // else no copy
-    pts = bodyBoxFilter(pts, T_B_L_, params_.body_box_min, params_.body_box_max, &keep);
-    if (!offsets.empty())
-      for (size_t i = 0; i < keep.size(); ++i) offsets[i] = offsets[keep[i]];  // keep[i] >= i
-    offsets.resize(offsets.empty() ? 0 : keep.size());
-  }
+  const bool body_box = (params_.body_box_min.array() < params_.body_box_max.array()).all();
+  std::vector<size_t> body_kept;  // index into the range-filtered points, with a body box
+  if (body_box)                   // else no copy
+    pts = bodyBoxFilter(pts, T_B_L_, params_.body_box_min, params_.body_box_max, &body_kept);
   out.points_filtered = pts.size();
   // 2. Downsampling (one measured point per voxel), then the deskew of the kept points only,
   //    into the LiDAR frame at the scan's reference time with the IMU prediction. The voxel a
   //    point is drawn from is chosen on the raw sweep (the motion within a sweep moves a point
   //    by a few cm, which only changes which point of a 0.3 m voxel is kept); deskewing the
   //    <= max_points kept points instead of the ~28k of a VLP-16 sweep saves ~3/4 of its cost.
-  std::vector<Vec3> ds = voxelDownsample(pts, params_.voxel_size, params_.max_points, &keep);
+  std::vector<size_t> ds_kept;  // index into pts
+  std::vector<Vec3> ds = voxelDownsample(pts, params_.voxel_size, params_.max_points, &ds_kept);
   if (params_.deskew && !offsets.empty()) {
-    std::vector<int64_t> ds_offsets(keep.size());
-    for (size_t i = 0; i < keep.size(); ++i) ds_offsets[i] = offsets[keep[i]];
+    // Each kept point's firing time, through both index maps back to the range filter's output.
+    std::vector<int64_t> ds_offsets(ds_kept.size());
+    for (size_t i = 0; i < ds_kept.size(); ++i)
+      ds_offsets[i] = offsets[body_box ? body_kept[ds_kept[i]] : ds_kept[i]];
     const BodyPoseAt at = [&](sod_time_ns t, Pose* T) {
       PredictedPose p;
       if (!predict(t, &p)) return false;

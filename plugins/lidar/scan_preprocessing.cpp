@@ -202,8 +202,7 @@ std::vector<Vec3> voxelDownsample(const std::vector<Vec3>& points, double voxel_
   std::set<std::array<int64_t, 3>> far_keys;
   std::vector<Vec3> kept;
   kept.reserve(std::min<size_t>(points.size(), 8192));
-  thread_local std::vector<size_t> kept_at;  // input index of kept[j]
-  kept_at.clear();
+  if (kept_index) kept_index->clear();  // input index of kept[j]
   const double inv = 1.0 / voxel_size;
   // The keys of the last kRecent points (0 = none; a packed key is never 0). A spinning LiDAR
   // delivers its points column by column (VLP-16: 16 lasers per firing), so a point usually
@@ -225,7 +224,7 @@ std::vector<Vec3> voxelDownsample(const std::vector<Vec3>& points, double voxel_
       back = 0;
       if (far_keys.insert({k[0], k[1], k[2]}).second) {
         kept.push_back(p);
-        kept_at.push_back(pi);
+        if (kept_index) kept_index->push_back(pi);
       }
       continue;
     }
@@ -240,18 +239,15 @@ std::vector<Vec3> voxelDownsample(const std::vector<Vec3>& points, double voxel_
       if (slots[slot] == 0) {
         slots[slot] = key;
         kept.push_back(p);
-        kept_at.push_back(pi);
+        if (kept_index) kept_index->push_back(pi);
         if (2 * ++occupied > slots.size()) grow();
         break;
       }
       if (slots[slot] == key) break;
     }
   }
-  if (max_points == 0 || kept.size() <= max_points) {
-    if (kept_index) kept_index->assign(kept_at.begin(), kept_at.end());
-    return kept;
-  }
-  if (kept_index) *kept_index = evenSubsetOf(kept_at, max_points);
+  if (max_points == 0 || kept.size() <= max_points) return kept;
+  if (kept_index) *kept_index = evenSubsetOf(*kept_index, max_points);
   return evenSubset(kept, max_points);
 }
 
