@@ -84,7 +84,7 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
   //    into the LiDAR frame at the scan's reference time with the IMU prediction. The voxel a
   //    point is drawn from is chosen on the raw sweep (the motion within a sweep moves a point
   //    by a few cm, which only changes which point of a 0.3 m voxel is kept); deskewing the
-  //    <= max_points kept points instead of the ~28k of a VLP-16 sweep saves ~3/4 of its cost.
+  //    <= max_points kept points instead of the ~28k of a VLP-16 sweep does ~1/5 of the work.
   std::vector<size_t> ds_kept;  // index into pts
   std::vector<Vec3> ds = voxelDownsample(pts, params_.voxel_size, params_.max_points, &ds_kept);
   if (params_.deskew && !offsets.empty()) {
