@@ -328,14 +328,48 @@ void DynamicOctreeMap::appendToLeaf(Voxel& v, int32_t node, float x, float y, fl
   ++bl.count;
 }
 
+// Inlined into every search loop (an out-of-line call per block cost the k-NN a few per cent).
+[[gnu::always_inline]] inline uint32_t DynamicOctreeMap::blockCandidates(const Block& bl, float qx,
+                                                                         float qy, float qz,
+                                                                         float threshold,
+                                                                         float* d2) {
+  // Whole groups at once (vectorised; unused slots hold the far sentinel).
+  const int groups = (bl.count + kLanes - 1) / kLanes;
+  for (int g = 0; g < groups; ++g)
+    for (int l = 0; l < kLanes; ++l) {
+      const float dx = bl.xyz[g][0][l] - qx, dy = bl.xyz[g][1][l] - qy, dz = bl.xyz[g][2][l] - qz;
+      d2[g * kLanes + l] = dx * dx + dy * dy + dz * dz;
+    }
+  uint32_t mask = 0;
+  for (int i = 0; i < groups * kLanes; ++i) mask |= static_cast<uint32_t>(d2[i] <= threshold) << i;
+  return mask & ((1u << bl.count) - 1u);
+}
+
+bool DynamicOctreeMap::leafHasPointWithin(const Voxel& v, int32_t leaf, const Eigen::Vector3d& q,
+                                          double bound2) const {
+  // The exact test of searchVoxel (double distance of the reconstructed point), behind the same
+  // conservative float pre-filter, over the leaf's blocks only.
+  const Eigen::Vector3d qr = q - v.center;
+  const float qx = static_cast<float>(qr.x()), qy = static_cast<float>(qr.y()),
+              qz = static_cast<float>(qr.z());
+  const double eps = 1e-6 * (qr.cwiseAbs().maxCoeff() + params_.voxel_size);
+  const float threshold = floatThreshold(bound2, eps, std::sqrt(bound2));
+  for (int32_t b = v.nodes[leaf].block; b >= 0;) {
+    const Block& bl = v.blocks[b];
+    float d2[kBlockPoints];
+    for (uint32_t mask = blockCandidates(bl, qx, qy, qz, threshold, d2); mask != 0;) {
+      const int i = __builtin_ctz(mask);
+      mask &= mask - 1;
+      const Eigen::Vector3d pt = v.center + bl.point(i).cast<double>();
+      if ((pt - q).squaredNorm() <= bound2) return true;
+    }
+    b = bl.next;
+  }
+  return false;
+}
+
 bool DynamicOctreeMap::insertIntoVoxel(Voxel& v, const Eigen::Vector3d& p) {
   if (static_cast<int>(v.num_points) >= params_.max_points_per_voxel) return false;
-  const double spacing2 = params_.min_point_spacing * params_.min_point_spacing;
-  if (spacing2 > 0.0) {
-    AnyCollector any{spacing2};
-    searchVoxel(v, p, any);
-    if (any.found) return false;
-  }
   const Eigen::Vector3f off = (p - v.center).cast<float>();
   // Descend to the leaf holding `off`; node boxes are implied by the path from the root.
   Eigen::Vector3f c = Eigen::Vector3f::Zero();
@@ -346,6 +380,32 @@ bool DynamicOctreeMap::insertIntoVoxel(Voxel& v, const Eigen::Vector3d& p) {
     c = octantCenter(c, half, o);
     half *= 0.5f;
     n = v.nodes[n].first_child + o;
+  }
+  // Density bound: no stored point of the voxel within min_point_spacing. Leaf membership is
+  // decided by the same float comparisons that led here, so a stored point of another leaf lies
+  // beyond one of this leaf's inner faces (a face on the voxel's boundary has no leaf behind it:
+  // the bound is per voxel). When the spacing ball clears every inner face by a margin (1e-5
+  // voxel edges, as in searchVoxel, which covers the float offset's rounding), this leaf's
+  // blocks are all that can hold such a point and are scanned alone; else the voxel search
+  // runs as before. The same answer either way, so the same map.
+  const double spacing = params_.min_point_spacing;
+  const double spacing2 = spacing * spacing;
+  if (spacing2 > 0.0) {
+    const double reach = spacing + 1e-5 * params_.voxel_size;
+    const double voxel_half = 0.5 * params_.voxel_size - 1e-5 * params_.voxel_size;
+    bool ball_in_leaf = true;
+    for (int a = 0; a < 3 && ball_in_leaf; ++a) {
+      const double lo = double(c[a]) - half, hi = double(c[a]) + half;  // the leaf's faces
+      ball_in_leaf =
+          (lo <= -voxel_half || off[a] - reach > lo) && (hi >= voxel_half || off[a] + reach < hi);
+    }
+    if (ball_in_leaf) {
+      if (v.nodes[n].block >= 0 && leafHasPointWithin(v, n, p, spacing2)) return false;
+    } else {
+      AnyCollector any{spacing2};
+      searchVoxel(v, p, any);
+      if (any.found) return false;
+    }
   }
   appendToLeaf(v, n, off.x(), off.y(), off.z());
   ++v.num_points;
@@ -441,20 +501,9 @@ void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Col
     if (n.first_child < 0) {
       for (int32_t b = n.block; b >= 0;) {
         const Block& bl = v.blocks[b];
-        // Whole groups at once (vectorised; unused slots hold the far sentinel).
         float d2[kBlockPoints];
-        const int groups = (bl.count + kLanes - 1) / kLanes;
-        for (int g = 0; g < groups; ++g)
-          for (int l = 0; l < kLanes; ++l) {
-            const float dx = bl.xyz[g][0][l] - qx, dy = bl.xyz[g][1][l] - qy,
-                        dz = bl.xyz[g][2][l] - qz;
-            d2[g * kLanes + l] = dx * dx + dy * dy + dz * dz;
-          }
         // The candidates as a bit mask (no branch per point), visited in slot order.
-        uint32_t mask = 0;
-        for (int i = 0; i < groups * kLanes; ++i)
-          mask |= static_cast<uint32_t>(d2[i] <= threshold) << i;
-        mask &= (1u << bl.count) - 1u;
+        uint32_t mask = blockCandidates(bl, qx, qy, qz, threshold, d2);
         while (mask != 0) {
           const int i = __builtin_ctz(mask);
           mask &= mask - 1;

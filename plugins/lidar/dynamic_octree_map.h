@@ -194,6 +194,14 @@ class DynamicOctreeMap {
   void rehash(size_t capacity);
 
   bool insertIntoVoxel(Voxel& v, const Eigen::Vector3d& p);
+  // The float squared distances d2[0, 16) of a block's slots to the query offset (qx, qy, qz)
+  // from the voxel centre, and the mask of the stored slots with d2 <= threshold.
+  static uint32_t blockCandidates(const Block& bl, float qx, float qy, float qz, float threshold,
+                                  float* d2);
+  // True when a stored point of `leaf` lies within sqrt(bound2) of q (the exact test of the
+  // searches, over that leaf's blocks only).
+  bool leafHasPointWithin(const Voxel& v, int32_t leaf, const Eigen::Vector3d& q,
+                          double bound2) const;
   int32_t newBlock(Voxel& v);
   void appendToLeaf(Voxel& v, int32_t node, float x, float y, float z);
   void splitLeaf(Voxel& v, int32_t node, const Eigen::Vector3f& center);

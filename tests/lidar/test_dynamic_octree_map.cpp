@@ -437,6 +437,60 @@ TEST(DynamicOctreeMap, QueriesStayExactAcrossRemovalsAndReinsertion) {
   EXPECT_EQ(map.knn(Eigen::Vector3d(1.0, 2.0, 3.1), 3, 1.0).size(), 1u);
 }
 
+// Radius moments of dense voxels far from the origin (offsets from the query must not lose the
+// small covariances to the large coordinates), in shallow and deep trees, with spheres that
+// swallow whole voxels and spheres whose surface cuts leaves: the count equals brute force
+// exactly, the sums to rounding, and the batch equals the single query bit for bit.
+TEST(DynamicOctreeMap, RadiusMomentsFarFromTheOriginEqualBruteForce) {
+  std::mt19937 rng(23);
+  const Eigen::Vector3d far(1234.5, -2345.25, 60.0);  // [m]
+  std::uniform_real_distribution<double> u(-3.0, 3.0);
+  std::vector<Eigen::Vector3d> pts(40000);
+  for (auto& p : pts) p = far + Eigen::Vector3d(u(rng), u(rng), 0.5 * u(rng));
+  for (const auto& [capacity, min_leaf] :
+       std::vector<std::pair<int, double>>{{64, 0.4}, {8, 0.05}}) {
+    DynamicOctreeMapParams params;
+    params.min_point_spacing = 0.0;
+    params.max_points_per_voxel = 1 << 20;
+    params.leaf_capacity = capacity;
+    params.min_leaf_size = min_leaf;
+    DynamicOctreeMap map(params);
+    map.insert(std::vector<Eigen::Vector3d>(pts.begin(), pts.begin() + 15000));
+    map.insert(std::vector<Eigen::Vector3d>(pts.begin() + 15000, pts.end()));
+    const auto stored = map.points();
+    std::vector<Eigen::Vector3d> queries;
+    for (int i = 0; i < 60; ++i) queries.push_back(far + Eigen::Vector3d(u(rng), u(rng), 0.0));
+    queries.push_back(far.array().floor());   // on voxel corners
+    for (const double r : {0.3, 1.5, 2.9}) {  // 2.9 m: every voxel of the 3x3x3 block can fit
+      std::vector<PointMoments> batch;
+      map.radiusMomentsBatch(queries, r, &batch);
+      for (size_t i = 0; i < queries.size(); ++i) {
+        const Eigen::Vector3d& q = queries[i];
+        size_t count = 0;
+        Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+        Eigen::Matrix3d outer = Eigen::Matrix3d::Zero();
+        for (const auto& p : stored)
+          if ((p - q).squaredNorm() <= r * r) {
+            ++count;
+            sum += p - q;
+            outer += (p - q) * (p - q).transpose();
+          }
+        PointMoments m;
+        map.radiusMoments(q, r, &m);
+        ASSERT_EQ(m.count, count) << "query " << i << " r=" << r << " capacity " << capacity;
+        const double tol = 1e-12 * (1.0 + static_cast<double>(count)) * (1.0 + r * r);
+        EXPECT_LT((m.sum - sum).cwiseAbs().maxCoeff(), tol);
+        EXPECT_LT((m.outer - outer).cwiseAbs().maxCoeff(), tol);
+        EXPECT_EQ(m.outer, m.outer.transpose());
+        // The batch takes the same nodes: bit-equal to the single query.
+        EXPECT_EQ(batch[i].count, m.count);
+        EXPECT_EQ(batch[i].sum, m.sum);
+        EXPECT_EQ(batch[i].outer, m.outer);
+      }
+    }
+  }
+}
+
 TEST(DynamicOctreeMap, RejectsBadInputAndParams) {
   DynamicOctreeMapParams bad;
   bad.voxel_size = 0.0;
