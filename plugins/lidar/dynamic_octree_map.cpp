@@ -7,6 +7,10 @@
 #include <stdexcept>
 #include <string>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 namespace superodom {
 namespace lidar {
 
@@ -333,15 +337,33 @@ void DynamicOctreeMap::appendToLeaf(Voxel& v, int32_t node, float x, float y, fl
                                                                          float qy, float qz,
                                                                          float threshold,
                                                                          float* d2) {
-  // Whole groups at once (vectorised; unused slots hold the far sentinel).
+  // Whole groups of kLanes slots at once (unused slots hold the far sentinel). d2 is
+  // ((dx dx + dy dy) + dz dz) in float, the same operations in the same order on both paths.
   const int groups = (bl.count + kLanes - 1) / kLanes;
+  uint32_t mask = 0;
+#if defined(__SSE2__)
+  // One 4-wide compare and movemask per group: the scalar mask loop below was ~20 % of the
+  // map's instructions (callgrind, 300-scan map benchmark).
+  static_assert(kLanes == 4, "one SSE register per group");
+  const __m128 vx = _mm_set1_ps(qx), vy = _mm_set1_ps(qy), vz = _mm_set1_ps(qz);
+  const __m128 vt = _mm_set1_ps(threshold);
+  for (int g = 0; g < groups; ++g) {
+    const __m128 dx = _mm_sub_ps(_mm_loadu_ps(bl.xyz[g][0]), vx);
+    const __m128 dy = _mm_sub_ps(_mm_loadu_ps(bl.xyz[g][1]), vy);
+    const __m128 dz = _mm_sub_ps(_mm_loadu_ps(bl.xyz[g][2]), vz);
+    const __m128 d =
+        _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)), _mm_mul_ps(dz, dz));
+    _mm_storeu_ps(d2 + g * kLanes, d);
+    mask |= static_cast<uint32_t>(_mm_movemask_ps(_mm_cmple_ps(d, vt))) << (g * kLanes);
+  }
+#else
   for (int g = 0; g < groups; ++g)
     for (int l = 0; l < kLanes; ++l) {
       const float dx = bl.xyz[g][0][l] - qx, dy = bl.xyz[g][1][l] - qy, dz = bl.xyz[g][2][l] - qz;
       d2[g * kLanes + l] = dx * dx + dy * dy + dz * dz;
     }
-  uint32_t mask = 0;
   for (int i = 0; i < groups * kLanes; ++i) mask |= static_cast<uint32_t>(d2[i] <= threshold) << i;
+#endif
   return mask & ((1u << bl.count) - 1u);
 }
 
@@ -538,6 +560,13 @@ void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Col
       if (child.first_child < 0 && child.block < 0) continue;  // empty octant
       const float d = gx[o & 1] + gy[(o >> 1) & 1] + gz[(o >> 2) & 1];
       if (d > threshold) continue;
+      // A leaf's first block is the first memory it touches, a cache miss that dominates the
+      // k-NN (perf: ~1/8 of its time on loading the block's count). Requesting the head blocks
+      // of all the children about to be searched lets those misses overlap.
+      if (child.first_child < 0) {
+        const char* head = reinterpret_cast<const char*>(&v.blocks[child.block]);
+        for (size_t line = 0; line < sizeof(Block); line += 64) __builtin_prefetch(head + line);
+      }
       int j = m++;
       while (j > 0 && order[j - 1].first < d) {  // descending
         order[j] = order[j - 1];
