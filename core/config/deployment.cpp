@@ -268,6 +268,11 @@ Weighting readWeighting(Reader r) {
   w.covariance_floor_rotation =
       floor.get<double>("rotation_rad", w.covariance_floor_rotation, Range::atLeast(0.0));
   floor.finish();
+  Reader shared = r.object("shared_information");
+  w.shared_information_with = shared.get<std::string>("with", "");
+  w.shared_information_rule = shared.oneOf(
+      "rule", {"ellipsoidal_intersection", "covariance_intersection"}, w.shared_information_rule);
+  shared.finish();
   r.finish();
   return w;
 }
@@ -279,6 +284,7 @@ std::vector<PluginConfig> readPlugins(Reader& root, const KnownSensors& known,
 
   std::vector<PluginConfig> plugins;
   std::map<std::string, std::string> name_paths;  // name -> path of its first use
+  std::vector<std::string> shared_paths;          // per plugin: its shared_information/with
   for (Reader& r : root.objects("plugins")) {
     PluginConfig p;
     p.name = r.require<std::string>("name");
@@ -318,8 +324,18 @@ std::vector<PluginConfig> readPlugins(Reader& root, const KnownSensors& known,
       p.params_json = params->dump();
     }
     p.weighting = readWeighting(r.object("weighting"));
+    shared_paths.push_back(r.pathOf("weighting") + "/shared_information/with");
     r.finish();
     plugins.push_back(std::move(p));
+  }
+  // weighting.shared_information.with names another instance of this deployment.
+  for (size_t i = 0; i < plugins.size(); ++i) {
+    const std::string& with = plugins[i].weighting.shared_information_with;
+    if (with.empty()) continue;
+    if (with == plugins[i].name)
+      throw ParamError(shared_paths[i], "a plugin cannot share information with itself");
+    if (!name_paths.count(with))
+      throw ParamError(shared_paths[i], "no plugin instance named '" + with + "'");
   }
   return plugins;
 }

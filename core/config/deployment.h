@@ -59,6 +59,11 @@ struct Weighting {
   double gate_sigmas = 0.0;        // Mahalanobis gate (sqrt of chi^2); <= 0 disables gating
   double covariance_floor_translation = 0.0;  // [m] minimum std dev per translation axis
   double covariance_floor_rotation = 0.0;     // [rad] minimum std dev per rotation axis
+  // Cross-source discount (docs/deployment.md, weighting.shared_information): the instance name
+  // of a plugin whose relative poses over the same interval this plugin's information partly
+  // repeats; empty = off. Rule: "ellipsoidal_intersection" or "covariance_intersection".
+  std::string shared_information_with;
+  std::string shared_information_rule = "ellipsoidal_intersection";
 };
 
 struct PluginConfig {

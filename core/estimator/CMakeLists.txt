@@ -1,4 +1,5 @@
-add_library(superodom_estimator STATIC estimator.cpp outputs.cpp run.cpp)
+add_library(superodom_estimator STATIC estimator.cpp outputs.cpp run.cpp
+  shared_information.cpp)
 target_include_directories(superodom_estimator PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(superodom_estimator
   PUBLIC superodom_config superodom_host superodom_imu superodom_graph superodom_io

@@ -98,6 +98,8 @@ void Estimator::registerPlugin(const std::string& name, const Weighting& weighti
   std::lock_guard<std::recursive_mutex> lk(mu_);
   weighting_[name] = weighting;
   counts_[name];
+  if (!weighting.shared_information_with.empty())
+    reference_factors_[weighting.shared_information_with];
 }
 
 void Estimator::addTiming(const std::string& module, double ms) {
@@ -662,6 +664,25 @@ void Estimator::commitStaged(sod_time_ns horizon) {
     consecutive_gated_[s.plugin] = 0;
     accepted.push_back({&s, cov});
   }
+  // Cross-source discount (weighting.shared_information), after gating: the gate tests the
+  // factor with its own covariance. The batch's reference factors are recorded first, so a
+  // factor whose last reference link has the same t1 (committed later in this order) sees it.
+  if (!reference_factors_.empty()) {
+    for (const auto& a : accepted) {
+      const sod_factor& f = a.staged->factor;
+      auto ref = reference_factors_.find(a.staged->plugin);
+      if (ref == reference_factors_.end() || f.kind != SOD_FACTOR_RELATIVE_POSE) continue;
+      ReferenceFactor rf{f.t0, f.t1, {}};
+      rf.estimate.t = Eigen::Vector3d(f.translation[0], f.translation[1], f.translation[2]);
+      rf.estimate.q = quat(f.rotation);
+      rf.estimate.covariance = a.cov;
+      ref->second.push_back(rf);
+    }
+    for (auto& a : accepted) {
+      if (!weighting_[a.staged->plugin].shared_information_with.empty())
+        a.cov = sharedInformationDiscount(a.staged->plugin, a.staged->factor, a.cov);
+    }
+  }
   // Nodes at the accepted factors' exact times (both ends of relative poses), appended in
   // increasing time.
   std::vector<sod_time_ns> wanted;
@@ -712,6 +733,39 @@ void Estimator::commitStaged(sod_time_ns horizon) {
   solveAndSlide();
 }
 
+Eigen::MatrixXd Estimator::sharedInformationDiscount(const std::string& plugin, const sod_factor& f,
+                                                     const Eigen::MatrixXd& cov) {
+  const Weighting& w = weighting_[plugin];
+  if (f.kind != SOD_FACTOR_RELATIVE_POSE) return cov;
+  auto& c = counts_[plugin];
+  const auto& refs = reference_factors_[w.shared_information_with];
+  // The reference's chain T(t0, t1) = T(t0, s1) T(s1, s2) ... T(sk, t1), composed as independent
+  // links (composeRelativePoses). A gap or a link across t1 means the reference does not
+  // constrain the interval by itself: the factor keeps its information.
+  std::optional<RelativePoseEstimate> chain;
+  sod_time_ns at = f.t0;
+  auto near = [&](sod_time_ns a, sod_time_ns b) { return std::llabs(a - b) <= node_snap_ns_; };
+  auto it = std::find_if(refs.begin(), refs.end(),
+                         [&](const ReferenceFactor& r) { return near(r.t0, at); });
+  for (; it != refs.end() && !near(at, f.t1) && at < f.t1; ++it) {
+    if (!near(it->t0, at)) continue;
+    chain = chain ? composeRelativePoses(*chain, it->estimate) : it->estimate;
+    at = it->t1;
+  }
+  if (!chain || !near(at, f.t1)) {
+    ++c.shared_no_reference;
+    return cov;
+  }
+  const SharedInformationRule rule = w.shared_information_rule == "covariance_intersection"
+                                         ? SharedInformationRule::kCovarianceIntersection
+                                         : SharedInformationRule::kEllipsoidalIntersection;
+  const SharedInformationResult r =
+      discountSharedInformation(Matrix6d(cov), chain->covariance, rule);
+  ++c.shared_discounted;
+  c.shared_kept_logdet += r.kept_logdet;
+  return r.covariance;
+}
+
 void Estimator::solveAndSlide() {
   if (graph_->size() < 2) return;
   auto t0 = std::chrono::steady_clock::now();
@@ -734,6 +788,10 @@ void Estimator::solveAndSlide() {
     t0 = std::chrono::steady_clock::now();
     keyframes_.push_back({graph_->state(0), graph_->covariance(0)});
     graph_->marginalizeOldest();
+    // Reference links older than the window cannot be part of a new factor's chain.
+    const sod_time_ns oldest = graph_->nodeTimes().front();
+    for (auto& [name, refs] : reference_factors_)
+      while (!refs.empty() && refs.front().t1 < oldest - node_snap_ns_) refs.pop_front();
     timing_["marginalization"].add(
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   }

@@ -13,6 +13,7 @@
 #pragma once
 
 #include "core/config/deployment.h"
+#include "core/estimator/shared_information.h"
 #include "core/host/plugin_host.h"
 #include "core/imu/imu_propagator.h"
 #include "core/imu/nav_state.h"
@@ -40,6 +41,11 @@ struct HealthEvent {
 struct FactorCounts {
   uint64_t submitted = 0, accepted = 0;
   std::map<std::string, uint64_t> rejected;  // by reason: invalid, gate, late, before_init, ...
+  // weighting.shared_information: factors discounted against the reference's chain over their
+  // interval, factors left as they were (no complete chain), and the sum over the discounted of
+  // log det(Omega_kept) - log det(Omega_submitted).
+  uint64_t shared_discounted = 0, shared_no_reference = 0;
+  double shared_kept_logdet = 0.0;
   uint64_t rejectedTotal() const;
 };
 
@@ -121,6 +127,11 @@ class Estimator : public HostServices {
   bool passesGate(const std::string& plugin, const sod_factor& f, const Eigen::MatrixXd& cov,
                   double* d2, double* bound);
   void commitStaged(sod_time_ns horizon);
+  // weighting.shared_information: `cov` of `plugin`'s relative pose f discounted against the
+  // reference plugin's accepted relative poses chained over [f.t0, f.t1] (within node_snap_ns
+  // at every joint). Unchanged when no complete chain exists.
+  Eigen::MatrixXd sharedInformationDiscount(const std::string& plugin, const sod_factor& f,
+                                            const Eigen::MatrixXd& cov);
   sod_time_ns nodeFor(sod_time_ns t, bool* created);
   void addToGraph(const std::string& plugin, const sod_factor& f, const Eigen::MatrixXd& cov);
   void solveAndSlide();
@@ -148,6 +159,13 @@ class Estimator : public HostServices {
   std::map<std::string, sod_time_ns> last_node_by_plugin_;
 
   std::vector<Staged> staged_;
+  // Accepted relative poses (weighted covariance) of the plugins some shared_information names,
+  // in commit order; entries older than the window's oldest node are dropped.
+  struct ReferenceFactor {
+    sod_time_ns t0, t1;
+    RelativePoseEstimate estimate;
+  };
+  std::map<std::string, std::deque<ReferenceFactor>> reference_factors_;
   uint64_t sequence_ = 0;
   std::map<std::string, Weighting> weighting_;
   std::map<std::string, FactorCounts> counts_;

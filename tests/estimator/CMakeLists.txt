@@ -1,1 +1,3 @@
 superodom_add_test(test_estimator SOURCES test_estimator.cpp LIBS superodom_estimator)
+superodom_add_test(test_shared_information SOURCES test_shared_information.cpp
+  LIBS superodom_estimator)

@@ -241,5 +241,46 @@ TEST(Estimator, FactorsBeforeInitialisationAreCountedNotUsed) {
   EXPECT_EQ(est.factorCounts().at("odom").rejected.at("before_init"), 1u);
 }
 
+// weighting.shared_information: a second plugin whose relative poses span two of the first's
+// (ends on its stamps) is discounted against their chain; where the first is silent there is no
+// chain and the factor keeps its covariance.
+TEST(Estimator, SharedInformationDiscountsAgainstTheReferenceChain) {
+  Deployment d = makeDeployment();
+  Estimator est(d);
+  Sim sim;
+  Weighting lio, vio;
+  vio.shared_information_with = "lio";
+  est.registerPlugin("lio", lio);
+  est.registerPlugin("vio", vio);
+  sod_time_ns last_lio = 0, last_vio = 0;
+  const sod_time_ns end = kT0 + 12'000'000'000;
+  for (sod_time_ns t = kT0; t <= end; t += 5'000'000) {
+    sim.imu(est, t);
+    const double s = sec(t);
+    if (est.initialized() && (t - kT0) % 100'000'000 == 0) {
+      const bool lio_silent = s >= 8.0 && s < 9.0;
+      if (!lio_silent && last_lio != 0) est.submitFactor("lio", sim.relative(last_lio, t));
+      last_lio = lio_silent ? 0 : t;
+      if ((t - kT0) % 200'000'000 == 0) {
+        if (last_vio != 0) est.submitFactor("vio", sim.relative(last_vio, t));
+        last_vio = t;
+      }
+    }
+    est.update();
+  }
+  est.finish();
+  const auto& c = est.factorCounts().at("vio");
+  EXPECT_EQ(c.rejectedTotal(), 0u);
+  // Equal covariances per link: the chain of two holds twice the variance of one vio factor,
+  // so lambda = 2 on every axis and the vio keeps half its information (det ratio 2^-6).
+  EXPECT_GT(c.shared_discounted, 20u);
+  EXPECT_NEAR(c.shared_kept_logdet / c.shared_discounted, 6 * std::log(0.5), 0.05);
+  // 8-9 s without lio links, and the first vio factor after init may start before the first
+  // lio link: no chain, no discount.
+  EXPECT_GE(c.shared_no_reference, 5u);
+  EXPECT_LE(c.shared_no_reference, 7u);
+  EXPECT_EQ(est.factorCounts().at("lio").shared_discounted, 0u);
+}
+
 }  // namespace
 }  // namespace superodom
