@@ -52,6 +52,8 @@ void expectSame(const Deployment& a, const Deployment& b) {
     EXPECT_EQ(p.weighting.gate_sigmas, q.weighting.gate_sigmas);
     EXPECT_EQ(p.weighting.covariance_floor_translation, q.weighting.covariance_floor_translation);
     EXPECT_EQ(p.weighting.covariance_floor_rotation, q.weighting.covariance_floor_rotation);
+    EXPECT_EQ(p.weighting.shared_information_with, q.weighting.shared_information_with);
+    EXPECT_EQ(p.weighting.shared_information_rule, q.weighting.shared_information_rule);
   }
   EXPECT_EQ(a.plugin_paths, b.plugin_paths);
   EXPECT_EQ(a.estimator.mode, b.estimator.mode);

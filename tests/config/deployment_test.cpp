@@ -763,3 +763,27 @@ TEST(Deployment, MutatedFilesGiveConfigErrorsOnly) {
   EXPECT_GT(rejected, 2000);
   EXPECT_GT(accepted, 10);
 }
+
+namespace {
+
+TEST(Deployment, SharedInformationNamesAnotherPlugin) {
+  json j = validDeployment();
+  EXPECT_TRUE(parse(j).plugins[1].weighting.shared_information_with.empty());  // off by default
+  j["plugins"][1]["weighting"] = {{"shared_information", {{"with", "lio"}}}};
+  const Deployment d = parse(j);
+  const auto& w = d.plugins[1].weighting;
+  EXPECT_EQ(w.shared_information_with, "lio");
+  EXPECT_EQ(w.shared_information_rule, "ellipsoidal_intersection");
+  j["plugins"][1]["weighting"]["shared_information"]["rule"] = "covariance_intersection";
+  EXPECT_EQ(parse(j).plugins[1].weighting.shared_information_rule, "covariance_intersection");
+  j["plugins"][1]["weighting"]["shared_information"]["with"] = "lidar";
+  EXPECT_EQ(errorOf(j),
+            "test.json: /plugins/1/weighting/shared_information/with: no plugin instance named "
+            "'lidar'");
+  j["plugins"][1]["weighting"]["shared_information"]["with"] = "vio";
+  EXPECT_EQ(errorOf(j),
+            "test.json: /plugins/1/weighting/shared_information/with: a plugin cannot share "
+            "information with itself");
+}
+
+}  // namespace
