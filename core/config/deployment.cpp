@@ -272,6 +272,8 @@ Weighting readWeighting(Reader r) {
   w.shared_information_with = shared.get<std::string>("with", "");
   w.shared_information_rule = shared.oneOf(
       "rule", {"ellipsoidal_intersection", "covariance_intersection"}, w.shared_information_rule);
+  w.shared_information_factors =
+      shared.oneOf("factors", {"flagged", "all"}, w.shared_information_factors);
   shared.finish();
   r.finish();
   return w;

@@ -64,6 +64,8 @@ struct Weighting {
   // repeats; empty = off. Rule: "ellipsoidal_intersection" or "covariance_intersection".
   std::string shared_information_with;
   std::string shared_information_rule = "ellipsoidal_intersection";
+  // "flagged": only factors the plugin marks SOD_FACTOR_FLAG_SHARED_INPUT; "all": every factor.
+  std::string shared_information_factors = "flagged";
 };
 
 struct PluginConfig {

@@ -67,22 +67,23 @@ std::string deploymentToJson(const Deployment& d) {
   for (const PluginConfig& p : d.plugins) {
     const Weighting& w = p.weighting;
     json params = json::parse(p.params_json.empty() ? "{}" : p.params_json);
-    j["plugins"].push_back(
-        {{"name", p.name},
-         {"library", p.library},
-         {"inputs", p.inputs},
-         {"enabled", p.enabled},
-         {"params", params},
-         {"weighting",
-          {{"covariance_scale", w.covariance_scale},
-           {"robust_loss", robustLossName(w.robust_loss)},
-           {"robust_loss_param", w.robust_loss_param},
-           {"gate_sigmas", w.gate_sigmas},
-           {"covariance_floor",
-            {{"translation_m", w.covariance_floor_translation},
-             {"rotation_rad", w.covariance_floor_rotation}}},
-           {"shared_information",
-            {{"with", w.shared_information_with}, {"rule", w.shared_information_rule}}}}}});
+    j["plugins"].push_back({{"name", p.name},
+                            {"library", p.library},
+                            {"inputs", p.inputs},
+                            {"enabled", p.enabled},
+                            {"params", params},
+                            {"weighting",
+                             {{"covariance_scale", w.covariance_scale},
+                              {"robust_loss", robustLossName(w.robust_loss)},
+                              {"robust_loss_param", w.robust_loss_param},
+                              {"gate_sigmas", w.gate_sigmas},
+                              {"covariance_floor",
+                               {{"translation_m", w.covariance_floor_translation},
+                                {"rotation_rad", w.covariance_floor_rotation}}},
+                              {"shared_information",
+                               {{"with", w.shared_information_with},
+                                {"rule", w.shared_information_rule},
+                                {"factors", w.shared_information_factors}}}}}});
   }
   j["plugin_paths"] = d.plugin_paths;
 

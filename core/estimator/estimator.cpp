@@ -738,6 +738,10 @@ Eigen::MatrixXd Estimator::sharedInformationDiscount(const std::string& plugin, 
   const Weighting& w = weighting_[plugin];
   if (f.kind != SOD_FACTOR_RELATIVE_POSE) return cov;
   auto& c = counts_[plugin];
+  if (w.shared_information_factors == "flagged" && !(f.flags & SOD_FACTOR_FLAG_SHARED_INPUT)) {
+    ++c.shared_not_flagged;
+    return cov;
+  }
   const auto& refs = reference_factors_[w.shared_information_with];
   // The reference's chain T(t0, t1) = T(t0, s1) T(s1, s2) ... T(sk, t1), composed as independent
   // links (composeRelativePoses). A gap or a link across t1 means the reference does not

@@ -45,6 +45,7 @@ struct FactorCounts {
   // interval, factors left as they were (no complete chain), and the sum over the discounted of
   // log det(Omega_kept) - log det(Omega_submitted).
   uint64_t shared_discounted = 0, shared_no_reference = 0;
+  uint64_t shared_not_flagged = 0;  // left as they were: not SOD_FACTOR_FLAG_SHARED_INPUT
   double shared_kept_logdet = 0.0;
   uint64_t rejectedTotal() const;
 };

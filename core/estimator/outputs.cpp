@@ -177,13 +177,14 @@ void OutputWriter::finish(const Estimator& est, const RunSummary& sum) {
                      {"accepted", c.accepted},
                      {"rejected", c.rejectedTotal()},
                      {"rejected_by_reason", rej}};
-    if (c.shared_discounted + c.shared_no_reference > 0) {
+    if (c.shared_discounted + c.shared_no_reference + c.shared_not_flagged > 0) {
       // Mean over the discounted factors of det(Omega_kept / Omega_submitted)^(1/6).
       const double kept = c.shared_discounted > 0
                               ? std::exp(c.shared_kept_logdet / (6.0 * c.shared_discounted))
                               : 1.0;
       factors[name]["shared_information"] = {{"discounted", c.shared_discounted},
                                              {"no_reference_chain", c.shared_no_reference},
+                                             {"not_flagged", c.shared_not_flagged},
                                              {"kept_information_geomean", kept}};
     }
   }

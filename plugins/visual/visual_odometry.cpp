@@ -485,6 +485,9 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
   sod_factor f = makeFactor(SOD_FACTOR_RELATIVE_POSE);
   f.t0 = res.t0;
   f.t1 = res.t1;
+  // LiDAR depth priors in the window: the factor's scale comes from the sweeps the LiDAR plugin
+  // also registers (weighting.shared_information can discount it against that plugin).
+  if (res.num_depth_priors > 0) f.flags |= SOD_FACTOR_FLAG_SHARED_INPUT;
   const Eigen::Quaterniond q(res.T_B0_B1.linear());
   for (int i = 0; i < 3; ++i) f.translation[i] = res.T_B0_B1.translation()[i];
   f.rotation[0] = q.x();

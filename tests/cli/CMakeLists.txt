@@ -1,4 +1,4 @@
-superodom_add_test(test_cli SOURCES test_cli.cpp LABELS integration)
+superodom_add_test(test_cli SOURCES test_cli.cpp LIBS superodom::sdk LABELS integration)
 add_dependencies(test_cli superodom superodom_plugin_zupt superodom_plugin_wrong_abi
   superodom_plugin_bad_factor)
 

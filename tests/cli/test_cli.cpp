@@ -1,6 +1,7 @@
 // The superodom CLI as a user meets it: exit codes, one-line errors naming the JSON path, plugin
 // errors, and runs that leave no partial output behind.
 #include <gtest/gtest.h>
+#include <superodom/plugin_abi.h>
 
 #include <sys/wait.h>
 
@@ -108,7 +109,9 @@ TEST(Cli, PluginsListsInTreePluginsWithAbi) {
     if (!fs::exists(lib)) continue;  // a plugin not built in this tree
     EXPECT_NE(r.output.find(std::string("\n") + id + " "), std::string::npos) << r.output;
   }
-  EXPECT_NE(r.output.find(" 1.0 "), std::string::npos) << r.output;
+  const std::string abi = " " + std::to_string(SOD_ABI_VERSION_MAJOR) + "." +
+                          std::to_string(SOD_ABI_VERSION_MINOR) + " ";
+  EXPECT_NE(r.output.find(abi), std::string::npos) << r.output;
 }
 
 TEST(Cli, MisspeltKeyNamesTheJsonPath) {

@@ -54,6 +54,7 @@ void expectSame(const Deployment& a, const Deployment& b) {
     EXPECT_EQ(p.weighting.covariance_floor_rotation, q.weighting.covariance_floor_rotation);
     EXPECT_EQ(p.weighting.shared_information_with, q.weighting.shared_information_with);
     EXPECT_EQ(p.weighting.shared_information_rule, q.weighting.shared_information_rule);
+    EXPECT_EQ(p.weighting.shared_information_factors, q.weighting.shared_information_factors);
   }
   EXPECT_EQ(a.plugin_paths, b.plugin_paths);
   EXPECT_EQ(a.estimator.mode, b.estimator.mode);

@@ -774,8 +774,11 @@ TEST(Deployment, SharedInformationNamesAnotherPlugin) {
   const auto& w = d.plugins[1].weighting;
   EXPECT_EQ(w.shared_information_with, "lio");
   EXPECT_EQ(w.shared_information_rule, "ellipsoidal_intersection");
+  EXPECT_EQ(w.shared_information_factors, "flagged");
   j["plugins"][1]["weighting"]["shared_information"]["rule"] = "covariance_intersection";
   EXPECT_EQ(parse(j).plugins[1].weighting.shared_information_rule, "covariance_intersection");
+  j["plugins"][1]["weighting"]["shared_information"]["factors"] = "all";
+  EXPECT_EQ(parse(j).plugins[1].weighting.shared_information_factors, "all");
   j["plugins"][1]["weighting"]["shared_information"]["with"] = "lidar";
   EXPECT_EQ(errorOf(j),
             "test.json: /plugins/1/weighting/shared_information/with: no plugin instance named "

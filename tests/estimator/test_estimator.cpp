@@ -243,16 +243,19 @@ TEST(Estimator, FactorsBeforeInitialisationAreCountedNotUsed) {
 
 // weighting.shared_information: a second plugin whose relative poses span two of the first's
 // (ends on its stamps) is discounted against their chain; where the first is silent there is no
-// chain and the factor keeps its covariance.
-TEST(Estimator, SharedInformationDiscountsAgainstTheReferenceChain) {
+// chain and the factor keeps its covariance. `flag_every`: every n-th vio factor carries
+// SOD_FACTOR_FLAG_SHARED_INPUT (0: none).
+FactorCounts runSharedInformation(const std::string& factors, int flag_every) {
   Deployment d = makeDeployment();
   Estimator est(d);
   Sim sim;
   Weighting lio, vio;
   vio.shared_information_with = "lio";
+  vio.shared_information_factors = factors;
   est.registerPlugin("lio", lio);
   est.registerPlugin("vio", vio);
   sod_time_ns last_lio = 0, last_vio = 0;
+  int n_vio = 0;
   const sod_time_ns end = kT0 + 12'000'000'000;
   for (sod_time_ns t = kT0; t <= end; t += 5'000'000) {
     sim.imu(est, t);
@@ -262,15 +265,24 @@ TEST(Estimator, SharedInformationDiscountsAgainstTheReferenceChain) {
       if (!lio_silent && last_lio != 0) est.submitFactor("lio", sim.relative(last_lio, t));
       last_lio = lio_silent ? 0 : t;
       if ((t - kT0) % 200'000'000 == 0) {
-        if (last_vio != 0) est.submitFactor("vio", sim.relative(last_vio, t));
+        if (last_vio != 0) {
+          sod_factor f = sim.relative(last_vio, t);
+          if (flag_every > 0 && ++n_vio % flag_every == 0) f.flags = SOD_FACTOR_FLAG_SHARED_INPUT;
+          est.submitFactor("vio", f);
+        }
         last_vio = t;
       }
     }
     est.update();
   }
   est.finish();
-  const auto& c = est.factorCounts().at("vio");
-  EXPECT_EQ(c.rejectedTotal(), 0u);
+  EXPECT_EQ(est.factorCounts().at("lio").shared_discounted, 0u);
+  EXPECT_EQ(est.factorCounts().at("vio").rejectedTotal(), 0u);
+  return est.factorCounts().at("vio");
+}
+
+TEST(Estimator, SharedInformationDiscountsAgainstTheReferenceChain) {
+  const FactorCounts c = runSharedInformation("all", 0);
   // Equal covariances per link: the chain of two holds twice the variance of one vio factor,
   // so lambda = 2 on every axis and the vio keeps half its information (det ratio 2^-6).
   EXPECT_GT(c.shared_discounted, 20u);
@@ -279,7 +291,18 @@ TEST(Estimator, SharedInformationDiscountsAgainstTheReferenceChain) {
   // lio link: no chain, no discount.
   EXPECT_GE(c.shared_no_reference, 5u);
   EXPECT_LE(c.shared_no_reference, 7u);
-  EXPECT_EQ(est.factorCounts().at("lio").shared_discounted, 0u);
+  EXPECT_EQ(c.shared_not_flagged, 0u);
+}
+
+TEST(Estimator, SharedInformationByDefaultOnlyTouchesFlaggedFactors) {
+  const FactorCounts none = runSharedInformation("flagged", 0);
+  EXPECT_EQ(none.shared_discounted + none.shared_no_reference, 0u);
+  EXPECT_EQ(none.shared_not_flagged, none.accepted);
+  const FactorCounts half = runSharedInformation("flagged", 2);
+  EXPECT_GT(half.shared_discounted, 10u);
+  EXPECT_NEAR(static_cast<double>(half.shared_not_flagged), half.accepted / 2.0, 1.0);
+  EXPECT_EQ(half.shared_discounted + half.shared_no_reference + half.shared_not_flagged,
+            half.accepted);
 }
 
 }  // namespace

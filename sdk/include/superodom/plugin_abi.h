@@ -55,7 +55,7 @@ extern "C" {
 #endif
 
 #define SOD_ABI_VERSION_MAJOR 1u
-#define SOD_ABI_VERSION_MINOR 0u
+#define SOD_ABI_VERSION_MINOR 1u
 
 /* The one symbol a plugin library exports (C linkage, default visibility). */
 #define SOD_PLUGIN_ENTRY_SYMBOL "superodom_plugin_entry"
@@ -272,6 +272,13 @@ typedef struct sod_imu_delta {
  * t0 < t1 for relative poses. Invalid factors are rejected with a logged reason. */
 typedef enum sod_frame { SOD_FRAME_WORLD = 0, SOD_FRAME_ENU = 1 } sod_frame;
 
+/* sod_factor.flags (ABI 1.1; zero from a 1.0 plugin). SHARED_INPUT: the factor's information
+ * partly derives from measurements another plugin also consumes (e.g. a VIO whose feature depths
+ * come from the LiDAR sweeps the LiDAR plugin registers), so it is not independent of that
+ * plugin's factors. The host may then discount it (deployment key
+ * weighting.shared_information). */
+typedef enum sod_factor_flag { SOD_FACTOR_FLAG_SHARED_INPUT = 1u << 0 } sod_factor_flag;
+
 typedef struct sod_factor {
   uint32_t struct_size;
   uint32_t kind; /* one sod_factor_kind */
@@ -282,6 +289,7 @@ typedef struct sod_factor {
   double covariance[36];
   int32_t frame;     /* sod_frame (ABSOLUTE_POSITION only) */
   double point_B[3]; /* ABSOLUTE_POSITION lever arm in B [m] */
+  uint32_t flags;    /* sod_factor_flag bits (ABI 1.1) */
 } sod_factor;
 
 typedef struct sod_host_api {
