@@ -45,11 +45,12 @@ struct Replay {
   int keyframes = 0, depth_priors = 0;
 };
 
-Replay replay(const sim::SimulatedRun& run, bool align_to_lidar = true) {
+Replay replay(const sim::SimulatedRun& run, bool align_to_lidar = true, bool lidar_depth = true) {
   test::SimFakeHost fh(run);
   Host host(&fh.api);
   VisualOdometryParams params = parseVisualParams(test::simVisualParams(run.info, true));
   params.keyframes.align_to_lidar = align_to_lidar;
+  params.lidar_depth.enabled = lidar_depth;
   VisualOdometry vo(host, params);
   test::replaySim(vo, run, true);
   return {fh.factors, fh.health, vo.counters().keyframes, vo.counters().depth_priors};
@@ -129,6 +130,23 @@ TEST(VioRepeatability, FactorsMoveOntoLidarStamps) {
       "times (%zu)\n",
       e_aligned, aligned.factors.size(), e_images, at_images.factors.size());
   EXPECT_LT(e_aligned, 1.1 * e_images + 1e-3);
+}
+
+// A factor whose window held a LiDAR depth prior is marked SOD_FACTOR_FLAG_SHARED_INPUT (its
+// scale comes from the sweeps the LiDAR plugin also registers); without depth none is.
+TEST(VioRepeatability, DepthCarryingFactorsAreMarkedSharedInput) {
+  const sim::SimulatedRun& run = courtyardRun();
+  auto marked = [](const Replay& r) {
+    size_t n = 0;
+    for (const auto& f : r.factors) n += (f.flags & SOD_FACTOR_FLAG_SHARED_INPUT) ? 1 : 0;
+    return n;
+  };
+  const Replay with = replay(run);
+  ASSERT_GT(with.depth_priors, 0);
+  EXPECT_GT(marked(with), with.factors.size() / 2);
+  const Replay without = replay(run, true, false);
+  ASSERT_GE(without.factors.size(), 10u);
+  EXPECT_EQ(marked(without), 0u);
 }
 
 }  // namespace
