@@ -348,6 +348,7 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
     last_kf_t_.reset();
     last_kf_px_.clear();
     keyframes_since_reset_ = 0;
+    depth_since_reset_ = false;
     reinitialising_ = true;
     setHealth(SOD_HEALTH_FAILED, t, fail);
     return;
@@ -485,9 +486,12 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
   sod_factor f = makeFactor(SOD_FACTOR_RELATIVE_POSE);
   f.t0 = res.t0;
   f.t1 = res.t1;
-  // LiDAR depth priors in the window: the factor's scale comes from the sweeps the LiDAR plugin
-  // also registers (weighting.shared_information can discount it against that plugin).
-  if (res.num_depth_priors > 0) f.flags |= SOD_FACTOR_FLAG_SHARED_INPUT;
+  // A LiDAR depth prior in the window, now or since its last reset (through the marginalisation
+  // prior): the factor's scale comes from the sweeps the LiDAR plugin also registers, so it is
+  // marked for weighting.shared_information. Marking only windows with a depth prior in the
+  // current keyframes left dark_room at 5.33 mm (5 seeds), this at 5.27 (lio 5.26).
+  if (res.num_depth_priors > 0) depth_since_reset_ = true;
+  if (depth_since_reset_) f.flags |= SOD_FACTOR_FLAG_SHARED_INPUT;
   const Eigen::Quaterniond q(res.T_B0_B1.linear());
   for (int i = 0; i < 3; ++i) f.translation[i] = res.T_B0_B1.translation()[i];
   f.rotation[0] = q.x();

@@ -153,7 +153,10 @@ class VisualOdometry {
   bool health_reported_ = false;
   int good_streak_ = 0;
   int keyframes_since_reset_ = 0;  // keyframes in the window since it was (re-)initialised
-  bool reinitialising_ = false;    // DegradationParams::reinit_keyframes applies
+  // A LiDAR depth prior entered the window since it was (re-)initialised: its information stays
+  // in the marginalisation prior, so the window's estimate keeps the sweeps' scale until a reset.
+  bool depth_since_reset_ = false;
+  bool reinitialising_ = false;  // DegradationParams::reinit_keyframes applies
   // Keyframe bookkeeping.
   std::optional<sod_time_ns> last_kf_t_;
   std::map<uint64_t, Eigen::Vector2d> last_kf_px_;
