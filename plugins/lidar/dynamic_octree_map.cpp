@@ -27,6 +27,26 @@ constexpr uint64_t kHashMultiplier = 0x9E3779B97F4A7C15ull;
 
 inline double square(double x) { return x * x; }
 
+// Boxes are grown by this many voxel edges wherever a test must be conservative: a stored float
+// offset may sit ~1e-7 voxel edges outside its node's box.
+constexpr double kBoxMargin = 1e-5;
+
+// A query as the in-voxel float tests see it: the offset from the voxel centre (double, and
+// rounded to float), and eps, a bound on the float error of a distance [m] (query rounding
+// ~6e-8 |q - centre|, offsets exact, the subtraction and squares a few ulps), so that the float
+// tests never reject a point or box the exact double test would keep.
+struct VoxelQuery {
+  Eigen::Vector3d qr;
+  float qx, qy, qz;
+  double eps;
+  VoxelQuery(const Eigen::Vector3d& q, const Eigen::Vector3d& center, double voxel_size)
+      : qr(q - center),
+        qx(static_cast<float>(qr.x())),
+        qy(static_cast<float>(qr.y())),
+        qz(static_cast<float>(qr.z())),
+        eps(1e-6 * (qr.cwiseAbs().maxCoeff() + voxel_size)) {}
+};
+
 // Float threshold that is conservative for the exact double bound b on squared distances: a
 // stored point with exact distance <= sqrt(b) has its float distance (offsets from the voxel
 // centre, query rounded to float) within eps of it [m], so it passes "float d2 <= threshold".
@@ -371,15 +391,12 @@ bool DynamicOctreeMap::leafHasPointWithin(const Voxel& v, int32_t leaf, const Ei
                                           double bound2) const {
   // The exact test of searchVoxel (double distance of the reconstructed point), behind the same
   // conservative float pre-filter, over the leaf's blocks only.
-  const Eigen::Vector3d qr = q - v.center;
-  const float qx = static_cast<float>(qr.x()), qy = static_cast<float>(qr.y()),
-              qz = static_cast<float>(qr.z());
-  const double eps = 1e-6 * (qr.cwiseAbs().maxCoeff() + params_.voxel_size);
-  const float threshold = floatThreshold(bound2, eps, std::sqrt(bound2));
+  const VoxelQuery vq(q, v.center, params_.voxel_size);
+  const float threshold = floatThreshold(bound2, vq.eps, std::sqrt(bound2));
   for (int32_t b = v.nodes[leaf].block; b >= 0;) {
     const Block& bl = v.blocks[b];
     float d2[kBlockPoints];
-    for (uint32_t mask = blockCandidates(bl, qx, qy, qz, threshold, d2); mask != 0;) {
+    for (uint32_t mask = blockCandidates(bl, vq.qx, vq.qy, vq.qz, threshold, d2); mask != 0;) {
       const int i = __builtin_ctz(mask);
       mask &= mask - 1;
       const Eigen::Vector3d pt = v.center + bl.point(i).cast<double>();
@@ -406,15 +423,16 @@ bool DynamicOctreeMap::insertIntoVoxel(Voxel& v, const Eigen::Vector3d& p) {
   // Density bound: no stored point of the voxel within min_point_spacing. Leaf membership is
   // decided by the same float comparisons that led here, so a stored point of another leaf lies
   // beyond one of this leaf's inner faces (a face on the voxel's boundary has no leaf behind it:
-  // the bound is per voxel). When the spacing ball clears every inner face by a margin (1e-5
-  // voxel edges, as in searchVoxel, which covers the float offset's rounding), this leaf's
-  // blocks are all that can hold such a point and are scanned alone; else the voxel search
+  // the bound is per voxel). When the spacing ball clears every inner face by a margin
+  // (kBoxMargin voxel edges, as in searchVoxel, which covers the float offset's rounding), this
+  // leaf's blocks are all that can hold such a point and are scanned alone; else the voxel search
   // runs as before. The same answer either way, so the same map.
   const double spacing = params_.min_point_spacing;
   const double spacing2 = spacing * spacing;
   if (spacing2 > 0.0) {
-    const double reach = spacing + 1e-5 * params_.voxel_size;
-    const double voxel_half = 0.5 * params_.voxel_size - 1e-5 * params_.voxel_size;
+    const double margin = kBoxMargin * params_.voxel_size;
+    const double reach = spacing + margin;
+    const double voxel_half = 0.5 * params_.voxel_size - margin;
     bool ball_in_leaf = true;
     for (int a = 0; a < 3 && ball_in_leaf; ++a) {
       const double lo = double(c[a]) - half, hi = double(c[a]) + half;  // the leaf's faces
@@ -476,14 +494,11 @@ void DynamicOctreeMap::splitLeaf(Voxel& v, int32_t node, const Eigen::Vector3f& 
 
 template <class Collector>
 void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Collector& c) const {
-  // Everything inside the voxel runs in float, relative to the voxel centre; eps bounds the
-  // float error of a distance [m] (query rounding ~6e-8 |q - centre|, offsets exact, the
-  // subtraction and squares a few ulps), so the float tests never reject a point or box the
-  // exact double test would keep. Accepted candidates get the exact double distance.
-  const Eigen::Vector3d qr = q - v.center;
-  const float qx = static_cast<float>(qr.x()), qy = static_cast<float>(qr.y()),
-              qz = static_cast<float>(qr.z());
-  const double eps = 1e-6 * (qr.cwiseAbs().maxCoeff() + params_.voxel_size);
+  // Everything inside the voxel runs in float, relative to the voxel centre (VoxelQuery);
+  // accepted candidates get the exact double distance.
+  const VoxelQuery vq(q, v.center, params_.voxel_size);
+  const float qx = vq.qx, qy = vq.qy, qz = vq.qz;
+  const double eps = vq.eps;
   double bound_seen = c.bound2;
   const double r = bound_seen > 0.0 ? std::sqrt(bound_seen) : 0.0;  // the bound only shrinks
   float threshold = floatThreshold(bound_seen, eps, r);
@@ -493,9 +508,7 @@ void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Col
       threshold = floatThreshold(bound_seen, eps, r);
     }
   };
-  // A stored float offset may sit ~1e-7 voxel edges outside its node's box: boxes are grown by
-  // a margin that keeps the pruning conservative.
-  const float margin = static_cast<float>(1e-5 * params_.voxel_size);
+  const float margin = static_cast<float>(kBoxMargin * params_.voxel_size);
   auto boxDistance = [&](float cx, float cy, float cz, float half) {
     const float h = half + margin;
     const float dx = std::max(std::abs(qx - cx) - h, 0.0f);
@@ -627,7 +640,7 @@ void DynamicOctreeMap::searchSphere(const Eigen::Vector3d& q, double r, Collecto
   if (voxels_.empty()) return;
   // The margin covers the float offsets' rounding (see searchVoxel).
   const double vs = params_.voxel_size;
-  const double margin = 1e-5 * vs;
+  const double margin = kBoxMargin * vs;
   const double half = 0.5 * vs + margin;
   const double r2 = r * r;
   // Index range of the sphere's bounding box, clamped to the key range (no integer overflow
