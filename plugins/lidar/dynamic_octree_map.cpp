@@ -1,4 +1,5 @@
 #include "dynamic_octree_map.h"
+#include "knn_selection.h"
 
 #include <algorithm>
 #include <array>
@@ -6,6 +7,7 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 #if defined(__SSE2__)
 #include <emmintrin.h>
@@ -105,43 +107,10 @@ struct KnnCollector {
   }
 };
 
-// The same selection for small k (every k the pipeline uses), with the candidates' points in a
-// fixed pool and only their distances and pool slots kept sorted: an insertion moves 9 bytes per
-// entry instead of a 32-byte Neighbor (the largest single cost of a k-NN query in the LIO
-// profile). Identical results: the farthest is evicted first, ties keep insertion order.
-struct SmallKnnCollector {
-  static constexpr int kMaxK = 32;
-  int k;
-  double bound2;
-  int n = 0;
-  double d2[kMaxK];     // ascending
-  uint8_t slot[kMaxK];  // pool slot of the i-th nearest
-  Eigen::Vector3d pool[kMaxK];
-  void accept(const Eigen::Vector3d& p, double d) {
-    if (d > bound2) return;
-    int s = n;
-    if (n == k) s = slot[--n];  // the farthest leaves; its slot takes p
-    pool[s] = p;
-    int i = n++;
-    while (i > 0 && d2[i - 1] > d) {
-      d2[i] = d2[i - 1];
-      slot[i] = slot[i - 1];
-      --i;
-    }
-    d2[i] = d;
-    slot[i] = static_cast<uint8_t>(s);
-    if (n == k) bound2 = d2[k - 1];
-  }
-  // The n neighbours found, nearest first, into dst[0, n).
-  void write(Neighbor* dst) const {
-    for (int i = 0; i < n; ++i) dst[i] = Neighbor{pool[slot[i]], d2[i]};
-  }
-  void write(std::vector<Neighbor>* out) const {
-    const size_t start = out->size();
-    out->resize(start + static_cast<size_t>(n));
-    write(out->data() + start);
-  }
-};
+using detail::SmallKnnCollector;
+#if defined(__SSE2__)
+using detail::Knn8Collector;
+#endif
 
 struct RadiusCollector {
   double bound2;
@@ -153,12 +122,20 @@ struct RadiusCollector {
 
 // Accumulates the moments about the query point of every point within the bound.
 struct MomentCollector {
+  // The bound never shrinks: a leaf whose box lies inside the ball is taken whole (searchVoxel).
+  static constexpr bool kFixedBound = true;
   double bound2;
   PointMoments* m;
   void accept(const Eigen::Vector3d& p, double d2) {
     if (d2 <= bound2) m->add(p);
   }
 };
+
+template <class Collector, class = void>
+struct HasFixedBound : std::false_type {};
+template <class Collector>
+struct HasFixedBound<Collector, std::void_t<decltype(Collector::kFixedBound)>>
+    : std::bool_constant<Collector::kFixedBound> {};
 
 // Stops at the first point within the bound (density check): the bound drops below zero.
 struct AnyCollector {
@@ -352,6 +329,11 @@ void DynamicOctreeMap::appendToLeaf(Voxel& v, int32_t node, float x, float y, fl
   ++bl.count;
 }
 
+[[gnu::always_inline]] inline void DynamicOctreeMap::prefetchBlock(const Block& bl) {
+  const char* head = reinterpret_cast<const char*>(&bl);
+  for (size_t line = 0; line < sizeof(Block); line += 64) __builtin_prefetch(head + line);
+}
+
 // Inlined into every search loop (an out-of-line call per block cost the k-NN a few per cent).
 [[gnu::always_inline]] inline uint32_t DynamicOctreeMap::blockCandidates(const Block& bl, float qx,
                                                                          float qy, float qz,
@@ -493,6 +475,36 @@ void DynamicOctreeMap::splitLeaf(Voxel& v, int32_t node, const Eigen::Vector3f& 
 // Search.
 
 template <class Collector>
+void DynamicOctreeMap::scanLeafFixedBound(const Voxel& v, int32_t block, const Eigen::Vector3d& q,
+                                          float qx, float qy, float qz, float threshold, bool whole,
+                                          Collector& c) {
+  static_assert(std::is_same_v<Collector, MomentCollector>, "the moments are the fixed bound");
+  // The same tests, additions and order as searchVoxel's leaf loop with c.accept(), but the
+  // running sums live in locals for the leaf: through c.m every point's additions were a
+  // load-add-store chain on memory.
+  PointMoments m = *c.m;
+  const double bound2 = c.bound2;
+  const Eigen::Vector3d center = v.center;
+  for (int32_t b = block; b >= 0;) {
+    const Block& bl = v.blocks[b];
+    if (bl.next >= 0) prefetchBlock(v.blocks[bl.next]);
+    if (whole) {
+      for (int i = 0; i < bl.count; ++i) m.add(center + bl.point(i).cast<double>());
+    } else {
+      float d2[kBlockPoints];
+      for (uint32_t mask = blockCandidates(bl, qx, qy, qz, threshold, d2); mask != 0;) {
+        const int i = __builtin_ctz(mask);
+        mask &= mask - 1;
+        const Eigen::Vector3d p = center + bl.point(i).cast<double>();
+        if ((p - q).squaredNorm() <= bound2) m.add(p);
+      }
+    }
+    b = bl.next;
+  }
+  *c.m = m;
+}
+
+template <class Collector>
 void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Collector& c) const {
   // Everything inside the voxel runs in float, relative to the voxel centre (VoxelQuery);
   // accepted candidates get the exact double distance.
@@ -516,6 +528,10 @@ void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Col
     const float dz = std::max(std::abs(qz - cz) - h, 0.0f);
     return dx * dx + dy * dy + dz * dz;
   };
+  // Squared distance [m^2] within which a leaf's farthest corner puts the whole leaf inside the
+  // ball of a fixed-bound collector: (r - eps)^2 with a relative slack for its own rounding (the
+  // exact test's double rounding is ~1e-16 of the coordinates, far below eps); -1: never.
+  const double whole_leaf2 = r > eps ? square(r - eps) * (1.0 - 1e-9) : -1.0;
   // Depth-first, children nearest first, each pruned by its box distance against the current
   // bound (which a k-NN search shrinks as it goes). Depth <= log2(voxel/min_leaf) + 1 <= 21,
   // and every level leaves at most 7 siblings on the stack.
@@ -534,8 +550,27 @@ void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Col
     if (e.d2 > threshold) continue;  // the bound shrank since it was pushed
     const Node& n = v.nodes[e.node];
     if (n.first_child < 0) {
+      if constexpr (HasFixedBound<Collector>::value) {
+        // A leaf whose box (grown by the float margin) lies inside the ball by more than eps:
+        // every stored point passes the exact test, so all are taken without the distance tests,
+        // in the same block and slot order (the moments come out bit-equal). About half the
+        // points of a 1.5 m ring-arc query sit in such leaves.
+        bool whole = false;
+        if (whole_leaf2 >= 0.0) {
+          const double h = double(e.half) + margin;
+          const double fx = std::abs(vq.qr.x() - double(e.cx)) + h;
+          const double fy = std::abs(vq.qr.y() - double(e.cy)) + h;
+          const double fz = std::abs(vq.qr.z() - double(e.cz)) + h;
+          whole = fx * fx + fy * fy + fz * fz <= whole_leaf2;
+        }
+        scanLeafFixedBound(v, n.block, q, qx, qy, qz, threshold, whole, c);
+        continue;
+      }
       for (int32_t b = n.block; b >= 0;) {
         const Block& bl = v.blocks[b];
+        // The chain's next block is known once this one's header is in: request it now, so its
+        // miss overlaps this block's scan instead of following it.
+        if (bl.next >= 0) prefetchBlock(v.blocks[bl.next]);
         float d2[kBlockPoints];
         // The candidates as a bit mask (no branch per point), visited in slot order.
         uint32_t mask = blockCandidates(bl, qx, qy, qz, threshold, d2);
@@ -576,10 +611,7 @@ void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Col
       // A leaf's first block is the first memory it touches, a cache miss that dominates the
       // k-NN (perf: ~1/8 of its time on loading the block's count). Requesting the head blocks
       // of all the children about to be searched lets those misses overlap.
-      if (child.first_child < 0) {
-        const char* head = reinterpret_cast<const char*>(&v.blocks[child.block]);
-        for (size_t line = 0; line < sizeof(Block); line += 64) __builtin_prefetch(head + line);
-      }
+      if (child.first_child < 0) prefetchBlock(v.blocks[child.block]);
       int j = m++;
       while (j > 0 && order[j - 1].first < d) {  // descending
         order[j] = order[j - 1];
@@ -731,15 +763,15 @@ void DynamicOctreeMap::knn(const Eigen::Vector3d& q, int k, double max_radius,
                            std::vector<Neighbor>* out) const {
   out->clear();
   if (k <= 0 || !(max_radius > 0.0) || !q.allFinite()) return;
-  if (k <= SmallKnnCollector::kMaxK) {
-    SmallKnnCollector c;
-    c.k = k;
-    c.bound2 = max_radius * max_radius;
+  auto search = [&](auto&& c) {
     searchSphere(q, max_radius, c);
     out->reserve(static_cast<size_t>(k));
     c.write(out);
-    return;
-  }
+  };
+#if defined(__SSE2__)
+  if (k <= Knn8Collector::kCap) return search(Knn8Collector(k, max_radius * max_radius));
+#endif
+  if (k <= SmallKnnCollector::kMaxK) return search(SmallKnnCollector(k, max_radius * max_radius));
   out->reserve(static_cast<size_t>(k) + 1);
   KnnCollector c{static_cast<size_t>(k), max_radius * max_radius, out};
   searchSphere(q, max_radius, c);
@@ -854,25 +886,27 @@ void DynamicOctreeMap::knnBatch(const std::vector<Eigen::Vector3d>& queries, int
   // the single query's bit for bit. Else (~4 % of the queries at 1.5) the query is searched
   // again with r^2, exactly as knn() does.
   constexpr double kGuessScale = 1.5;
-  double prev_dk2 = -1.0;  // the previous query's k-th squared distance; -1: fewer than k
-  for (const uint32_t i : order) {
-    const Eigen::Vector3d& q = queries[i];
-    if (!q.allFinite()) continue;
-    SmallKnnCollector c;
-    c.k = k;
-    c.bound2 = r2;
-    if (prev_dk2 >= 0.0) c.bound2 = std::min(r2, kGuessScale * kGuessScale * prev_dk2);
-    const bool guessed = c.bound2 < r2;
-    searchSphere(q, max_radius, c, lookup);
-    if (guessed && c.n < k) {
-      c.n = 0;
-      c.bound2 = r2;
+  auto run = [&](auto&& c) {
+    double prev_dk2 = -1.0;  // the previous query's k-th squared distance; -1: fewer than k
+    for (const uint32_t i : order) {
+      const Eigen::Vector3d& q = queries[i];
+      if (!q.allFinite()) continue;
+      c.reset(prev_dk2 >= 0.0 ? std::min(r2, kGuessScale * kGuessScale * prev_dk2) : r2);
+      const bool guessed = c.bound2 < r2;
       searchSphere(q, max_radius, c, lookup);
+      if (guessed && c.n < k) {
+        c.reset(r2);
+        searchSphere(q, max_radius, c, lookup);
+      }
+      c.write(out->neighbors.data() + static_cast<size_t>(i) * k);
+      out->count[i] = c.n;
+      prev_dk2 = c.n == k ? c.distance(k - 1) : -1.0;
     }
-    c.write(out->neighbors.data() + static_cast<size_t>(i) * k);
-    out->count[i] = c.n;
-    prev_dk2 = c.n == k ? c.d2[k - 1] : -1.0;
-  }
+  };
+#if defined(__SSE2__)
+  if (k <= Knn8Collector::kCap) return run(Knn8Collector(k, r2));
+#endif
+  run(SmallKnnCollector(k, r2));
 }
 
 void DynamicOctreeMap::radiusMomentsBatch(const std::vector<Eigen::Vector3d>& queries, double r,

@@ -3,6 +3,7 @@
 // insertion leaves other voxels untouched, the density and distance bounds hold, and bad
 // parameters throw.
 #include "dynamic_octree_map.h"
+#include "knn_selection.h"
 
 #include <gtest/gtest.h>
 
@@ -490,6 +491,83 @@ TEST(DynamicOctreeMap, RadiusMomentsFarFromTheOriginEqualBruteForce) {
     }
   }
 }
+
+// The moments of a radius query are accumulated while searching, and leaves inside the ball are
+// taken whole without the distance test: the result must be bit-equal to PointMoments::add over
+// the same query's radiusUnordered() hits in their (visit) order, including balls whose surface
+// passes through stored points and leaves only just inside or outside it.
+TEST(DynamicOctreeMap, RadiusMomentsEqualTheSumsOverTheHitsInVisitOrder) {
+  std::mt19937 rng(29);
+  std::uniform_real_distribution<double> u(-3.0, 3.0);
+  DynamicOctreeMap map;  // the pipeline's shape: 2 m voxels, leaves down to 0.5 m
+  std::vector<Eigen::Vector3d> pts(30000);
+  for (auto& p : pts) p = Eigen::Vector3d(u(rng), u(rng), 0.4 * u(rng));
+  // A grid on the leaf corners (multiples of 0.25 m) as well: exact distances to dyadic queries.
+  for (int i = -8; i <= 8; ++i)
+    for (int j = -8; j <= 8; ++j) pts.emplace_back(0.25 * i, 0.25 * j, 0.0);
+  map.insert(pts);
+  std::vector<Eigen::Vector3d> queries;
+  for (int i = 0; i < 40; ++i) queries.emplace_back(u(rng), u(rng), 0.2 * u(rng));
+  for (int i = -4; i <= 4; ++i)
+    queries.emplace_back(0.25 * i, 0.5, 0.0);  // grid points on the sphere
+  std::vector<Neighbor> hits;
+  for (const double r : {0.5, 1.0, 1.5, 2.5}) {
+    std::vector<PointMoments> batch;
+    map.radiusMomentsBatch(queries, r, &batch);
+    size_t found = 0;
+    for (size_t i = 0; i < queries.size(); ++i) {
+      map.radiusUnordered(queries[i], r, &hits);
+      PointMoments ref;
+      ref.origin = queries[i];
+      for (const auto& h : hits) ref.add(h.point);
+      ref.mirror();
+      PointMoments m;
+      map.radiusMoments(queries[i], r, &m);
+      ASSERT_EQ(m.count, ref.count) << "query " << i << " r=" << r;
+      EXPECT_EQ(m.sum, ref.sum) << "query " << i << " r=" << r;
+      EXPECT_EQ(m.outer, ref.outer) << "query " << i << " r=" << r;
+      EXPECT_EQ(batch[i].outer, ref.outer);
+      found += m.count;
+    }
+    EXPECT_GT(found, 0u);  // the balls hold points
+  }
+}
+
+// Knn8Collector (k <= 8, branch-free) keeps exactly what SmallKnnCollector keeps, entry for entry
+// and bound for bound, for offer sequences full of ties (distances from a few values) and
+// resets, for every k it serves.
+#if defined(__SSE2__)
+TEST(KnnSelection, Knn8EqualsTheInsertionSortReferenceWithTies) {
+  std::mt19937 rng(31);
+  std::uniform_int_distribution<int> level(0, 6), coin(0, 40);
+  for (int k = 1; k <= detail::Knn8Collector::kCap; ++k) {
+    for (const double b0 : {std::numeric_limits<double>::infinity(), 2.5}) {
+      detail::SmallKnnCollector ref(k, b0);
+      detail::Knn8Collector sel(k, b0);
+      int id = 0;
+      for (int step = 0; step < 4000; ++step) {
+        if (coin(rng) == 0) {  // a new query
+          ref.reset(b0);
+          sel.reset(b0);
+        }
+        const double d = 0.5 * level(rng);
+        const Eigen::Vector3d p(id++, d, 0.0);  // x identifies the offer
+        ref.accept(p, d);
+        sel.accept(p, d);
+        ASSERT_EQ(sel.n, ref.n) << "k=" << k << " step " << step;
+        ASSERT_EQ(sel.bound2, ref.bound2) << "k=" << k << " step " << step;
+        std::vector<Neighbor> a, b;
+        ref.write(&a);
+        sel.write(&b);
+        for (int i = 0; i < ref.n; ++i) {
+          ASSERT_EQ(b[i].squared_distance, a[i].squared_distance) << "k=" << k << " step " << step;
+          ASSERT_EQ(b[i].point, a[i].point) << "k=" << k << " step " << step << " entry " << i;
+        }
+      }
+    }
+  }
+}
+#endif
 
 TEST(DynamicOctreeMap, RejectsBadInputAndParams) {
   DynamicOctreeMapParams bad;
