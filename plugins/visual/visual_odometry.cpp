@@ -160,6 +160,8 @@ VisualOdometryParams parseVisualParams(const std::string& params_json) {
     q.align_to_lidar = k.get<bool>("align_to_lidar", q.align_to_lidar);
     q.max_lidar_offset_s =
         k.get<double>("max_lidar_offset_s", q.max_lidar_offset_s, jp::Range{0, 1});
+    q.retime_state_covariance = k.get<bool>("retime_state_covariance", q.retime_state_covariance);
+    q.align_only_shared_input = k.get<bool>("align_only_shared_input", q.align_only_shared_input);
     k.finish();
   }
   {
@@ -391,21 +393,7 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
   if (last_kf_t_ && window_->size() > 0) {
     sod_imu_delta dl;
     if (host_.preintegrate(*last_kf_t_, t, &dl)) {
-      ImuDelta m;
-      m.dt = (dl.t1 - dl.t0) * 1e-9;
-      m.alpha = Eigen::Vector3d(dl.alpha);
-      m.beta = Eigen::Vector3d(dl.beta);
-      m.gamma = quatFromXyzw(dl.gamma);
-      m.gravity_W = Eigen::Vector3d(dl.gravity_W);
-      m.bias_a = Eigen::Vector3d(dl.bias_a);
-      m.bias_g = Eigen::Vector3d(dl.bias_g);
-      m.covariance = Eigen::Map<const Eigen::Matrix<double, 9, 9, Eigen::RowMajor>>(dl.covariance);
-      using M3 = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>;
-      m.dalpha_dba = M3(dl.d_alpha_d_ba);
-      m.dalpha_dbg = M3(dl.d_alpha_d_bg);
-      m.dbeta_dba = M3(dl.d_beta_d_ba);
-      m.dbeta_dbg = M3(dl.d_beta_d_bg);
-      m.dgamma_dbg = M3(dl.d_gamma_d_bg);
+      const ImuDelta m = toImuDelta(dl);
       if (m.dt > 0 && m.covariance.allFinite()) kf.imu_from_previous = m;
     }
   }
@@ -516,7 +504,9 @@ void VisualOdometry::emit(const sod_factor& f, sod_time_ns now) {
     submit(f);
     return;
   }
-  held_.push_back({f, now});
+  const bool retime =
+      !p_.keyframes.align_only_shared_input || (f.flags & SOD_FACTOR_FLAG_SHARED_INPUT) != 0;
+  held_.push_back({f, now, retime});
   flushHeld(now);
 }
 
@@ -537,6 +527,11 @@ void VisualOdometry::flushHeld(sod_time_ns now) {
   // In order: the factors form a chain, and the host wants them in time order.
   while (!held_.empty()) {
     sod_factor f = held_.front().f;
+    if (!held_.front().retime) {
+      held_.pop_front();
+      submit(f);
+      continue;
+    }
     const auto s0 = nearestSweep(f.t0, now), s1 = nearestSweep(f.t1, now);
     if (!s0 || !s1) return;
     held_.pop_front();
@@ -569,8 +564,117 @@ Eigen::Matrix<double, 6, 6> retimeJacobian(const Eigen::Isometry3d& A, const Eig
   return J;
 }
 
+ImuDelta toImuDelta(const sod_imu_delta& dl) {
+  ImuDelta m;
+  m.dt = (dl.t1 - dl.t0) * 1e-9;
+  m.alpha = Eigen::Vector3d(dl.alpha);
+  m.beta = Eigen::Vector3d(dl.beta);
+  m.gamma = quatFromXyzw(dl.gamma);
+  m.gravity_W = Eigen::Vector3d(dl.gravity_W);
+  m.bias_a = Eigen::Vector3d(dl.bias_a);
+  m.bias_g = Eigen::Vector3d(dl.bias_g);
+  m.covariance = Eigen::Map<const Eigen::Matrix<double, 9, 9, Eigen::RowMajor>>(dl.covariance);
+  using M3 = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>;
+  m.dalpha_dba = M3(dl.d_alpha_d_ba);
+  m.dalpha_dbg = M3(dl.d_alpha_d_bg);
+  m.dbeta_dba = M3(dl.d_beta_d_ba);
+  m.dbeta_dbg = M3(dl.d_beta_d_bg);
+  m.dgamma_dbg = M3(dl.d_gamma_d_bg);
+  return m;
+}
+
+namespace {
+// Right Jacobian of SO(3) at c: Exp(c + d) ~ Exp(c) Exp(Jr(c) d).
+Eigen::Matrix3d rightJacobian(const Eigen::Vector3d& c) {
+  const double n = c.norm();
+  const Eigen::Matrix3d S = skew(c);
+  if (n < 1e-8) return Eigen::Matrix3d::Identity() - 0.5 * S;
+  return Eigen::Matrix3d::Identity() - (1 - std::cos(n)) / (n * n) * S +
+         (n - std::sin(n)) / (n * n * n) * S * S;
+}
+}  // namespace
+
+ImuPiece imuPiece(const Eigen::Matrix3d& R_WA, const Eigen::Vector3d& v_W,
+                  const Eigen::Vector3d& b_a, const Eigen::Vector3d& b_g, const ImuDelta& d) {
+  const double dt = d.dt;
+  const Eigen::Vector3d w = v_W * dt + 0.5 * d.gravity_W * dt * dt;
+  const Eigen::Vector3d dba = b_a - d.bias_a, dbg = b_g - d.bias_g;
+  const Eigen::Vector3d c = d.dgamma_dbg * dbg;
+  ImuPiece p;
+  p.T.linear() = (d.gamma * expQuat<double>(c)).normalized().toRotationMatrix();
+  p.T.translation() = R_WA.transpose() * w + d.alpha + d.dalpha_dba * dba + d.dalpha_dbg * dbg;
+  // t: R_WA Exp(dtheta) moves R_WA^T w by [R_WA^T w]x dtheta; v, b_a, b_g enter linearly.
+  p.J_state.block<3, 3>(0, 0) = skew(Eigen::Vector3d(R_WA.transpose() * w));
+  p.J_state.block<3, 3>(0, 3) = R_WA.transpose() * dt;
+  p.J_state.block<3, 3>(0, 6) = d.dalpha_dba;
+  p.J_state.block<3, 3>(0, 9) = d.dalpha_dbg;
+  // R = gamma Exp(Jg (b_g - b_lin)): d/db_g on the right through the right Jacobian.
+  p.J_state.block<3, 3>(3, 9) = rightJacobian(c) * d.dgamma_dbg;
+  p.noise = d.covariance.topLeftCorner<6, 6>();  // [alpha, gamma]
+  return p;
+}
+
+Matrix12d imuTransition(const Eigen::Matrix3d& R_WA, const ImuDelta& d,
+                        Eigen::Matrix<double, 12, 6>* noise_map) {
+  Matrix12d F = Matrix12d::Identity();
+  const Eigen::Matrix3d G = d.gamma.toRotationMatrix();
+  F.block<3, 3>(0, 0) = G.transpose();
+  F.block<3, 3>(0, 9) = d.dgamma_dbg;
+  F.block<3, 3>(3, 0) = -R_WA * skew(d.beta);
+  F.block<3, 3>(3, 6) = R_WA * d.dbeta_dba;
+  F.block<3, 3>(3, 9) = R_WA * d.dbeta_dbg;
+  if (noise_map) {
+    noise_map->setZero();
+    noise_map->block<3, 3>(0, 0).setIdentity();  // gamma's noise on the attitude at b
+    noise_map->block<3, 3>(3, 3) = R_WA;         // beta's on the velocity (in W)
+  }
+  return F;
+}
+
+Eigen::Matrix<double, 6, 6> composeJacobianA(const Eigen::Isometry3d& A,
+                                             const Eigen::Isometry3d& TB) {
+  // (R_A Exp(phi), t_A + dt) TB: translation t' + dt - R_A [t_TB]x phi, rotation R' Exp(R_TB^T
+  // phi).
+  Eigen::Matrix<double, 6, 6> J = Eigen::Matrix<double, 6, 6>::Zero();
+  J.topLeftCorner<3, 3>().setIdentity();
+  J.topRightCorner<3, 3>() = -A.linear() * skew(Eigen::Vector3d(TB.translation()));
+  J.bottomRightCorner<3, 3>() = TB.linear().transpose();
+  return J;
+}
+
+Eigen::Matrix<double, 6, 6> composeJacobianB(const Eigen::Isometry3d& AT) {
+  Eigen::Matrix<double, 6, 6> J = Eigen::Matrix<double, 6, 6>::Identity();
+  J.topLeftCorner<3, 3>() = AT.linear();
+  return J;
+}
+
+Eigen::Matrix<double, 6, 6> inverseJacobian(const Eigen::Isometry3d& P) {
+  // (R Exp(phi), t + dt)^-1 = (R^T Exp(-R phi), -R^T t - R^T dt - [R^T t]x phi).
+  const Eigen::Matrix3d Rt = P.linear().transpose();
+  Eigen::Matrix<double, 6, 6> J = Eigen::Matrix<double, 6, 6>::Zero();
+  J.topLeftCorner<3, 3>() = -Rt;
+  J.topRightCorner<3, 3>() = -skew(Eigen::Vector3d(Rt * P.translation()));
+  J.bottomRightCorner<3, 3>() = -P.linear();
+  return J;
+}
+
+Eigen::Matrix<double, 6, 6> retimeCovariance(const ImuPiece piece[2],
+                                             const Eigen::Matrix<double, 6, 6> K[2],
+                                             const Matrix12d& P0, const Matrix12d& Phi,
+                                             const Matrix12d& Q01) {
+  using M612 = Eigen::Matrix<double, 6, 12>;
+  const M612 M0 = K[0] * piece[0].J_state, M1 = K[1] * piece[1].J_state;
+  // x_1 = Phi x_0 + w: the factor's error M0 x_0 + M1 x_1 = (M0 + M1 Phi) x_0 + M1 w.
+  const M612 G = M0 + M1 * Phi;
+  Eigen::Matrix<double, 6, 6> S = G * P0 * G.transpose() + M1 * Q01 * M1.transpose();
+  for (int e = 0; e < 2; ++e) S += K[e] * piece[e].noise * K[e].transpose();
+  return S;
+}
+
 std::optional<Eigen::Isometry3d> VisualOdometry::imuMotion(sod_time_ns a, sod_time_ns b,
-                                                           double* var_v, double* var_bg) const {
+                                                           double* var_v, double* var_bg,
+                                                           sod_imu_state* x_out,
+                                                           ImuDelta* d_out) const {
   // T_Ba_Bb from the host's preintegration over [a, b] and the predicted state at a alone
   // (Forster eq. 33-35 solved for the relative pose): t = R_a^T (v_a dt + g dt^2 / 2) + alpha,
   // R = gamma. Two predicted poses at a and b would not do: the host's history before and
@@ -591,6 +695,8 @@ std::optional<Eigen::Isometry3d> VisualOdometry::imuMotion(sod_time_ns a, sod_ti
     *var_bg += x.covariance[(12 + i) * 15 + 12 + i] / 3;
   }
   if (!T.matrix().allFinite() || !(*var_v >= 0) || !(*var_bg >= 0)) return std::nullopt;
+  if (x_out) *x_out = x;
+  if (d_out) *d_out = toImuDelta(d);
   return T;
 }
 
@@ -598,14 +704,25 @@ bool VisualOdometry::retime(sod_factor* f, sod_time_ns s0, sod_time_ns s1) const
   // T_B(s0)_B(s1) = T_Bs0_Bt0 T_Bt0_Bt1 T_Bt1_Bs1; the end pieces are the IMU's motion over at
   // most max_lidar_offset_s, each integrated forward from the earlier of its two times.
   double var_v[2], var_bg[2];
+  sod_imu_state xs[2];
+  ImuDelta ds[2];
+  bool inverted[2] = {false, false}, identity[2] = {false, false};
+  sod_time_ns start[2] = {0, 0};
   const auto piece = [&](sod_time_ns from, sod_time_ns to,
                          int e) -> std::optional<Eigen::Isometry3d> {
     if (from == to) {
       var_v[e] = var_bg[e] = 0;
+      identity[e] = true;
+      start[e] = from;
       return Eigen::Isometry3d::Identity();
     }
-    if (from < to) return imuMotion(from, to, &var_v[e], &var_bg[e]);
-    const auto T = imuMotion(to, from, &var_v[e], &var_bg[e]);
+    if (from < to) {
+      start[e] = from;
+      return imuMotion(from, to, &var_v[e], &var_bg[e], &xs[e], &ds[e]);
+    }
+    start[e] = to;
+    inverted[e] = true;
+    const auto T = imuMotion(to, from, &var_v[e], &var_bg[e], &xs[e], &ds[e]);
     if (!T) return std::nullopt;
     return T->inverse();
   };
@@ -624,12 +741,42 @@ bool VisualOdometry::retime(sod_factor* f, sod_time_ns s0, sod_time_ns s1) const
   const M6 J = retimeJacobian(A, T, B);
   const Eigen::Map<const Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> C(f->covariance);
   M6 C_new = J * C * J.transpose();
-  // The end pieces' own uncertainty: the predicted velocity's sigma [m/s] times the shift, and
-  // the gyro bias sigma [rad/s] times the shift, at each end.
-  for (int e = 0; e < 2; ++e) {
-    const double dt = std::abs(static_cast<double>(ts[2 * e + 1] - ts[2 * e])) * 1e-9;
-    C_new.topLeftCorner<3, 3>() += Eigen::Matrix3d::Identity() * var_v[e] * dt * dt;
-    C_new.bottomRightCorner<3, 3>() += Eigen::Matrix3d::Identity() * var_bg[e] * dt * dt;
+  if (p_.keyframes.retime_state_covariance) {
+    // The pieces' own uncertainty from the host's predicted state (attitude, velocity, biases)
+    // and the preintegration noise, carried through the pieces' Jacobians; the state errors at
+    // the two ends are one error carried by the IMU transition between the ends.
+    ImuPiece pc[2];
+    M6 K[2] = {M6::Zero(), M6::Zero()};
+    for (int e = 0; e < 2; ++e) {
+      if (identity[e]) continue;
+      const Eigen::Matrix3d R = quatFromXyzw(xs[e].q_WB).toRotationMatrix();
+      const Eigen::Vector3d v(xs[e].v_W[0], xs[e].v_W[1], xs[e].v_W[2]);
+      pc[e] = imuPiece(R, v, ds[e].bias_a, ds[e].bias_g, ds[e]);
+      const Eigen::Isometry3d forward = inverted[e] ? (e == 0 ? A : B).inverse() : (e == 0 ? A : B);
+      const M6 Kc = e == 0 ? composeJacobianA(A, T * B) : composeJacobianB(A * T);
+      K[e] = inverted[e] ? (Kc * inverseJacobian(forward)).eval() : Kc;
+    }
+    const int ref = identity[0] ? 1 : 0;  // the state whose covariance the error is expressed in
+    const Eigen::Map<const Eigen::Matrix<double, 15, 15, Eigen::RowMajor>> P15(xs[ref].covariance);
+    const Matrix12d P0 = P15.bottomRightCorner<12, 12>();
+    Matrix12d Phi = Matrix12d::Identity(), Q01 = Matrix12d::Zero();
+    if (!identity[0] && !identity[1]) {
+      sod_imu_delta dl;
+      if (!host_.preintegrate(start[0], start[1], &dl)) return false;
+      const ImuDelta d01 = toImuDelta(dl);
+      Eigen::Matrix<double, 12, 6> N;
+      Phi = imuTransition(quatFromXyzw(xs[0].q_WB).toRotationMatrix(), d01, &N);
+      Q01 = N * d01.covariance.bottomRightCorner<6, 6>() * N.transpose();
+    }
+    C_new += retimeCovariance(pc, K, P0, Phi, Q01);
+  } else {
+    // The end pieces' own uncertainty: the predicted velocity's sigma [m/s] times the shift, and
+    // the gyro bias sigma [rad/s] times the shift, at each end.
+    for (int e = 0; e < 2; ++e) {
+      const double dt = std::abs(static_cast<double>(ts[2 * e + 1] - ts[2 * e])) * 1e-9;
+      C_new.topLeftCorner<3, 3>() += Eigen::Matrix3d::Identity() * var_v[e] * dt * dt;
+      C_new.bottomRightCorner<3, 3>() += Eigen::Matrix3d::Identity() * var_bg[e] * dt * dt;
+    }
   }
   C_new = 0.5 * (C_new + C_new.transpose()).eval();
   if (!C_new.allFinite()) return false;

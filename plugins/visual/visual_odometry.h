@@ -54,6 +54,15 @@ struct KeyframePolicy {
   // image time.
   bool align_to_lidar = true;
   double max_lidar_offset_s = 0.06;  // [s]
+  // The end pieces' uncertainty: true = the host's predicted attitude, velocity and bias
+  // covariance blocks and the preintegration noise carried through the pieces' Jacobians, with the
+  // two ends' state errors correlated through the IMU transition between them (retimeCovariance);
+  // false = the per-axis mean velocity and gyro-bias variances times the shift, ends independent.
+  bool retime_state_covariance = true;
+  // Move only the factors marked SOD_FACTOR_FLAG_SHARED_INPUT (LiDAR depth in their window): the
+  // ones a deployment's weighting.shared_information discounts against the LiDAR odometry's
+  // chain, which needs common end times. The others keep their image times (exact, no IMU piece).
+  bool align_only_shared_input = true;
 };
 
 struct VisualOdometryParams {
@@ -119,6 +128,7 @@ class VisualOdometry {
   struct HeldFactor {
     sod_factor f;
     sod_time_ns newest_input = 0;  // image time when it was made
+    bool retime = true;            // false: kept at its image times, held only for the order
   };
   void emit(const sod_factor& f, sod_time_ns now);
   void submit(const sod_factor& f);  // to the host, counted
@@ -130,9 +140,11 @@ class VisualOdometry {
   // between t and s at each end; false when no prediction is available.
   bool retime(sod_factor* f, sod_time_ns s0, sod_time_ns s1) const;
   // T_Ba_Bb (a < b) from the host's preintegration and its predicted state at a, with the
-  // predicted velocity and gyro-bias variances (per axis, mean) at a.
+  // predicted velocity and gyro-bias variances (per axis, mean) at a; *x and *d (if given) get the
+  // state and the delta it was made from.
   std::optional<Eigen::Isometry3d> imuMotion(sod_time_ns a, sod_time_ns b, double* var_v,
-                                             double* var_bg) const;
+                                             double* var_bg, sod_imu_state* x = nullptr,
+                                             ImuDelta* d = nullptr) const;
   std::deque<sod_time_ns> sweep_stamps_;  // recent LiDAR sweep stamps, increasing
   std::deque<HeldFactor> held_;
   void lazyInit(const std::string& sensor);
@@ -169,6 +181,46 @@ class VisualOdometry {
 // factor's covariance with its ends (KeyframePolicy::align_to_lidar).
 Eigen::Matrix<double, 6, 6> retimeJacobian(const Eigen::Isometry3d& A, const Eigen::Isometry3d& T,
                                            const Eigen::Isometry3d& B);
+
+// The IMU end pieces of a retimed factor (KeyframePolicy::align_to_lidar), as first-order error
+// models. Error state of the host's prediction at a piece's start: [dtheta_B (right), dv_W, db_a,
+// db_g] (12, the sod_imu_state tangent without the position, which a relative motion does not
+// see). A piece's tangent is the relative-pose one [dt (additive, in its first frame), dphi
+// (right)].
+using Matrix12d = Eigen::Matrix<double, 12, 12>;
+struct ImuPiece {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();                          // T_Ba_Bb
+  Eigen::Matrix<double, 6, 12> J_state = Eigen::Matrix<double, 6, 12>::Zero();  // d tangent / d x_a
+  Eigen::Matrix<double, 6, 6> noise = Eigen::Matrix<double, 6, 6>::Zero();      // preintegration's
+};
+// T_Ba_Bb (a < b) from the state at a (attitude R_WA, velocity v_W, biases b_a, b_g) and the
+// host's preintegration d over [a, b] with its first-order bias correction: t = R_WA^T (v dt +
+// g dt^2 / 2) + alpha(b), R = gamma(b_g); J_state its Jacobian, noise the [alpha, gamma] block of
+// d.covariance.
+ImuPiece imuPiece(const Eigen::Matrix3d& R_WA, const Eigen::Vector3d& v_W,
+                  const Eigen::Vector3d& b_a, const Eigen::Vector3d& b_g, const ImuDelta& d);
+// First-order transition of the 12-dim error state from a to b over d (from the state at a):
+// dtheta_b = gamma^T dtheta_a + Jg dbg, dv_b = dv_a - R_WA [beta]x dtheta_a + R_WA (Ja dba + Jg'
+// dbg), biases constant; *noise_map (12x6) maps d's [gamma, beta] noise onto the error at b.
+Matrix12d imuTransition(const Eigen::Matrix3d& R_WA, const ImuDelta& d,
+                        Eigen::Matrix<double, 12, 6>* noise_map = nullptr);
+// d(A T B) over the relative-pose tangent, with respect to A's tangent (dA) and B's (dB); and the
+// tangent of P^-1 with respect to P's (inverseJacobian).
+Eigen::Matrix<double, 6, 6> composeJacobianA(const Eigen::Isometry3d& A,
+                                             const Eigen::Isometry3d& TB);
+Eigen::Matrix<double, 6, 6> composeJacobianB(const Eigen::Isometry3d& AT);
+Eigen::Matrix<double, 6, 6> inverseJacobian(const Eigen::Isometry3d& P);
+// The covariance the two end pieces add to a retimed factor A T B: piece p (0: A, 1: B) was
+// integrated forward over [a_p, b_p] (inverted[p]: used as its inverse), K[p] = d(A T B) / d(its
+// forward tangent). The state errors at a_0 and a_1 are one error carried by Phi (imuTransition
+// over [a_0, a_1]) plus that interval's noise: joint covariance [P, P Phi^T; Phi P, Phi P Phi^T +
+// N Q N^T] with P the host's predicted covariance at a_0 (12x12 block).
+Eigen::Matrix<double, 6, 6> retimeCovariance(const ImuPiece piece[2],
+                                             const Eigen::Matrix<double, 6, 6> K[2],
+                                             const Matrix12d& P0, const Matrix12d& Phi,
+                                             const Matrix12d& Q01);
+// sod_imu_delta -> ImuDelta (dt from the stamps).
+ImuDelta toImuDelta(const sod_imu_delta& d);
 
 cv::Mat toGray(const sod_image_view& v);  // throws PluginError on a malformed view
 // Same, into *out (its buffer is reused when the size matches).

@@ -45,16 +45,20 @@ struct Replay {
   int keyframes = 0, depth_priors = 0;
 };
 
-Replay replay(const sim::SimulatedRun& run, bool align_to_lidar = true, bool lidar_depth = true) {
+Replay replay(const sim::SimulatedRun& run, bool align_to_lidar = true, bool lidar_depth = true,
+              bool align_only_shared_input = false) {
   test::SimFakeHost fh(run);
   Host host(&fh.api);
   VisualOdometryParams params = parseVisualParams(test::simVisualParams(run.info, true));
   params.keyframes.align_to_lidar = align_to_lidar;
+  params.keyframes.align_only_shared_input = align_only_shared_input;
   params.lidar_depth.enabled = lidar_depth;
   VisualOdometry vo(host, params);
   test::replaySim(vo, run, true);
   return {fh.factors, fh.health, vo.counters().keyframes, vo.counters().depth_priors};
 }
+
+bool marked(const sod_factor& f) { return (f.flags & SOD_FACTOR_FLAG_SHARED_INPUT) != 0; }
 
 // Byte comparison of the factor's payload (the fields the plugin writes; not padding).
 bool sameBits(const sod_factor& a, const sod_factor& b) {
@@ -136,17 +140,51 @@ TEST(VioRepeatability, FactorsMoveOntoLidarStamps) {
 // scale comes from the sweeps the LiDAR plugin also registers); without depth none is.
 TEST(VioRepeatability, DepthCarryingFactorsAreMarkedSharedInput) {
   const sim::SimulatedRun& run = courtyardRun();
-  auto marked = [](const Replay& r) {
+  auto count = [](const Replay& r) {
     size_t n = 0;
-    for (const auto& f : r.factors) n += (f.flags & SOD_FACTOR_FLAG_SHARED_INPUT) ? 1 : 0;
+    for (const auto& f : r.factors) n += marked(f) ? 1 : 0;
     return n;
   };
   const Replay with = replay(run);
   ASSERT_GT(with.depth_priors, 0);
-  EXPECT_GT(marked(with), with.factors.size() / 2);
+  EXPECT_GT(count(with), with.factors.size() / 2);
   const Replay without = replay(run, true, false);
   ASSERT_GE(without.factors.size(), 10u);
-  EXPECT_EQ(marked(without), 0u);
+  EXPECT_EQ(count(without), 0u);
+}
+
+// keyframes.align_only_shared_input (the default): the marked factors move onto the sweep stamps
+// as with every factor moved, the unmarked ones keep their image times (the same values as with
+// align_to_lidar off), and the whole sequence stays in time order.
+TEST(VioRepeatability, OnlySharedInputFactorsMoveOntoLidarStamps) {
+  const sim::SimulatedRun& run = courtyardRun();
+  std::vector<sod_time_ns> stamps;
+  for (const auto& m : run.measurements)
+    if (m.kind == SOD_MEAS_POINT_CLOUD) stamps.push_back(m.t);
+  const Replay only = replay(run, true, true, true), all = replay(run, true, true, false),
+               none = replay(run, false, true, false);
+  size_t n_marked = 0, n_unmarked = 0;
+  for (const auto& f : only.factors) {
+    const bool on_stamps = std::binary_search(stamps.begin(), stamps.end(), f.t0) &&
+                           std::binary_search(stamps.begin(), stamps.end(), f.t1);
+    if (marked(f)) {
+      ++n_marked;
+      EXPECT_TRUE(on_stamps) << f.t0 << " " << f.t1;
+      // The same factor as when every factor is moved.
+      const auto it = std::find_if(all.factors.begin(), all.factors.end(),
+                                   [&](const sod_factor& g) { return g.t1 == f.t1; });
+      EXPECT_TRUE(it != all.factors.end() && sameBits(*it, f)) << f.t1;
+    } else {
+      ++n_unmarked;
+      const auto it = std::find_if(none.factors.begin(), none.factors.end(),
+                                   [&](const sod_factor& g) { return g.t1 == f.t1; });
+      EXPECT_TRUE(it != none.factors.end() && sameBits(*it, f)) << f.t1;
+    }
+  }
+  EXPECT_GT(n_marked, only.factors.size() / 2);
+  EXPECT_GT(n_unmarked, 0u);  // the first factors, before the first depth prior
+  for (size_t i = 1; i < only.factors.size(); ++i)
+    EXPECT_LE(only.factors[i - 1].t1, only.factors[i].t1);
 }
 
 }  // namespace
