@@ -42,9 +42,20 @@ function(superodom_add_test NAME)
   endif()
   gtest_discover_tests(${NAME}
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
-    PROPERTIES LABELS "${T_LABELS}" TIMEOUT ${T_TIMEOUT}
-               ENVIRONMENT "SUPERODOM_SOURCE_DIR=${PROJECT_SOURCE_DIR};SUPERODOM_BINARY_DIR=${CMAKE_BINARY_DIR}"
+    PROPERTIES TIMEOUT ${T_TIMEOUT}
     DISCOVERY_TIMEOUT 60)
+  # List-valued properties are set after discovery, on the discovered tests (${NAME}_TESTS):
+  # gtest_discover_tests splits its PROPERTIES at every semicolon, so a second label or a second
+  # environment entry would be read as a property name. The labels are the kind (unit,
+  # integration, long) and the area, the test's directory under tests/ (`ctest -L lidar`).
+  get_filename_component(_area ${CMAKE_CURRENT_SOURCE_DIR} NAME)
+  set(_props "${CMAKE_CURRENT_BINARY_DIR}/${NAME}_properties.cmake")
+  file(WRITE ${_props}
+    "if(${NAME}_TESTS)\n"
+    "  set_tests_properties(\${${NAME}_TESTS} PROPERTIES LABELS \"${T_LABELS};${_area}\"\n"
+    "    ENVIRONMENT \"SUPERODOM_SOURCE_DIR=${PROJECT_SOURCE_DIR};SUPERODOM_BINARY_DIR=${CMAKE_BINARY_DIR}\")\n"
+    "endif()\n")
+  set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${_props})
 endfunction()
 
 # Adds every subdirectory of the current directory that has a CMakeLists.txt, in sorted order.

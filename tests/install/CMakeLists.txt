@@ -5,4 +5,4 @@ add_test(NAME third_party_plugin_against_installed_sdk
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/third_party_plugin.sh
           ${CMAKE_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 set_tests_properties(third_party_plugin_against_installed_sdk PROPERTIES
-  LABELS integration TIMEOUT 600 RUN_SERIAL TRUE)
+  LABELS "integration;install" TIMEOUT 600 RUN_SERIAL TRUE)

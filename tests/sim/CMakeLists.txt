@@ -16,7 +16,7 @@ endif()
 add_test(NAME simulated_bags_open_in_python_rosbag
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_bag_with_python_rosbag.py
           $<TARGET_FILE:superodom> ${CMAKE_CURRENT_BINARY_DIR})
-set_tests_properties(simulated_bags_open_in_python_rosbag PROPERTIES LABELS integration TIMEOUT 600)
+set_tests_properties(simulated_bags_open_in_python_rosbag PROPERTIES LABELS "integration;sim" TIMEOUT 600)
 
 # The opt-in wheel slip stretch (--wheel-slip): parsing, and only the wheels change.
 if(TARGET superodom_sim)
