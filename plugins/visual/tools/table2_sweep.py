@@ -10,6 +10,9 @@ Usage: REPO=<checkout> BIN=<superodom> SEEDS=1,2,3,4,5 python3 table2_sweep.py O
 import csv, os, re, subprocess, sys, time
 REPO = os.environ.get("REPO", os.path.abspath(os.path.join(os.path.dirname(__file__), "../../..")))
 BIN = os.environ.get("BIN", REPO + "/build/bin/superodom")
+if len(sys.argv) > 2 or (len(sys.argv) == 2 and sys.argv[1].startswith("-")):
+    sys.exit("usage: REPO=... BIN=... SEEDS=1,2 SCEN=a,b CFGS=c,d DUR=20 table2_sweep.py [OUT]"
+             " (settings are environment variables, not options)")
 OUT = os.path.abspath(sys.argv[1] if len(sys.argv) > 1 else "table2_out")
 SCEN = os.environ.get("SCEN", "corridor,courtyard,stairwell,dust,dark_room,white_wall").split(",")
 SEEDS = [int(s) for s in os.environ.get("SEEDS", "1,2,3,4,5").split(",")]
