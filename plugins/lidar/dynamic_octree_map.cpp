@@ -108,9 +108,21 @@ struct KnnCollector {
 };
 
 using detail::SmallKnnCollector;
+
+// Runs f with the selection for k <= SmallKnnCollector::kMaxK, the branch-free one where it
+// serves (k <= 8 with SSE2): the single and the batch k-NN make the same choice.
+template <class F>
+void withSmallKnnSelection(int k, double bound2, F&& f) {
 #if defined(__SSE2__)
-using detail::Knn8Collector;
+  if (k <= detail::Knn8Collector::kCap) {
+    detail::Knn8Collector c(k, bound2);
+    f(c);
+    return;
+  }
 #endif
+  SmallKnnCollector c(k, bound2);
+  f(c);
+}
 
 struct RadiusCollector {
   double bound2;
@@ -121,21 +133,15 @@ struct RadiusCollector {
 };
 
 // Accumulates the moments about the query point of every point within the bound.
+// Its bound never changes: searchVoxel scans its leaves with the sums in registers and takes a
+// leaf inside the ball whole (scanLeafMoments).
 struct MomentCollector {
-  // The bound never shrinks: a leaf whose box lies inside the ball is taken whole (searchVoxel).
-  static constexpr bool kFixedBound = true;
   double bound2;
   PointMoments* m;
   void accept(const Eigen::Vector3d& p, double d2) {
     if (d2 <= bound2) m->add(p);
   }
 };
-
-template <class Collector, class = void>
-struct HasFixedBound : std::false_type {};
-template <class Collector>
-struct HasFixedBound<Collector, std::void_t<decltype(Collector::kFixedBound)>>
-    : std::bool_constant<Collector::kFixedBound> {};
 
 // Stops at the first point within the bound (density check): the bound drops below zero.
 struct AnyCollector {
@@ -369,24 +375,37 @@ void DynamicOctreeMap::appendToLeaf(Voxel& v, int32_t node, float x, float y, fl
   return mask & ((1u << bl.count) - 1u);
 }
 
+template <class Visit>
+[[gnu::always_inline]] inline bool DynamicOctreeMap::scanLeaf(const Voxel& v, int32_t block,
+                                                              float qx, float qy, float qz,
+                                                              const float& threshold,
+                                                              Visit&& visit) {
+  for (int32_t b = block; b >= 0;) {
+    const Block& bl = v.blocks[b];
+    // The chain's next block is known once this one's header is in: request it now, so its miss
+    // overlaps this block's scan instead of following it.
+    if (bl.next >= 0) prefetchBlock(v.blocks[bl.next]);
+    float d2[kBlockPoints];
+    // The candidates as a bit mask (no branch per point), visited in slot order; each point
+    // reconstructed exactly as points() does, so distances match a brute-force search.
+    for (uint32_t mask = blockCandidates(bl, qx, qy, qz, threshold, d2); mask != 0;) {
+      const int i = __builtin_ctz(mask);
+      mask &= mask - 1;
+      if (visit(Eigen::Vector3d(v.center + bl.point(i).cast<double>()), d2[i])) return true;
+    }
+    b = bl.next;
+  }
+  return false;
+}
+
 bool DynamicOctreeMap::leafHasPointWithin(const Voxel& v, int32_t leaf, const Eigen::Vector3d& q,
                                           double bound2) const {
   // The exact test of searchVoxel (double distance of the reconstructed point), behind the same
   // conservative float pre-filter, over the leaf's blocks only.
   const VoxelQuery vq(q, v.center, params_.voxel_size);
   const float threshold = floatThreshold(bound2, vq.eps, std::sqrt(bound2));
-  for (int32_t b = v.nodes[leaf].block; b >= 0;) {
-    const Block& bl = v.blocks[b];
-    float d2[kBlockPoints];
-    for (uint32_t mask = blockCandidates(bl, vq.qx, vq.qy, vq.qz, threshold, d2); mask != 0;) {
-      const int i = __builtin_ctz(mask);
-      mask &= mask - 1;
-      const Eigen::Vector3d pt = v.center + bl.point(i).cast<double>();
-      if ((pt - q).squaredNorm() <= bound2) return true;
-    }
-    b = bl.next;
-  }
-  return false;
+  return scanLeaf(v, v.nodes[leaf].block, vq.qx, vq.qy, vq.qz, threshold,
+                  [&](const Eigen::Vector3d& p, float) { return (p - q).squaredNorm() <= bound2; });
 }
 
 bool DynamicOctreeMap::insertIntoVoxel(Voxel& v, const Eigen::Vector3d& p) {
@@ -474,34 +493,27 @@ void DynamicOctreeMap::splitLeaf(Voxel& v, int32_t node, const Eigen::Vector3f& 
 // ---------------------------------------------------------------------------------------------
 // Search.
 
-template <class Collector>
-void DynamicOctreeMap::scanLeafFixedBound(const Voxel& v, int32_t block, const Eigen::Vector3d& q,
-                                          float qx, float qy, float qz, float threshold, bool whole,
-                                          Collector& c) {
-  static_assert(std::is_same_v<Collector, MomentCollector>, "the moments are the fixed bound");
-  // The same tests, additions and order as searchVoxel's leaf loop with c.accept(), but the
-  // running sums live in locals for the leaf: through c.m every point's additions were a
-  // load-add-store chain on memory.
-  PointMoments m = *c.m;
-  const double bound2 = c.bound2;
-  const Eigen::Vector3d center = v.center;
-  for (int32_t b = block; b >= 0;) {
-    const Block& bl = v.blocks[b];
-    if (bl.next >= 0) prefetchBlock(v.blocks[bl.next]);
-    if (whole) {
-      for (int i = 0; i < bl.count; ++i) m.add(center + bl.point(i).cast<double>());
-    } else {
-      float d2[kBlockPoints];
-      for (uint32_t mask = blockCandidates(bl, qx, qy, qz, threshold, d2); mask != 0;) {
-        const int i = __builtin_ctz(mask);
-        mask &= mask - 1;
-        const Eigen::Vector3d p = center + bl.point(i).cast<double>();
-        if ((p - q).squaredNorm() <= bound2) m.add(p);
-      }
+void DynamicOctreeMap::scanLeafMoments(const Voxel& v, int32_t block, const Eigen::Vector3d& q,
+                                       float qx, float qy, float qz, float threshold, bool whole,
+                                       PointMoments* out, double bound2) {
+  // The same tests, additions and order as the generic leaf scan with MomentCollector::accept,
+  // but the running sums live in locals for the leaf: through the collector's pointer every
+  // point's additions were a load-add-store chain on memory.
+  PointMoments m = *out;
+  if (whole) {
+    for (int32_t b = block; b >= 0;) {
+      const Block& bl = v.blocks[b];
+      if (bl.next >= 0) prefetchBlock(v.blocks[bl.next]);
+      for (int i = 0; i < bl.count; ++i) m.add(v.center + bl.point(i).cast<double>());
+      b = bl.next;
     }
-    b = bl.next;
+  } else {
+    scanLeaf(v, block, qx, qy, qz, threshold, [&](const Eigen::Vector3d& p, float) {
+      if ((p - q).squaredNorm() <= bound2) m.add(p);
+      return false;
+    });
   }
-  *c.m = m;
+  *out = m;
 }
 
 template <class Collector>
@@ -550,7 +562,7 @@ void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Col
     if (e.d2 > threshold) continue;  // the bound shrank since it was pushed
     const Node& n = v.nodes[e.node];
     if (n.first_child < 0) {
-      if constexpr (HasFixedBound<Collector>::value) {
+      if constexpr (std::is_same_v<Collector, MomentCollector>) {
         // A leaf whose box (grown by the float margin) lies inside the ball by more than eps:
         // every stored point passes the exact test, so all are taken without the distance tests,
         // in the same block and slot order (the moments come out bit-equal). About half the
@@ -563,29 +575,17 @@ void DynamicOctreeMap::searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Col
           const double fz = std::abs(vq.qr.z() - double(e.cz)) + h;
           whole = fx * fx + fy * fy + fz * fz <= whole_leaf2;
         }
-        scanLeafFixedBound(v, n.block, q, qx, qy, qz, threshold, whole, c);
+        scanLeafMoments(v, n.block, q, qx, qy, qz, threshold, whole, c.m, c.bound2);
         continue;
       }
-      for (int32_t b = n.block; b >= 0;) {
-        const Block& bl = v.blocks[b];
-        // The chain's next block is known once this one's header is in: request it now, so its
-        // miss overlaps this block's scan instead of following it.
-        if (bl.next >= 0) prefetchBlock(v.blocks[bl.next]);
-        float d2[kBlockPoints];
-        // The candidates as a bit mask (no branch per point), visited in slot order.
-        uint32_t mask = blockCandidates(bl, qx, qy, qz, threshold, d2);
-        while (mask != 0) {
-          const int i = __builtin_ctz(mask);
-          mask &= mask - 1;
-          if (d2[i] > threshold) continue;  // the bound shrank since the mask was taken
-          // Reconstructed exactly as points() does, so distances match a brute-force search.
-          const Eigen::Vector3d p = v.center + bl.point(i).cast<double>();
-          c.accept(p, (p - q).squaredNorm());
-          refresh();
-        }
-        if (threshold < 0.0f) return;  // AnyCollector is done
-        b = bl.next;
-      }
+      const bool done =
+          scanLeaf(v, n.block, qx, qy, qz, threshold, [&](const Eigen::Vector3d& p, float d2) {
+            if (d2 > threshold) return false;  // the bound shrank since the block's mask was taken
+            c.accept(p, (p - q).squaredNorm());
+            refresh();
+            return threshold < 0.0f;  // AnyCollector is done
+          });
+      if (done) return;
       continue;
     }
     // Children sorted by box distance, pushed farthest first so the nearest is searched first
@@ -763,15 +763,14 @@ void DynamicOctreeMap::knn(const Eigen::Vector3d& q, int k, double max_radius,
                            std::vector<Neighbor>* out) const {
   out->clear();
   if (k <= 0 || !(max_radius > 0.0) || !q.allFinite()) return;
-  auto search = [&](auto&& c) {
-    searchSphere(q, max_radius, c);
-    out->reserve(static_cast<size_t>(k));
-    c.write(out);
-  };
-#if defined(__SSE2__)
-  if (k <= Knn8Collector::kCap) return search(Knn8Collector(k, max_radius * max_radius));
-#endif
-  if (k <= SmallKnnCollector::kMaxK) return search(SmallKnnCollector(k, max_radius * max_radius));
+  if (k <= SmallKnnCollector::kMaxK) {
+    withSmallKnnSelection(k, max_radius * max_radius, [&](auto& c) {
+      searchSphere(q, max_radius, c);
+      out->reserve(static_cast<size_t>(k));
+      c.write(out);
+    });
+    return;
+  }
   out->reserve(static_cast<size_t>(k) + 1);
   KnnCollector c{static_cast<size_t>(k), max_radius * max_radius, out};
   searchSphere(q, max_radius, c);
@@ -886,7 +885,7 @@ void DynamicOctreeMap::knnBatch(const std::vector<Eigen::Vector3d>& queries, int
   // the single query's bit for bit. Else (~4 % of the queries at 1.5) the query is searched
   // again with r^2, exactly as knn() does.
   constexpr double kGuessScale = 1.5;
-  auto run = [&](auto&& c) {
+  withSmallKnnSelection(k, r2, [&](auto& c) {
     double prev_dk2 = -1.0;  // the previous query's k-th squared distance; -1: fewer than k
     for (const uint32_t i : order) {
       const Eigen::Vector3d& q = queries[i];
@@ -902,11 +901,7 @@ void DynamicOctreeMap::knnBatch(const std::vector<Eigen::Vector3d>& queries, int
       out->count[i] = c.n;
       prev_dk2 = c.n == k ? c.distance(k - 1) : -1.0;
     }
-  };
-#if defined(__SSE2__)
-  if (k <= Knn8Collector::kCap) return run(Knn8Collector(k, r2));
-#endif
-  run(SmallKnnCollector(k, r2));
+  });
 }
 
 void DynamicOctreeMap::radiusMomentsBatch(const std::vector<Eigen::Vector3d>& queries, double r,

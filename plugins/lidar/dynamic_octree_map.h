@@ -194,10 +194,10 @@ class DynamicOctreeMap {
   void rehash(size_t capacity);
 
   bool insertIntoVoxel(Voxel& v, const Eigen::Vector3d& p);
-  // The float squared distances d2[0, 16) of a block's slots to the query offset (qx, qy, qz)
-  // from the voxel centre, and the mask of the stored slots with d2 <= threshold.
   // Requests every cache line of a block (it is about to be scanned).
   static void prefetchBlock(const Block& bl);
+  // The float squared distances d2[0, 16) of a block's slots to the query offset (qx, qy, qz)
+  // from the voxel centre, and the mask of the stored slots with d2 <= threshold.
   static uint32_t blockCandidates(const Block& bl, float qx, float qy, float qz, float threshold,
                                   float* d2);
   // True when a stored point of `leaf` lies within sqrt(bound2) of q (the exact test of the
@@ -207,11 +207,18 @@ class DynamicOctreeMap {
   int32_t newBlock(Voxel& v);
   void appendToLeaf(Voxel& v, int32_t node, float x, float y, float z);
   void splitLeaf(Voxel& v, int32_t node, const Eigen::Vector3f& center);
-  // searchVoxel's scan of the leaf whose first block is `block`, for a collector whose bound
-  // never changes (the moments); whole: the leaf lies inside the ball, every point is taken.
-  template <class Collector>
-  static void scanLeafFixedBound(const Voxel& v, int32_t block, const Eigen::Vector3d& q, float qx,
-                                 float qy, float qz, float threshold, bool whole, Collector& c);
+  // The one scan of a leaf's block chain (first block `block`) behind the float pre-filter:
+  // visit(point, float d2) for every candidate, in block and slot order, the point reconstructed
+  // as points() does; `threshold` is read at each block's start (a k-NN shrinks it). Stops and
+  // returns true when visit does.
+  template <class Visit>
+  static bool scanLeaf(const Voxel& v, int32_t block, float qx, float qy, float qz,
+                       const float& threshold, Visit&& visit);
+  // searchVoxel's leaf scan for the radius moments (their bound never changes), summing into *out
+  // in registers; whole: the leaf lies inside the ball, every point is taken without a test.
+  static void scanLeafMoments(const Voxel& v, int32_t block, const Eigen::Vector3d& q, float qx,
+                              float qy, float qz, float threshold, bool whole, PointMoments* out,
+                              double bound2);
   template <class Collector>
   void searchVoxel(const Voxel& v, const Eigen::Vector3d& q, Collector& c) const;
   // The voxel lookups of one query; LookupCache (dynamic_octree_map.cpp) remembers those of the
