@@ -35,6 +35,61 @@ sod_status HostServices::getExtrinsic(const std::string&, const std::string&, so
 }
 
 // ---------------------------------------------------------------------------------------------
+// Text from plugins.
+
+std::string sanitizeUtf8(std::string_view in) {
+  // Well-formed UTF-8 per RFC 3629 (no overlongs, no surrogates, <= U+10FFFF); every byte that
+  // does not start a well-formed sequence becomes U+FFFD, so JSON writers never see bad text.
+  static const char kReplacement[] = "\xEF\xBF\xBD";
+  std::string out;
+  out.reserve(in.size());
+  const auto* b = reinterpret_cast<const unsigned char*>(in.data());
+  const size_t n = in.size();
+  size_t i = 0;
+  while (i < n) {
+    const unsigned char c = b[i];
+    size_t len = 0;
+    unsigned char lo = 0x80, hi = 0xBF;  // allowed range of the second byte
+    if (c < 0x80) {
+      len = 1;
+    } else if (c >= 0xC2 && c <= 0xDF) {
+      len = 2;
+    } else if (c >= 0xE0 && c <= 0xEF) {
+      len = 3;
+      if (c == 0xE0) lo = 0xA0;
+      if (c == 0xED) hi = 0x9F;
+    } else if (c >= 0xF0 && c <= 0xF4) {
+      len = 4;
+      if (c == 0xF0) lo = 0x90;
+      if (c == 0xF4) hi = 0x8F;
+    }
+    bool ok = len > 0 && i + len <= n;
+    for (size_t k = 1; ok && k < len; ++k) {
+      const unsigned char cc = b[i + k];
+      ok = k == 1 ? (cc >= lo && cc <= hi) : (cc >= 0x80 && cc <= 0xBF);
+    }
+    if (ok) {
+      out.append(in.data() + i, len);
+      i += len;
+    } else {
+      out += kReplacement;
+      ++i;
+    }
+  }
+  return out;
+}
+
+namespace {
+// A plugin string passed by pointer (log message, health reason, descriptor field), read up to
+// `limit` bytes.
+std::string boundedText(const char* s, size_t limit) {
+  if (!s) return std::string();
+  return sanitizeUtf8(std::string_view(s, strnlen(s, limit)));
+}
+constexpr size_t kMaxDescriptorText = 4096;  // id, version, description [bytes]
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
 // Factor validation.
 
 namespace {
@@ -155,8 +210,16 @@ std::shared_ptr<PluginLibrary> PluginLibrary::load(const fs::path& path) {
   std::memset(&lib->descriptor_, 0, sizeof(lib->descriptor_));
   std::memcpy(&lib->descriptor_, d,
               std::min<size_t>(d->struct_size, sizeof(sod_plugin_descriptor)));
-  const sod_plugin_descriptor& dd = lib->descriptor_;
+  sod_plugin_descriptor& dd = lib->descriptor_;
   if (!dd.id || !*dd.id) throw PluginHostError("'" + where + "': descriptor has no plugin id");
+  // The descriptor's strings go into reports and plugin-check's output: keep bounded, valid
+  // UTF-8 copies of them that live as long as the library object.
+  lib->id_ = boundedText(dd.id, kMaxDescriptorText);
+  lib->version_ = boundedText(dd.version, kMaxDescriptorText);
+  lib->description_ = boundedText(dd.description, kMaxDescriptorText);
+  dd.id = lib->id_.c_str();
+  dd.version = lib->version_.c_str();
+  dd.description = lib->description_.c_str();
   if (!dd.create || !dd.on_measurement || !dd.destroy)
     throw PluginHostError("plugin '" + std::string(dd.id) + "' (" + where +
                           "): descriptor lacks create, on_measurement or destroy");
@@ -255,6 +318,8 @@ struct PluginInstance::Context {
 namespace {
 
 constexpr size_t kErrorCapacity = 2048;
+// Longest log message / health reason taken from a plugin [bytes]; the rest is cut off.
+constexpr size_t kMaxPluginText = 64 * 1024;
 
 PluginInstance::Context* ctxOf(void* ctx) { return static_cast<PluginInstance::Context*>(ctx); }
 
@@ -262,7 +327,7 @@ void hostLog(void* ctx, int32_t level, const char* message) {
   auto* c = ctxOf(ctx);
   if (!c || !c->services) return;
   const int32_t lv = std::clamp<int32_t>(level, SOD_LOG_DEBUG, SOD_LOG_ERROR);
-  c->services->log(c->name, static_cast<sod_log_level>(lv), message ? message : "");
+  c->services->log(c->name, static_cast<sod_log_level>(lv), boundedText(message, kMaxPluginText));
 }
 
 int32_t hostPredictState(void* ctx, sod_time_ns t, sod_imu_state* out) {
@@ -313,7 +378,8 @@ void hostReportHealth(void* ctx, int32_t state, sod_time_ns t, const char* reaso
   auto* c = ctxOf(ctx);
   if (!c || !c->services) return;
   const int32_t s = std::clamp<int32_t>(state, SOD_HEALTH_OK, SOD_HEALTH_FAILED);
-  c->services->reportHealth(c->name, static_cast<sod_health_state>(s), t, reason ? reason : "");
+  c->services->reportHealth(c->name, static_cast<sod_health_state>(s), t,
+                            boundedText(reason, kMaxPluginText));
 }
 
 int32_t hostGetExtrinsic(void* ctx, const char* sensor, sod_pose* T_B_S) {
@@ -322,8 +388,15 @@ int32_t hostGetExtrinsic(void* ctx, const char* sensor, sod_pose* T_B_S) {
   return c->services->getExtrinsic(c->name, sensor, T_B_S);
 }
 
-std::string messageOf(const char* buf) {
-  return buf[0] ? std::string(buf) : std::string("(no message)");
+// The plugin's err buffer, read within its capacity: a plugin that breaks the ABI's rule (a
+// NUL-terminated message of at most err_cap bytes) must not make the host read past the buffer.
+std::string messageOf(const char* buf, size_t cap) {
+  const void* nul = std::memchr(buf, '\0', cap);
+  if (nul == buf) return "(no message)";
+  if (!nul)
+    return sanitizeUtf8(std::string_view(buf, cap - 1)) + " [message not NUL-terminated within " +
+           std::to_string(cap) + " bytes: truncated]";
+  return sanitizeUtf8(std::string_view(buf, static_cast<const char*>(nul) - buf));
 }
 
 }  // namespace
@@ -348,7 +421,7 @@ PluginInstance::PluginInstance(std::shared_ptr<PluginLibrary> library, std::stri
   if (st != SOD_OK || !instance_) {
     instance_ = nullptr;
     throw PluginHostError("plugin '" + name_ + "' (" + descriptor().id +
-                          "): create failed: " + messageOf(err));
+                          "): create failed: " + messageOf(err, sizeof(err)));
   }
 }
 
@@ -370,7 +443,7 @@ void PluginInstance::start() {
   if (descriptor().start) {
     char err[kErrorCapacity] = {0};
     if (descriptor().start(instance_, err, sizeof(err)) != SOD_OK)
-      throw PluginHostError("plugin '" + name_ + "': start failed: " + messageOf(err));
+      throw PluginHostError("plugin '" + name_ + "': start failed: " + messageOf(err, sizeof(err)));
   }
   started_ = true;
 }
@@ -378,7 +451,7 @@ void PluginInstance::start() {
 sod_status PluginInstance::process(const sod_measurement& m, std::string* error) {
   char err[kErrorCapacity] = {0};
   const int32_t st = descriptor().on_measurement(instance_, &m, err, sizeof(err));
-  if (st != SOD_OK && error) *error = messageOf(err);
+  if (st != SOD_OK && error) *error = messageOf(err, sizeof(err));
   return static_cast<sod_status>(st);
 }
 
@@ -388,7 +461,7 @@ void PluginInstance::stop() {
   if (descriptor().stop) {
     char err[kErrorCapacity] = {0};
     if (descriptor().stop(instance_, err, sizeof(err)) != SOD_OK)
-      throw PluginHostError("plugin '" + name_ + "': stop failed: " + messageOf(err));
+      throw PluginHostError("plugin '" + name_ + "': stop failed: " + messageOf(err, sizeof(err)));
   }
 }
 

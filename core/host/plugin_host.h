@@ -11,6 +11,7 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace superodom {
@@ -41,6 +42,11 @@ class HostServices {
                                   sod_pose* T_B_S);
 };
 
+// `in` with every byte that does not start a well-formed UTF-8 sequence replaced by U+FFFD.
+// Applied to all text a plugin hands the host (error messages, logs, health reasons, descriptor
+// strings), which ends up in JSON reports and on the console.
+std::string sanitizeUtf8(std::string_view in);
+
 // Checks a factor against the ABI's contract: known kind, finite values, unit quaternion,
 // symmetric positive-definite covariance of the kind's dimension, t0 < t1 for relative poses.
 // Returns false and the reason when it fails.
@@ -62,7 +68,8 @@ class PluginLibrary {
   PluginLibrary() = default;
   struct Impl;
   std::unique_ptr<Impl> impl_;
-  sod_plugin_descriptor descriptor_{};
+  sod_plugin_descriptor descriptor_{};  // its id/version/description point into the copies below
+  std::string id_, version_, description_;
   std::filesystem::path path_;
 };
 

@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <limits>
 #include <mutex>
+#include <nlohmann/json.hpp>
 
 namespace superodom {
 namespace {
@@ -253,6 +254,113 @@ TEST(PluginCheck, FailsOnInvalidFactorsAndWrongAbi) {
   opt.library = lib("throwing_create");
   r = runPluginCheck(opt);
   EXPECT_FALSE(r.passed());
+}
+
+// --- text a plugin hands the host (issue: err buffers without NUL, invalid UTF-8) -------------
+
+// True when `s` is valid UTF-8, judged by the JSON writer the reports use (it throws on bad
+// UTF-8), independently of the host's own sanitiser.
+bool jsonAcceptsUtf8(const std::string& s) {
+  try {
+    (void)nlohmann::json(s).dump();
+    return true;
+  } catch (const nlohmann::json::exception&) {
+    return false;
+  }
+}
+
+class TextRecordingHost : public RecordingHost {
+ public:
+  void log(const std::string&, sod_log_level, const std::string& message) override {
+    std::lock_guard<std::mutex> lk(mu);
+    logs.push_back(message);
+  }
+  void reportHealth(const std::string&, sod_health_state, sod_time_ns,
+                    const std::string& reason) override {
+    std::lock_guard<std::mutex> lk(mu);
+    reasons.push_back(reason);
+  }
+  std::vector<std::string> logs, reasons;
+};
+
+// The message of a filled, unterminated 2048-byte err buffer: at most the buffer's bytes (each
+// invalid byte becoming the 3-byte U+FFFD) plus the host's note, and valid UTF-8.
+void expectBoundedValidMessage(const std::string& msg) {
+  EXPECT_NE(msg.find("not NUL-terminated within 2048 bytes"), std::string::npos)
+      << msg.substr(0, 200);
+  EXPECT_LT(msg.size(), 3u * 2048u + 300u);
+  EXPECT_TRUE(jsonAcceptsUtf8(msg)) << msg.substr(0, 200);
+  EXPECT_NE(msg.find("bad"), std::string::npos);
+}
+
+TEST(PluginText, CreateErrorWithoutNulIsReadWithinTheBuffer) {
+  auto library = PluginLibrary::load(lib("unterminated_text"));
+  TextRecordingHost host;
+  try {
+    PluginInstance inst(library, "text", "{\"fail\": \"create\"}", &host);
+    FAIL() << "create failure not reported";
+  } catch (const PluginHostError& e) {
+    expectBoundedValidMessage(e.what());
+  }
+}
+
+TEST(PluginText, StartMeasurementAndStopErrorsWithoutNulAreBoundedAndValidUtf8) {
+  auto library = PluginLibrary::load(lib("unterminated_text"));
+  TextRecordingHost host;
+  {
+    PluginInstance inst(library, "text", "{\"fail\": \"start\"}", &host);
+    try {
+      inst.start();
+      FAIL() << "start failure not reported";
+    } catch (const PluginHostError& e) {
+      expectBoundedValidMessage(e.what());
+    }
+  }
+  PluginInstance inst(library, "text", "{\"fail\": \"stop\"}", &host);
+  inst.start();
+  Measurement m = imuAt(1'000'000'000);
+  MeasurementView v(m);
+  std::string err;
+  EXPECT_EQ(inst.process(*v.get(), &err), SOD_ERROR);
+  expectBoundedValidMessage(err);
+  try {
+    inst.stop();
+    FAIL() << "stop failure not reported";
+  } catch (const PluginHostError& e) {
+    expectBoundedValidMessage(e.what());
+  }
+}
+
+TEST(PluginText, LogMessagesHealthReasonsAndDescriptorBecomeValidUtf8) {
+  auto library = PluginLibrary::load(lib("unterminated_text"));
+  EXPECT_TRUE(jsonAcceptsUtf8(library->descriptor().description));
+  EXPECT_EQ(std::string(library->descriptor().id), "unterminated_text");
+  TextRecordingHost host;
+  PluginInstance inst(library, "text", "{}", &host);
+  inst.start();
+  Measurement m = imuAt(1'000'000'000);
+  MeasurementView v(m);
+  std::string err;
+  inst.process(*v.get(), &err);
+  ASSERT_EQ(host.logs.size(), 1u);
+  ASSERT_EQ(host.reasons.size(), 1u);
+  EXPECT_TRUE(jsonAcceptsUtf8(host.logs[0]));
+  EXPECT_TRUE(jsonAcceptsUtf8(host.reasons[0]));
+  // The valid parts survive; each invalid byte becomes U+FFFD.
+  EXPECT_EQ(host.logs[0].rfind("log ", 0), 0u) << host.logs[0];
+  EXPECT_NE(host.logs[0].find(" end"), std::string::npos) << host.logs[0];
+  EXPECT_NE(host.reasons[0].find("surrogate"), std::string::npos) << host.reasons[0];
+}
+
+TEST(PluginText, SanitizeUtf8KeepsValidTextAndReplacesEveryBadByte) {
+  const std::string valid = "a \xC3\xA9 \xE2\x82\xAC \xF0\x9D\x84\x9E z";  // e-acute, euro, G clef
+  EXPECT_EQ(sanitizeUtf8(valid), valid);
+  const std::string fffd = "\xEF\xBF\xBD";
+  EXPECT_EQ(sanitizeUtf8("\xC0\xAF"), fffd + fffd);                        // overlong '/'
+  EXPECT_EQ(sanitizeUtf8("\xED\xA0\x80"), fffd + fffd + fffd);             // UTF-16 surrogate
+  EXPECT_EQ(sanitizeUtf8("x\xE2\x82"), "x" + fffd + fffd);                 // truncated at the end
+  EXPECT_EQ(sanitizeUtf8("\xF4\x90\x80\x80"), fffd + fffd + fffd + fffd);  // > U+10FFFF
+  EXPECT_EQ(sanitizeUtf8(std::string("a\0b", 3)), std::string("a\0b", 3));
 }
 
 }  // namespace

@@ -322,7 +322,11 @@ typedef struct sod_host_api {
 /* ---------------------------------------------------------------------------------------- */
 
 /* Every function that can fail writes a NUL-terminated message of at most err_cap bytes
- * (including the NUL) into err when it returns anything but SOD_OK. */
+ * (including the NUL) into err when it returns anything but SOD_OK. Text is UTF-8. The host
+ * reads no byte of err past err_cap (a message without a NUL is truncated and marked so) and
+ * replaces invalid UTF-8 here, in log messages, health reasons and the descriptor's strings by
+ * U+FFFD; it takes at most 64 KiB of a log message or health reason and 4 KiB of a descriptor
+ * string. */
 typedef struct sod_plugin_descriptor {
   uint32_t struct_size;
   uint32_t abi_major, abi_minor; /* SOD_ABI_VERSION_* the plugin was built with */
