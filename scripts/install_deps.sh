@@ -9,6 +9,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   librosbag-storage-dev librcpputils-dev librcutils-dev libsensor-msgs-dev libnav-msgs-dev
   libgeometry-msgs-dev python3-rosbag
+  slurm-wlm munge
 )
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -1,5 +1,5 @@
 add_executable(superodom main.cpp commands.cpp)
-target_link_libraries(superodom PRIVATE superodom_core CLI11::CLI11)
+target_link_libraries(superodom PRIVATE superodom_core superodom_sweep CLI11::CLI11)
 target_include_directories(superodom PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(superodom PRIVATE SUPERODOM_VERSION="${PROJECT_VERSION}")
 install(TARGETS superodom RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

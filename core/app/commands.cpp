@@ -7,6 +7,7 @@
 #include "core/host/plugin_check.h"
 #include "core/host/plugin_host.h"
 #include "core/sim/simulator.h"
+#include "core/sweep/sweep_command.h"
 
 #include <CLI/CLI.hpp>
 
@@ -213,6 +214,46 @@ void registerSimulate(CLI::App& app) {
   });
 }
 
+void registerSweep(CLI::App& app) {
+  auto* cmd = app.add_subcommand(
+      "sweep", "Run a grid of deployments x inputs x seeds (docs/sweep.md), locally or on Slurm");
+  static sweep::SweepOptions opt;
+  static std::vector<std::string> run_task;
+  cmd->add_option("SWEEP", opt.sweep_file, "Sweep file (JSON)");
+  cmd->add_option("--out", opt.out_dir, "Output directory (plan, jobs, results)");
+  cmd->add_option("-j,--jobs", opt.workers, "Local backend: jobs run in parallel")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--backend", opt.backend, "local | slurm")
+      ->check(CLI::IsMember({"local", "slurm"}));
+  cmd->add_option("--partition", opt.slurm.partition, "Slurm partition");
+  cmd->add_option("--time", opt.slurm.time_limit, "Slurm time limit per task (sbatch --time)");
+  cmd->add_option("--cpus-per-job", opt.slurm.cpus_per_job, "Slurm CPUs per task")
+      ->check(CLI::PositiveNumber);
+  static bool no_wait = false;
+  cmd->add_flag("--no-wait", no_wait, "Slurm: submit and return (then --collect DIR)");
+  cmd->add_option("--bag-cache", opt.bag_cache, "Directory of simulated bags (default OUT/bags)");
+  cmd->add_flag("--dry-run", opt.dry_run, "Validate and list the jobs; run nothing");
+  cmd->add_option("--seeds", opt.seeds,
+                  "Run a slice: these seeds replace every simulated input's (e.g. --seeds 1 2)");
+  cmd->add_option("--collect", opt.collect_dir, "Build the results of the sweep in DIR");
+  cmd->add_option("--run-task", run_task, "Run one job: DIR INDEX (what each worker runs)")
+      ->expected(2);
+  cmd->callback([] {
+    guarded("sweep", [] {
+      opt.slurm.wait = !no_wait;
+      if (!run_task.empty()) {
+        opt.run_task_dir = run_task[0];
+        try {
+          opt.run_task_index = std::stol(run_task[1]);
+        } catch (const std::exception&) {
+          throw std::runtime_error("--run-task: INDEX '" + run_task[1] + "' is not a number");
+        }
+      }
+      return sweep::runSweep(opt, std::cout, std::cerr);
+    });
+  });
+}
+
 }  // namespace
 
 std::string abiVersionString() {
@@ -229,6 +270,7 @@ void registerCommands(CLI::App& app) {
   registerEval(app);
   registerGnssTrack(app);
   registerSimulate(app);
+  registerSweep(app);
 }
 
 }  // namespace superodom::app

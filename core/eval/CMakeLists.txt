@@ -10,6 +10,7 @@ if(NOT GeographicLib_INCLUDE_DIR OR NOT GeographicLib_LIBRARY)
 endif()
 add_library(superodom_eval STATIC
   trajectory_eval.cpp
+  plot_canvas.cpp
   trajectory_plot.cpp
   eval_command.cpp
   gnss_track.cpp)
