@@ -3,7 +3,7 @@
 (Horn's closed form over the associated positions, no scale), to see *where* one run loses to
 another. Prints per trajectory the rmse (equal to eval's ATE trans rmse), the rmse per axis of W,
 and per time bin the rmse and mean error per axis [mm].
-Usage: ate_series.py GT.tum EST.tum [EST2.tum ...] [--bin SECONDS]"""
+Usage: tools/ate_series.py GT.tum EST.tum [EST2.tum ...] [--bin SECONDS]"""
 import bisect, math, sys
 
 

@@ -15,7 +15,7 @@ information-weighted error (L e)_k / L_kk over it, and the scale error (sum of a
 errors / distance) per half of the run. With A and B: per component the slope and correlation
 of (B's relative-motion error - A's) against the factor's error over the same interval, and the
 rms of A's and B's relative-motion errors.
-Usage: factor_errors.py RUN.log GT.tum [A.tum B.tum] [--list] [--max-sigma M (0.5)]"""
+Usage: tools/factor_errors.py RUN.log GT.tum [A.tum B.tum] [--list] [--max-sigma M (0.5)]"""
 import bisect, math, sys
 
 

@@ -6,7 +6,7 @@ after the first fix, and the error at the end of the outage is the horizontal di
 trajectory_enu.tum from the GPS track (interpolated) at s + length. One run without an outage
 gives the ATE rmse of the same measure over the whole drive.
 
-    scripts/husky_outage_windows.py --superodom build/bin/superodom --gt gps.tum \
+    tools/husky_outage_windows.py --superodom build/bin/superodom --gt gps.tum \
         [--config configs/husky_gps.json] [--starts 60,110,167.6,230,290] [--length 60]
 
 gps.tum comes from `superodom gnss-track BAG --topic /fix --out gps.tum`; SUPERODOM_DATA must

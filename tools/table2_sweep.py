@@ -1,14 +1,18 @@
 #!/usr/bin/env python3
-"""Table II of plugins/visual/README.md: scenarios x seeds x configs, one process at a time.
+"""Table II (plugins/visual/README.md, plugins/lidar/README.md): scenarios x seeds x configs, one
+process at a time.
 
 Per scenario and seed: `superodom simulate` (no GNSS, no wheel) into OUT/b.bag, then
 `superodom run configs/C.json` and `superodom eval --align se3` for each config; the bag is
 deleted after its runs (a 20 s camera bag is ~300 MB). Every ATE trans rmse [m] is appended to
 OUT/table2.csv; rows already there are skipped, so an interrupted sweep resumes.
-Usage: REPO=<checkout> BIN=<superodom> SEEDS=1,2,3,4,5 python3 table2_sweep.py OUT
+Usage: [REPO=<checkout>] [BIN=<superodom>] [SEEDS=1,2,3,4,5] [SCEN=corridor,...] [CFGS=sim_lio,...]
+       [DUR=20] python3 tools/table2_sweep.py OUT
+REPO defaults to the checkout this script is in, BIN to REPO/build/bin/superodom, SCEN to the six
+scenarios, CFGS to sim_lio,sim_vio,sim_full.
 """
 import csv, os, re, subprocess, sys, time
-REPO = os.environ.get("REPO", os.path.abspath(os.path.join(os.path.dirname(__file__), "../../..")))
+REPO = os.environ.get("REPO", os.path.abspath(os.path.join(os.path.dirname(__file__), "..")))
 BIN = os.environ.get("BIN", REPO + "/build/bin/superodom")
 if len(sys.argv) > 2 or (len(sys.argv) == 2 and sys.argv[1].startswith("-")):
     sys.exit("usage: REPO=... BIN=... SEEDS=1,2 SCEN=a,b CFGS=c,d DUR=20 table2_sweep.py [OUT]"

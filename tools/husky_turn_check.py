@@ -17,7 +17,7 @@ changes should agree within the course fit's standard deviation. The script prin
 the rms residuals, and the method-of-moments angle random walk per turned angle that the
 residuals imply, E[r^2] = q^2 |turned| + sd_a^2 + sd_b^2.
 
-Usage: scripts/husky_turn_check.py DATA_DIR GPS_TUM
+Usage: tools/husky_turn_check.py DATA_DIR GPS_TUM
   DATA_DIR  ../shared/data/robot_localization_husky_test1 (imu.csv, wheel_odom.csv)
   GPS_TUM   superodom gnss-track DATA_DIR/test1.bag --topic /fix --out GPS_TUM
 """
