@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""GPS outages placed at several points of the Husky drive (docs/husky.md, "Where the outage falls").
+"""GPS outages placed at several points of the Husky drive (docs/husky.md, "Figures").
 
 For each start s the deployment runs with the gps plugin's fixes withheld on [s, s + length] s
 after the first fix, and the error at the end of the outage is the horizontal distance of
