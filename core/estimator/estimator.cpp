@@ -407,6 +407,10 @@ sod_status Estimator::submitFactor(const std::string& plugin, const sod_factor& 
   std::lock_guard<std::recursive_mutex> lk(mu_);
   auto& c = counts_[plugin];
   ++c.submitted;
+  if (finished_) {
+    rejectLocked(plugin, "after_input_end", factor.t1, "submitted after the end of the run");
+    return SOD_UNAVAILABLE;
+  }
   if (!initialized_) {
     rejectLocked(plugin, "before_init", factor.t1, "");
     return SOD_UNAVAILABLE;
@@ -825,8 +829,16 @@ void Estimator::update() {
 
 void Estimator::finish() {
   std::lock_guard<std::recursive_mutex> lk(mu_);
+  finished_ = true;
   if (!initialized_) return;
   commitStaged(last_imu_t_);
+  // What is still staged ends after the last IMU sample: no node can be predicted there. Each
+  // such factor is counted as rejected, so submitted = accepted + rejected holds per plugin.
+  for (const Staged& s : staged_)
+    rejectLocked(s.plugin, "after_input_end", s.factor.t1,
+                 "t1=" + fmtTime(s.factor.t1) + " s is after the last IMU sample at " +
+                     fmtTime(last_imu_t_) + " s");
+  staged_.clear();
   for (size_t i = 0; i < graph_->size(); ++i)
     keyframes_.push_back({graph_->state(i), graph_->covariance(i)});
 }

@@ -154,6 +154,7 @@ class Estimator : public HostServices {
   uint64_t imu_used_ = 0;
 
   bool initialized_ = false;
+  bool finished_ = false;  // finish() ran: later factors cannot be placed
   sod_time_ns first_imu_t_ = 0;
   std::unique_ptr<SlidingWindowGraph> graph_;
   sod_time_ns newest_node_t_ = 0;

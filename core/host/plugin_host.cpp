@@ -6,6 +6,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -155,6 +156,18 @@ bool validateFactor(const sod_factor& f, std::string* reason) {
   // LLT accepts matrices that are PD only up to round-off; demand a usable condition.
   const double min_diag = llt.matrixL().toDenseMatrix().diagonal().minCoeff();
   if (!(min_diag > 0.0)) return fail("covariance is not positive-definite");
+  // Finite and SPD is not enough: 1e-300 claims an impossible certainty and 1e300 is no
+  // information, and either breaks the solve later (information ~1/variance next to the IMU's).
+  // Every eigenvalue must lie in [kMinFactorVariance, kMaxFactorVariance] (units: m^2, rad^2 or
+  // (m/s)^2 by block). The plugins in this repository stay within [4e-8, 1e4] on every config.
+  const Eigen::VectorXd ev = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(cov).eigenvalues();
+  if (!(ev.minCoeff() >= kMinFactorVariance) || !(ev.maxCoeff() <= kMaxFactorVariance)) {
+    std::ostringstream os;
+    os << "covariance eigenvalues [" << ev.minCoeff() << ", " << ev.maxCoeff()
+       << "] are outside the physical range [" << kMinFactorVariance << ", " << kMaxFactorVariance
+       << "] (standard deviations 1e-6 .. 1e4 m, rad or m/s)";
+    return fail(os.str());
+  }
   return true;
 }
 

@@ -47,8 +47,15 @@ class HostServices {
 // strings), which ends up in JSON reports and on the console.
 std::string sanitizeUtf8(std::string_view in);
 
+// Bounds on every eigenvalue of a factor's covariance [m^2, rad^2 or (m/s)^2]: standard
+// deviations from 1 um (1 urad) to 10 km. Outside them a covariance is not a physical
+// uncertainty, and its information (1e12 .. 1e-8 of a unit variance) breaks the solve.
+constexpr double kMinFactorVariance = 1e-12;
+constexpr double kMaxFactorVariance = 1e8;
+
 // Checks a factor against the ABI's contract: known kind, finite values, unit quaternion,
-// symmetric positive-definite covariance of the kind's dimension, t0 < t1 for relative poses.
+// symmetric positive-definite covariance of the kind's dimension with eigenvalues within
+// [kMinFactorVariance, kMaxFactorVariance], t0 < t1 for relative poses.
 // Returns false and the reason when it fails.
 bool validateFactor(const sod_factor& factor, std::string* reason);
 

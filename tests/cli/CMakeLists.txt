@@ -8,4 +8,5 @@ add_dependencies(test_husky superodom superodom_plugin_wheel superodom_plugin_gp
 superodom_add_test(test_hardening SOURCES test_hardening.cpp
   LIBS superodom::sdk nlohmann_json::nlohmann_json LABELS integration)
 add_dependencies(test_hardening superodom superodom_plugin_zupt
-  superodom_plugin_unterminated_text)
+  superodom_plugin_unterminated_text superodom_plugin_extreme_factor superodom_plugin_lidar
+  superodom_plugin_wheel superodom_plugin_visual)

@@ -10,6 +10,7 @@
 #include <sstream>
 #include <string>
 
+#include "report_checks.h"
 #include "run_command.h"
 
 namespace {
@@ -37,11 +38,6 @@ std::string writeFile(const std::string& dir, const std::string& name, const std
   const std::string path = dir + "/" + name;
   std::ofstream(path) << text;
   return path;
-}
-
-Json readJson(const std::string& path) {
-  std::ifstream in(path);
-  return Json::parse(in);  // throws (failing the test) on invalid JSON or invalid UTF-8
 }
 
 // 12 s of the real EuRoC IMU with `plugins_json` (a JSON array body).
@@ -75,7 +71,7 @@ TEST(Hardening, PluginErrorTextWithoutNulOrValidUtf8ReachesTheReportSafely) {
                                 R"(/libsuperodom_unterminated_text.so", "inputs": ["imu"]})"));
   const Result r = run("run " + cfg + " --out " + dir + "/out --quiet");
   ASSERT_EQ(r.status, 0) << r.output.substr(0, 2000);
-  const Json report = readJson(dir + "/out/report.json");
+  const Json report = superodom::test::readReport(dir + "/out/report.json");
   const std::string text = report.dump();
   EXPECT_NE(text.find("measurement failed"), std::string::npos);
   EXPECT_NE(text.find("not NUL-terminated within 2048 bytes"), std::string::npos);
@@ -92,6 +88,69 @@ TEST(Hardening, PluginErrorTextWithoutNulOrValidUtf8ReachesTheReportSafely) {
   EXPECT_NE(c.output.find("not NUL-terminated"), std::string::npos) << c.output.substr(0, 500);
   EXPECT_LT(c.output.size(), 8000u);
   EXPECT_FALSE(fs::exists(dir + "/bad/report.json"));
+}
+
+// --- factor bookkeeping -----------------------------------------------------------------------
+
+std::string extremeFactorPlugin(const std::string& params) {
+  return R"({"name": "extreme", "library": ")" + kTestPlugins +
+         R"(/libsuperodom_extreme_factor.so", "inputs": ["imu"], "params": )" + params + "}";
+}
+
+// Factors whose t1 is 0.5 s ahead of the IMU sample that triggered them: the last 0.5 s of
+// them end after the input. Each must still end accepted or rejected ("after_input_end").
+TEST(Hardening, FactorsEndingAfterTheInputAreCountedAsRejected) {
+  const std::string dir = tempDir("after_end");
+  const std::string cfg =
+      writeFile(dir, "d.json",
+                eurocDeployment(zuptPlugin() + ", " + extremeFactorPlugin("{\"ahead_s\": 0.5}")));
+  const Result r = run("run " + cfg + " --out " + dir + "/out --quiet");
+  ASSERT_EQ(r.status, 0) << r.output;
+  const Json report = superodom::test::readReport(dir + "/out/report.json");
+  EXPECT_EQ(superodom::test::expectFactorCountsAddUp(report), 2);
+  const Json& c = report["factors"]["extreme"];
+  EXPECT_GT(c["submitted"].get<int>(), 100) << c.dump();
+  // 0.5 s at one factor per 0.1 s: the last 5 (or 4, depending on where the input ends).
+  const int after_end = c["rejected_by_reason"].value("after_input_end", 0);
+  EXPECT_GE(after_end, 4) << c.dump();
+  EXPECT_LE(after_end, 6) << c.dump();
+}
+
+// Finite, SPD, absurd covariances are refused by the host's validation with a clear reason and
+// never reach the solve (which aborted before, blaming the IMU factor).
+TEST(Hardening, AbsurdCovariancesAreRejectedAsInvalid) {
+  const std::string dir = tempDir("absurd_cov");
+  for (const std::string var : {"1e-300", "1e300"}) {
+    const std::string cfg = writeFile(
+        dir, "d.json",
+        eurocDeployment(zuptPlugin() + ", " + extremeFactorPlugin("{\"variance\": " + var + "}")));
+    const Result r = run("run " + cfg + " --out " + dir + "/out --quiet");
+    ASSERT_EQ(r.status, 0) << var << "\n" << r.output;
+    const Json report = superodom::test::readReport(dir + "/out/report.json");
+    superodom::test::expectFactorCountsAddUp(report);
+    const Json& c = report["factors"]["extreme"];
+    EXPECT_EQ(c["accepted"].get<int>(), 0) << c.dump();
+    EXPECT_EQ(c["rejected_by_reason"].value("invalid", 0), c["submitted"].get<int>()) << c.dump();
+    EXPECT_NE(report.dump().find("outside the physical range"), std::string::npos) << var;
+  }
+}
+
+// The identity on real runs of the in-tree plugins: LiDAR + visual (sim_full) and wheel
+// (sim_wheel) on one simulated drive. (The Husky drive's wheel run checks it in test_husky.)
+TEST(Hardening, FactorCountsAddUpOnSimulatedRuns) {
+  const std::string dir = tempDir("counts");
+  const Result sim = run("simulate --scenario courtyard --duration 6 --seed 2 --no-gnss --out " +
+                         dir + "/sim.bag --gt " + dir + "/gt.tum");
+  ASSERT_EQ(sim.status, 0) << sim.output;
+  int plugins = 0;
+  for (const std::string cfg : {"sim_full", "sim_wheel"}) {
+    const Result r = run("run " + std::string(SUPERODOM_SOURCE_DIR) + "/configs/" + cfg +
+                         ".json --input " + dir + "/sim.bag --out " + dir + "/" + cfg + " --quiet");
+    ASSERT_EQ(r.status, 0) << cfg << "\n" << r.output;
+    plugins += superodom::test::expectFactorCountsAddUp(
+        superodom::test::readReport(dir + "/" + cfg + "/report.json"));
+  }
+  EXPECT_EQ(plugins, 3);
 }
 
 }  // namespace

@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "core/io/trajectory_io.h"
+#include "report_checks.h"
 #include "run_command.h"
 
 namespace {
@@ -40,6 +41,10 @@ TEST(HuskyDrive, WheelInertialHorizontalAteAgainstGpsTrack) {
   fs::create_directories(dir);
   const auto [rc, out] = sh("run " + kSrc + "/configs/husky.json --quiet --out " + dir.string());
   ASSERT_EQ(rc, 0) << out;
+  // Every factor of the drive ends accepted or rejected by a reason.
+  EXPECT_EQ(superodom::test::expectFactorCountsAddUp(
+                superodom::test::readReport((dir / "report.json").string())),
+            1);
   const auto [rc2, out2] =
       sh("gnss-track " + kData + "/robot_localization_husky_test1/test1.bag --topic /fix --out " +
          (dir / "gps.tum").string());

@@ -211,6 +211,49 @@ TEST(FactorValidation, ChecksEveryContractRule) {
   EXPECT_FALSE(validateFactor(p, &why));
 }
 
+TEST(FactorValidation, RefusesCovariancesOutsideThePhysicalRange) {
+  std::string why;
+  sod_factor v = makeFactor(SOD_FACTOR_BODY_VELOCITY);
+  for (double var : {kMinFactorVariance, 1e-2, kMaxFactorVariance}) {
+    for (int i = 0; i < 3; ++i) v.covariance[i * 6 + i] = var;
+    EXPECT_TRUE(validateFactor(v, &why)) << var << ": " << why;
+  }
+  for (double var : {1e-300, 1e-13, 1e9, 1e300}) {
+    for (int i = 0; i < 3; ++i) v.covariance[i * 6 + i] = var;
+    EXPECT_FALSE(validateFactor(v, &why)) << var;
+    EXPECT_NE(why.find("outside the physical range"), std::string::npos) << why;
+  }
+  // The eigenvalues count, not the diagonal: unit variances correlated to 1 - 1e-14 leave one
+  // direction with variance 1e-14.
+  sod_factor r = makeFactor(SOD_FACTOR_RELATIVE_POSE);
+  r.t0 = 1;
+  r.t1 = 2;
+  for (int i = 0; i < 6; ++i) r.covariance[i * 6 + i] = 1.0;
+  EXPECT_TRUE(validateFactor(r, &why)) << why;
+  r.covariance[1] = r.covariance[6] = 1.0 - 1e-14;
+  EXPECT_FALSE(validateFactor(r, &why));
+}
+
+TEST(PluginCheck, FailsOnAbsurdButFiniteCovariances) {
+  PluginCheckOptions opt;
+  opt.library = lib("extreme_factor");
+  for (const char* params : {"{\"variance\": 1e-300}", "{\"variance\": 1e300}"}) {
+    opt.params = params;
+    const PluginCheckResult r = runPluginCheck(opt);
+    std::ostringstream os;
+    printPluginCheck(r, os);
+    EXPECT_FALSE(r.passed()) << params << "\n" << os.str();
+    EXPECT_NE(os.str().find("FAIL  factors valid"), std::string::npos) << os.str();
+    EXPECT_NE(os.str().find("outside the physical range"), std::string::npos) << os.str();
+  }
+  // The same plugin with a sensible variance passes: the covariance was the only fault.
+  opt.params = "{\"variance\": 1e-2}";
+  const PluginCheckResult ok = runPluginCheck(opt);
+  std::ostringstream os;
+  printPluginCheck(ok, os);
+  EXPECT_TRUE(ok.passed()) << os.str();
+}
+
 TEST(SdkHelper, ReadsOlderSmallerStructsZeroFilled) {
   // A peer compiled against an older minor version sends a shorter struct.
   sod_imu_sample s{};

@@ -268,8 +268,13 @@ typedef struct sod_imu_delta {
  *  BODY_VELOCITY: v_B = R_W_B^T * v_W at time t1 [m/s] in translation; covariance top-left 3x3.
  *
  * Every submitted factor is validated by the host: finite values, unit quaternion (|q| within
- * 1e-6 after the host's own normalisation check), symmetric positive-definite covariance,
- * t0 < t1 for relative poses. Invalid factors are rejected with a logged reason. */
+ * 1e-6 after the host's own normalisation check), symmetric positive-definite covariance
+ * whose eigenvalues lie in [1e-12, 1e8] (m^2, rad^2 or (m/s)^2: standard deviations from 1 um
+ * or 1 urad to 10 km; anything outside is not a physical uncertainty), t0 < t1 for relative
+ * poses. Invalid factors are rejected with a logged reason; `superodom plugin-check` fails a
+ * plugin that submits any. A factor whose t1 is after the last IMU sample of the input is
+ * rejected at the end of the run ("after_input_end"): every submitted factor ends accepted or
+ * rejected by a reason. */
 typedef enum sod_frame { SOD_FRAME_WORLD = 0, SOD_FRAME_ENU = 1 } sod_frame;
 
 /* sod_factor.flags (ABI 1.1; zero from a 1.0 plugin). SHARED_INPUT: the factor's information
