@@ -28,8 +28,10 @@ using nlohmann::json;
 const std::string kBin = std::string(SUPERODOM_BINARY_DIR) + "/bin/superodom";
 const std::string kConfigs = std::string(SUPERODOM_SOURCE_DIR) + "/configs";
 
+// Per process: the same test may run at the same time from another build tree on this machine.
 std::string tempDir(const std::string& name) {
-  const fs::path d = fs::path(::testing::TempDir()) / ("superodom_sweep_" + name);
+  const fs::path d = fs::path(::testing::TempDir()) /
+                     ("superodom_sweep_" + name + "_" + std::to_string(getpid()));
   fs::remove_all(d);
   fs::create_directories(d);
   return d.string();
@@ -133,7 +135,8 @@ class SweepCli : public ::testing::Test {
     // The uninterrupted reference of the resume tests: 2 deployments x 3 seeds. ctest runs each
     // test in a process of its own, some in parallel: they share one reference per build of
     // the binary, made under a lock by the first (the others' sweep finds it complete).
-    const auto stamp = fs::last_write_time(kBin).time_since_epoch().count();
+    const auto stamp =
+        fs::last_write_time(kBin).time_since_epoch().count() ^ std::hash<std::string>{}(kBin);
     ref_dir_ =
         (fs::path(::testing::TempDir()) / ("superodom_sweep_reference_" + std::to_string(stamp)))
             .string();
