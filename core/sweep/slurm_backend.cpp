@@ -102,6 +102,19 @@ void checkSlurm(const SlurmOptions& o) {
   }
 }
 
+void checkNoActiveArray(const std::string& out_dir) {
+  std::ifstream in(fs::path(out_dir) / "slurm" / "job_id");
+  std::string id;
+  if (!(in >> id)) return;
+  const Captured q = capture({require("squeue"), "-h", "-j", id, "-o", "%i"}, scratchDir(), 30.0);
+  if (q.status == 0 && q.out.find_first_not_of(" \t\n") != std::string::npos) {
+    throw std::runtime_error("Slurm job " + id + " of '" + out_dir +
+                             "' is still queued or running; wait for it (then --collect) or "
+                             "scancel " +
+                             id + " before submitting again");
+  }
+}
+
 std::string arrayRanges(const std::vector<size_t>& idx) {
   std::string s;
   for (size_t i = 0; i < idx.size();) {

@@ -23,6 +23,10 @@ struct SlurmOptions {
 // knows the partition, if one is given). Throws std::runtime_error with the reason.
 void checkSlurm(const SlurmOptions& options);
 
+// Throws when the array this output directory last submitted (OUT/slurm/job_id) is still in the
+// queue: submitting again would run its jobs twice.
+void checkNoActiveArray(const std::string& out_dir);
+
 // "0-3,5,7-9" for sorted, unique indices.
 std::string arrayRanges(const std::vector<size_t>& indices);
 

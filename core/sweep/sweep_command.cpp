@@ -67,7 +67,10 @@ int runSweep(const SweepOptions& o, std::ostream& out, std::ostream& err) {
                                 : !spec.bag_cache.empty() ? spec.bag_cache
                                                           : (fs::path(out_dir) / "bags").string();
   const std::vector<Job> jobs = expandGrid(spec, bag_cache);
-  if (o.backend == "slurm") checkSlurm(o.slurm);
+  if (o.backend == "slurm") {
+    checkSlurm(o.slurm);
+    checkNoActiveArray(out_dir);
+  }
 
   if (o.dry_run) {
     out << "sweep " << spec.name << ": " << jobs.size() << " jobs (" << spec.deployments.size()

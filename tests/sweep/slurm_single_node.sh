@@ -153,6 +153,11 @@ rm -rf "$T/slurm/jobs"
 "$BIN" sweep "$T/sweep.json" --out "$T/slurm" --backend slurm --no-wait > "$T/nowait.log" 2>&1 || fail "--no-wait"
 grep -q "superodom sweep --collect" "$T/nowait.log" || { cat "$T/nowait.log"; fail "--no-wait message"; }
 job=$(cat "$T/slurm/slurm/job_id")
+# Submitting again while the array is queued would run its jobs twice: refused.
+if "$BIN" sweep "$T/sweep.json" --out "$T/slurm" --backend slurm > "$T/again.log" 2>&1; then
+  fail "a second submission while job $job is queued was accepted"
+fi
+grep -q "Slurm job $job of '.*' is still queued or running" "$T/again.log" || { cat "$T/again.log"; fail "second submission message"; }
 for _ in $(seq 1200); do [ -z "$(squeue -h -j "$job" 2>/dev/null)" ] && break; sleep 0.1; done
 "$BIN" sweep --collect "$T/slurm" > "$T/collect2.log" 2>&1 || { cat "$T/collect2.log"; fail "collect after --no-wait"; }
 python3 - "$T/slurm/results.csv" "$T/results_waited.csv" <<'EOF'

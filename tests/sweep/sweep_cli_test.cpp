@@ -30,8 +30,8 @@ const std::string kConfigs = std::string(SUPERODOM_SOURCE_DIR) + "/configs";
 
 // Per process: the same test may run at the same time from another build tree on this machine.
 std::string tempDir(const std::string& name) {
-  const fs::path d = fs::path(::testing::TempDir()) /
-                     ("superodom_sweep_" + name + "_" + std::to_string(getpid()));
+  const fs::path d =
+      fs::path(::testing::TempDir()) / ("superodom_sweep_" + name + "_" + std::to_string(getpid()));
   fs::remove_all(d);
   fs::create_directories(d);
   return d.string();
