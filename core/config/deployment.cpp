@@ -244,6 +244,7 @@ SourceConfig readSource(Reader r, const KnownSensors& known, const std::string& 
 
   const Range non_negative = Range::atLeast(0.0);
   src.reorder_window_s = r.get<double>("reorder_window_s", src.reorder_window_s, non_negative);
+  src.max_time_jump_s = r.get<double>("max_time_jump_s", src.max_time_jump_s, non_negative);
   src.start_offset_s = r.get<double>("start_offset_s", src.start_offset_s, non_negative);
   src.duration_s = r.get<double>("duration_s", src.duration_s, non_negative);
   src.ground_truth_topic = r.get<std::string>("ground_truth_topic", "");

@@ -87,6 +87,9 @@ struct SourceConfig {
   // Out-of-order messages within this window are reordered. LiDAR drivers publish a sweep at
   // its end but stamp it at its start, so the window must exceed one sweep (0.1 s at 10 Hz).
   double reorder_window_s = 0.2;
+  // Time sanity: a stamp this far ahead of the input's clock, or behind its own stream, is held
+  // back and dropped unless every stream jumps with it (a reset) [s]; 0 = no check.
+  double max_time_jump_s = 10.0;
   double start_offset_s = 0.0;     // skip this much input time at the start
   double duration_s = 0.0;         // 0 = all
   std::string ground_truth_topic;  // optional (rosbag): geometry_msgs/PoseStamped topic

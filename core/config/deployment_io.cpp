@@ -45,6 +45,7 @@ std::string deploymentToJson(const Deployment& d) {
   src["topics"] = d.source.topics;
   src["stereo_pairs"] = d.source.stereo_pairs;
   src["reorder_window_s"] = d.source.reorder_window_s;
+  src["max_time_jump_s"] = d.source.max_time_jump_s;
   src["start_offset_s"] = d.source.start_offset_s;
   src["duration_s"] = d.source.duration_s;
   src["ground_truth_topic"] = d.source.ground_truth_topic;

@@ -381,7 +381,7 @@ class RosbagSource : public OrderedSource {
 
  private:
   void malformed(const rosbag::MessageInstance& m, uint64_t index, const std::string& why) {
-    ++stats_.malformed;
+    countMalformed(topic_to_sensor_.at(m.getTopic()));
     logEvent(path_ + ": message " + std::to_string(index) + " on " + m.getTopic() + " (" +
              m.getDataType() + ") skipped: " + why);
   }

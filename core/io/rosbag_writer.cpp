@@ -19,6 +19,7 @@ struct RosbagWriter::Impl {
   rosbag::Bag bag;
   std::string path, temp;
   bool open = false;
+  sod_time_ns record_t = 0;  // 0: record at the stamp
 
   ros::Time stamp(sod_time_ns t) const {
     if (t <= 0) {
@@ -32,7 +33,7 @@ struct RosbagWriter::Impl {
   void write(const std::string& topic, sod_time_ns t, const Msg& msg) {
     if (!open) throw BagWriteError("RosbagWriter: write to " + topic + " without an open bag");
     try {
-      bag.write(topic, stamp(t), msg);
+      bag.write(topic, stamp(record_t > 0 ? record_t : t), msg);
     } catch (const BagWriteError&) {
       throw;
     } catch (const std::exception& e) {
@@ -233,5 +234,7 @@ void RosbagWriter::writePoseStamped(const std::string& topic, const std::string&
   msg.pose.orientation.w = qn.w();
   impl_->write(topic, t, msg);
 }
+
+void RosbagWriter::setRecordTime(sod_time_ns t) { impl_->record_t = t; }
 
 }  // namespace superodom

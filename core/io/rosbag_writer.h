@@ -64,6 +64,11 @@ class RosbagWriter {
   void writePoseStamped(const std::string& topic, const std::string& frame,
                         const Eigen::Vector3d& p, const Eigen::Quaterniond& q, sod_time_ns t);
 
+  // Bag (receive) time of the following writes [ns]; 0 (the default) = each message's stamp.
+  // A recorder stores receive time, which may disagree with the header stamp: this writes a
+  // message whose stamp is wrong at its right place in the file.
+  void setRecordTime(sod_time_ns t);
+
   // Closes the bag and publishes it atomically. Throws BagWriteError.
   void close();
 

@@ -6,6 +6,17 @@
 // The reorder buffer holds a measurement until the newest input is reorder_window_s plus the
 // spread of the configured offsets (max - min, a known shift between streams) past it; anything
 // arriving later than that behind the delivered stream is dropped and counted.
+//
+// Time sanity (source.max_time_jump_s = J, 0 = off), before reordering: the input clock is the
+// newest stamp that passed this check on any stream. A sample stamped more than J ahead of it,
+// or more than J behind its own stream's newest stamp, is held back rather than let move the
+// clock. A later plausible sample of the same stream proves it an outlier: it is dropped and
+// counted ("time_jump"). When every active stream (one that delivered within J of the input
+// clock) has jumped to a mutually consistent time, the whole input was reset: the event is
+// logged and counted; after a forward reset the held samples and the rest of the input are
+// delivered at the new times, after a backward reset the input ends there (the estimator cannot
+// go back in time) and the held samples are dropped ("after_reset"). The first sample of the
+// input defines the clock.
 #pragma once
 
 #include <superodom/plugin_abi.h>
@@ -29,13 +40,28 @@ class SourceError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// What became of one stream's messages: read = delivered + sum(dropped), where a stereo right
+// view merged into its left counts as delivered on both streams. Reasons: "malformed",
+// "outside_crop", "out_of_order", "time_jump", "unpaired_stereo", "after_reset".
+struct StreamStats {
+  uint64_t read = 0;       // messages of this stream the reader handed over (or skipped)
+  uint64_t delivered = 0;  // returned by next()
+  std::map<std::string, uint64_t> dropped;  // by reason
+  uint64_t droppedTotal() const;
+};
+
 struct SourceStats {
   uint64_t delivered = 0;             // measurements returned by next()
   uint64_t reordered = 0;             // arrived late but within the reorder window: re-sorted
   uint64_t dropped_out_of_order = 0;  // arrived later than the reorder window allows: dropped
   uint64_t malformed = 0;             // unusable messages skipped (each also logged in events)
   uint64_t unpaired_stereo = 0;       // stereo images without a partner within 1 ms: dropped
-  std::vector<std::string> events;    // human-readable log of recoverable problems (capped)
+  // Stamped more than source.max_time_jump_s away from the input's clock (ahead of every
+  // stream, or behind its own stream) and not confirmed by the other streams: dropped.
+  uint64_t dropped_time_jump = 0;
+  uint64_t time_resets = 0;  // jumps of the whole input (every active stream) by that much
+  std::map<std::string, StreamStats> streams;  // by sensor name
+  std::vector<std::string> events;  // human-readable log of recoverable problems (capped)
 };
 
 class Source {
@@ -78,6 +104,8 @@ class OrderedSource : public Source {
   // Must be called by the derived constructor once startTime() is known.
   void initCrop();
   void logEvent(const std::string& what);
+  // A message of `sensor` the reader skipped as unusable (counted as read and dropped).
+  void countMalformed(const std::string& sensor);
   std::string rightOf(const std::string& left) const;  // "" if not a stereo left
   // Host-time crop bounds (valid after initCrop()), so readers can skip expensive decoding.
   sod_time_ns cropBegin() const { return crop_begin_; }
@@ -94,7 +122,19 @@ class OrderedSource : public Source {
       return a.t != b.t ? a.t > b.t : a.seq > b.seq;
     }
   };
+  // Per-stream state of the time sanity check.
+  struct StreamClock {
+    sod_time_ns newest = INT64_MIN;  // newest stamp of this stream that passed the check
+    std::vector<std::shared_ptr<Measurement>> held;  // implausible, awaiting a decision
+  };
   void accept(std::shared_ptr<Measurement> m);
+  void admit(std::shared_ptr<Measurement> m);  // offsets applied and stamp checked
+  // False when m is held back (or dropped) by the time sanity check.
+  bool checkTime(std::shared_ptr<Measurement>& m);
+  bool plausible(const StreamClock& c, sod_time_ns t) const;
+  void dropHeld(StreamClock& c, size_t n, const std::string& reason);
+  void tryReset();
+  void drop(const Measurement& m, const std::string& reason);
   void push(std::shared_ptr<Measurement> m);
   void flushStereo(bool all);
   bool fill();
@@ -110,6 +150,9 @@ class OrderedSource : public Source {
   sod_time_ns newest_in_ = INT64_MIN;  // newest host time that entered the buffer
   sod_time_ns last_out_ = INT64_MIN;   // last host time delivered
   bool input_done_ = false;
+  sod_time_ns jump_ns_ = 0;                    // source.max_time_jump_s; 0 = no check
+  sod_time_ns input_clock_ = INT64_MIN;        // newest stamp that passed the check, any stream
+  std::map<std::string, StreamClock> clocks_;  // by sensor name
   // Unmatched stereo halves, by left sensor name; 0 = left view, 1 = right view.
   std::map<std::string, std::vector<std::shared_ptr<Measurement>>> pending_[2];
 };

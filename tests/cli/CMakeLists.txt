@@ -6,7 +6,7 @@ superodom_add_test(test_husky SOURCES test_husky.cpp LIBS superodom_io nlohmann_
 add_dependencies(test_husky superodom superodom_plugin_wheel superodom_plugin_gps)
 
 superodom_add_test(test_hardening SOURCES test_hardening.cpp
-  LIBS superodom::sdk nlohmann_json::nlohmann_json LABELS integration)
+  LIBS superodom_io nlohmann_json::nlohmann_json LABELS integration)
 add_dependencies(test_hardening superodom superodom_plugin_zupt
   superodom_plugin_unterminated_text superodom_plugin_extreme_factor superodom_plugin_lidar
   superodom_plugin_wheel superodom_plugin_visual)

@@ -4,12 +4,20 @@
 // files cut or flipped.
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <array>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 
+#include "core/io/rosbag_writer.h"
+#include "core/io/source.h"
 #include "report_checks.h"
 #include "run_command.h"
 
@@ -151,6 +159,151 @@ TEST(Hardening, FactorCountsAddUpOnSimulatedRuns) {
         superodom::test::readReport(dir + "/" + cfg + "/report.json"));
   }
   EXPECT_EQ(plugins, 3);
+}
+
+// --- time sanity in the source layer ---------------------------------------------------------
+
+// Rewrites a simulated bag with the repository's bag writer, message by message at its original
+// place in the file (record time = the original stamp, the sweep's end for a cloud);
+// `stamp_of(kind, index_of_kind, t)` gives the header stamp to write.
+void rewriteBag(const std::string& in, const std::string& out,
+                const std::map<std::string, std::string>& topic_to_sensor,
+                const std::function<sod_time_ns(uint32_t, size_t, sod_time_ns)>& stamp_of) {
+  superodom::SourceConfig cfg;
+  cfg.type = "rosbag";
+  cfg.path = in;
+  cfg.topics = topic_to_sensor;
+  auto src = superodom::makeSource(cfg, {});
+  std::map<std::string, std::string> sensor_to_topic;
+  for (const auto& [topic, sensor] : topic_to_sensor) sensor_to_topic[sensor] = topic;
+  superodom::RosbagWriter w(out);
+  std::map<uint32_t, size_t> count;
+  superodom::Measurement m;
+  while (src->next(m)) {
+    const std::string& topic = sensor_to_topic.at(m.sensor);
+    // A LiDAR driver publishes a sweep at its end, stamped at its start: record it then.
+    sod_time_ns arrival = m.t;
+    if (m.kind == SOD_MEAS_POINT_CLOUD && !m.cloud.time_offset.empty())
+      arrival += *std::max_element(m.cloud.time_offset.begin(), m.cloud.time_offset.end());
+    w.setRecordTime(arrival);
+    const sod_time_ns t = stamp_of(m.kind, count[m.kind]++, m.t);
+    switch (m.kind) {
+      case SOD_MEAS_IMU:
+        w.writeImu(topic, "imu", m.imu, t);
+        break;
+      case SOD_MEAS_POINT_CLOUD:
+        w.writePointCloud(topic, "velodyne", m.cloud, t);
+        break;
+      case SOD_MEAS_WHEEL: {
+        std::array<double, 36> cov;
+        std::copy(m.wheel.covariance, m.wheel.covariance + 36, cov.begin());
+        w.writeOdometry(
+            topic, "odom", "base_link", Eigen::Vector3d::Zero(), Eigen::Quaterniond::Identity(),
+            Eigen::Vector3d(m.wheel.linear[0], m.wheel.linear[1], m.wheel.linear[2]),
+            Eigen::Vector3d(m.wheel.angular[0], m.wheel.angular[1], m.wheel.angular[2]), cov, t);
+        break;
+      }
+      default:
+        FAIL() << "unexpected measurement kind " << m.kind;
+    }
+  }
+  w.close();
+}
+
+int lines(const std::string& path) {
+  std::ifstream in(path);
+  int n = 0;
+  for (std::string l; std::getline(in, l);) n += !l.empty() && l[0] != '#';
+  return n;
+}
+
+// The last row of a TUM file: t x y z.
+std::array<double, 4> lastRow(const std::string& path) {
+  std::ifstream in(path);
+  std::string l, last;
+  while (std::getline(in, l))
+    if (!l.empty() && l[0] != '#') last = l;
+  std::istringstream is(last);
+  std::array<double, 4> r{};
+  is >> r[0] >> r[1] >> r[2] >> r[3];
+  return r;
+}
+
+constexpr sod_time_ns kMillionSeconds = 1000000LL * 1000000000LL;
+
+// One IMU sample stamped +1e6 s in an IMU + wheel drive: it is dropped and counted, and the run
+// matches the clean one (before: 29 keyframes instead of 378 and a last row at -1.5e12 m, since
+// every later wheel message was "out of order").
+TEST(Hardening, OneImuSampleStampedFarAheadDoesNotSilenceTheOtherStreams) {
+  const std::string dir = tempDir("imu_jump");
+  const Result sim =
+      run("simulate --scenario courtyard --duration 10 --seed 3 --no-camera "
+          "--no-lidar --no-gnss --out " +
+          dir + "/sim.bag --gt " + dir + "/gt.tum");
+  ASSERT_EQ(sim.status, 0) << sim.output;
+  const std::map<std::string, std::string> topics = {{"/imu/data", "imu"},
+                                                     {"/wheel/odom", "wheel"}};
+  rewriteBag(dir + "/sim.bag", dir + "/clean.bag", topics,
+             [](uint32_t, size_t, sod_time_ns t) { return t; });
+  rewriteBag(dir + "/sim.bag", dir + "/jump.bag", topics,
+             [](uint32_t kind, size_t i, sod_time_ns t) {
+               return kind == SOD_MEAS_IMU && i == 1000 ? t + kMillionSeconds : t;
+             });
+  const std::string cfg = std::string(SUPERODOM_SOURCE_DIR) + "/configs/sim_wheel.json";
+  for (const std::string name : {"clean", "jump"}) {
+    const Result r = run("run " + cfg + " --input " + dir + "/" + name + ".bag --out " + dir + "/" +
+                         name + " --quiet");
+    ASSERT_EQ(r.status, 0) << name << "\n" << r.output;
+  }
+  const int clean_kf = lines(dir + "/clean/keyframes.tum");
+  const int jump_kf = lines(dir + "/jump/keyframes.tum");
+  EXPECT_GT(clean_kf, 50);
+  EXPECT_GE(jump_kf, clean_kf - 2);
+  const auto a = lastRow(dir + "/clean/trajectory.tum"), b = lastRow(dir + "/jump/trajectory.tum");
+  EXPECT_NEAR(a[0], b[0], 0.01);  // same last time [s]
+  EXPECT_LT(std::hypot(a[1] - b[1], a[2] - b[2], a[3] - b[3]), 0.1);
+  const Json report = superodom::test::readReport(dir + "/jump/report.json");
+  EXPECT_EQ(report["source"]["dropped_out_of_order"].get<int>(), 0);
+  EXPECT_NE(report["source"]["events"].dump().find("dropped 1 imu"), std::string::npos)
+      << report["source"].dump();
+  superodom::test::expectFactorCountsAddUp(report);
+}
+
+// One LiDAR cloud stamped +1e6 s: dropped, and the later clouds are all registered (before,
+// every later cloud was dropped).
+TEST(Hardening, OneCloudStampedFarAheadDoesNotDropTheLaterClouds) {
+  const std::string dir = tempDir("cloud_jump");
+  const Result sim =
+      run("simulate --scenario courtyard --duration 8 --seed 1 --no-camera "
+          "--no-wheel --no-gnss --out " +
+          dir + "/sim.bag --gt " + dir + "/gt.tum");
+  ASSERT_EQ(sim.status, 0) << sim.output;
+  const std::map<std::string, std::string> topics = {{"/imu/data", "imu"},
+                                                     {"/velodyne_points", "lidar"}};
+  rewriteBag(dir + "/sim.bag", dir + "/clean.bag", topics,
+             [](uint32_t, size_t, sod_time_ns t) { return t; });
+  rewriteBag(dir + "/sim.bag", dir + "/jump.bag", topics,
+             [](uint32_t kind, size_t i, sod_time_ns t) {
+               return kind == SOD_MEAS_POINT_CLOUD && i == 30 ? t + kMillionSeconds : t;
+             });
+  const std::string cfg = std::string(SUPERODOM_SOURCE_DIR) + "/configs/sim_lio.json";
+  int accepted[2] = {0, 0};
+  for (int k = 0; k < 2; ++k) {
+    const std::string name = k ? "jump" : "clean";
+    const Result r = run("run " + cfg + " --input " + dir + "/" + name + ".bag --out " + dir + "/" +
+                         name + " --quiet");
+    ASSERT_EQ(r.status, 0) << name << "\n" << r.output;
+    const Json report = superodom::test::readReport(dir + "/" + name + "/report.json");
+    superodom::test::expectFactorCountsAddUp(report);
+    accepted[k] = report["factors"]["lio"]["accepted"].get<int>();
+    if (k) {
+      EXPECT_EQ(report["source"]["dropped_out_of_order"].get<int>(), 0);
+      EXPECT_NE(report["source"]["events"].dump().find("dropped 1 lidar"), std::string::npos)
+          << report["source"].dump();
+    }
+  }
+  EXPECT_GT(accepted[0], 50);
+  EXPECT_GE(accepted[1], accepted[0] - 3);
 }
 
 }  // namespace
