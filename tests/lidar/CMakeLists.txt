@@ -14,3 +14,6 @@ superodom_add_test(test_lidar_consistency SOURCES test_lidar_consistency.cpp LIB
 # 10 simulated minutes of the LiDAR pipeline on on-the-fly VLP-16 sweeps: RSS and map size flat.
 superodom_add_test(test_lidar_memory SOURCES test_lidar_memory.cpp
   LIBS superodom_lidar_core superodom_sim LABELS long TIMEOUT 900)
+# The PLY/PCD reader of superodom-lidar-align against garbage, lying and truncated files.
+superodom_add_test(test_lidar_point_cloud_io SOURCES test_point_cloud_io.cpp LIBS superodom_lidar_core)
+add_dependencies(test_lidar_point_cloud_io superodom-lidar-align)
