@@ -197,10 +197,54 @@ std::map<std::string, SensorConfig> readSensors(Reader r, const std::string& imu
   return sensors;
 }
 
+// The keys of a live ROS 1 source (type "ros") beside its topics and stereo pairs; a recording's
+// keys (path, crop, reorder window, ground truth) do not apply to a live input.
+void readRosSource(Reader& r, const KnownSensors& known, SourceConfig& src) {
+  RosSourceConfig& ros = src.ros;
+  const Range positive = Range::greaterThan(0.0);
+  ros.use_sim_time = r.get<bool>("use_sim_time", ros.use_sim_time);
+  Reader frames = r.object("frames");
+  for (auto [key, value] :
+       {std::pair<const char*, std::string*>{"odom", &ros.odom_frame}, {"body", &ros.body_frame}}) {
+    *value = frames.get<std::string>(key, *value);
+    if (value->empty()) throw ParamError(frames.pathOf(key), "expected a non-empty frame id");
+  }
+  if (ros.odom_frame == ros.body_frame)
+    throw ParamError(frames.pathOf("body"), "the body frame must differ from the odom frame");
+  ros.sensor_frames = frames.get<std::map<std::string, std::string>>("sensors", {});
+  for (const auto& [sensor, frame] : ros.sensor_frames) {
+    const std::string p = json_params::detail::join(frames.pathOf("sensors"), sensor);
+    known.check(sensor, p);
+    if (sensor == known.imu) throw ParamError(p, "the IMU is the body frame (frames.body)");
+    if (frame.empty()) throw ParamError(p, "expected a non-empty frame id");
+  }
+  frames.finish();
+  ros.publish_tf = r.get<bool>("publish_tf", ros.publish_tf);
+  ros.publish_static_tf = r.get<bool>("publish_static_tf", ros.publish_static_tf);
+  for (auto [key, value] :
+       {std::pair<const char*, std::string*>{"odometry_topic", &ros.odometry_topic},
+        {"path_topic", &ros.path_topic},
+        {"diagnostics_topic", &ros.diagnostics_topic},
+        {"product_prefix", &ros.product_prefix}}) {
+    *value = r.get<std::string>(key, *value);
+    if (value->empty() || (*value)[0] != '/')
+      throw ParamError(r.pathOf(key), "expected a global topic name starting with '/'");
+  }
+  ros.path_max_poses = static_cast<size_t>(
+      r.get<int>("path_max_poses", static_cast<int>(ros.path_max_poses), Range{1, 10000000}));
+  ros.diagnostics_period_s =
+      r.get<double>("diagnostics_period_s", ros.diagnostics_period_s, positive);
+  ros.stale_timeout_s = r.get<double>("stale_timeout_s", ros.stale_timeout_s, positive);
+  ros.master_timeout_s = r.get<double>("master_timeout_s", ros.master_timeout_s, positive);
+  ros.clock_jump_back_s = r.get<double>("clock_jump_back_s", ros.clock_jump_back_s, positive);
+  ros.queue_size = static_cast<size_t>(
+      r.get<int>("queue_size", static_cast<int>(ros.queue_size), Range{1, 100000}));
+}
+
 SourceConfig readSource(Reader r, const KnownSensors& known, const std::string& base_dir) {
   SourceConfig src;
-  src.type = r.oneOf("type", {"rosbag", "euroc"});
-  src.path = resolvePath(requireNonEmpty(r, "path"), base_dir);
+  src.type = r.oneOf("type", {"rosbag", "euroc", "ros"});
+  if (src.type != "ros") src.path = resolvePath(requireNonEmpty(r, "path"), base_dir);
 
   src.topics = r.require<std::map<std::string, std::string>>("topics");
   const std::string topics_path = r.pathOf("topics");
@@ -242,6 +286,11 @@ SourceConfig readSource(Reader r, const KnownSensors& known, const std::string& 
     }
   }
 
+  if (src.type == "ros") {
+    readRosSource(r, known, src);
+    r.finish();
+    return src;
+  }
   const Range non_negative = Range::atLeast(0.0);
   src.reorder_window_s = r.get<double>("reorder_window_s", src.reorder_window_s, non_negative);
   src.max_time_jump_s = r.get<double>("max_time_jump_s", src.max_time_jump_s, non_negative);
@@ -478,6 +527,7 @@ Deployment loadDeployment(const std::string& path) {
 }
 
 void checkSourceExists(const Deployment& d) {
+  if (d.source.type == "ros") return;  // live: the topics appear when the robot runs
   std::error_code ec;
   const fs::file_status st = fs::status(d.source.path, ec);
   const std::string where = d.file + ": /source/path: ";

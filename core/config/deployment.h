@@ -77,9 +77,32 @@ struct PluginConfig {
   bool enabled = true;
 };
 
+// source.type "ros": what `superodom ros` subscribes to and publishes (docs/deployment.md,
+// "source type ros"). Only read for that type; every key has a default.
+struct RosSourceConfig {
+  bool use_sim_time = false;             // follow /clock (rosbag play --clock); sets /use_sim_time
+  std::string odom_frame = "odom";       // header.frame_id of the odometry and path: the world W
+  std::string body_frame = "base_link";  // child_frame_id: the body B (= the IMU frame)
+  std::map<std::string, std::string> sensor_frames;  // sensor name -> TF frame (default: name)
+  bool publish_tf = true;                            // odom_frame -> body_frame at IMU rate
+  bool publish_static_tf = true;  // body_frame -> every sensor frame (T_B_S), latched
+  std::string odometry_topic = "/odometry";
+  std::string path_topic = "/superodom/path";
+  std::string diagnostics_topic = "/diagnostics";
+  std::string product_prefix = "/superodom";  // products on <prefix>/<plugin>/<name>
+  size_t path_max_poses = 10000;              // the path keeps the newest this many keyframes
+  double diagnostics_period_s = 1.0;          // DiagnosticArray period (also on every event)
+  // A sensor whose newest message is this much IMU time behind the IMU is reported stale (a
+  // health event); the IMU itself when no IMU message arrived for this long (ROS time).
+  double stale_timeout_s = 1.0;
+  double master_timeout_s = 30.0;  // wait this long for the ROS master at start, then fail
+  double clock_jump_back_s = 0.5;  // /clock or IMU stamps this far back: reset the pipeline
+  size_t queue_size = 50;          // per sensor, between the subscriber and the pipeline
+};
+
 struct SourceConfig {
-  std::string type;  // "rosbag" | "euroc"
-  std::string path;  // bag file or EuRoC folder (mav0 or its parent)
+  std::string type;  // "rosbag" | "euroc" | "ros"
+  std::string path;  // bag file or EuRoC folder (mav0 or its parent); empty for "ros"
   // rosbag: topic -> sensor name. euroc: folder name (imu0, cam0, cam1) -> sensor name.
   std::map<std::string, std::string> topics;
   // Stereo grouping for euroc (and bags): sensor name of the right camera merged into the left.
@@ -93,6 +116,7 @@ struct SourceConfig {
   double start_offset_s = 0.0;     // skip this much input time at the start
   double duration_s = 0.0;         // 0 = all
   std::string ground_truth_topic;  // optional (rosbag): geometry_msgs/PoseStamped topic
+  RosSourceConfig ros;             // type "ros" only
 };
 
 struct EstimatorConfig {
@@ -155,9 +179,9 @@ Deployment parseDeployment(const std::string& json_text, const std::string& orig
                            const std::string& base_dir);
 
 // Checks that the input named by source.path exists and has the right kind (a file for
-// "rosbag", a directory for "euroc"). Separate from parsing so that a deployment can be
-// validated on a machine without its data; the CLI calls it before opening the source.
-// Throws ConfigError "<file>: /source/path: ...".
+// "rosbag", a directory for "euroc"; nothing for "ros", a live input). Separate from parsing so
+// that a deployment can be validated on a machine without its data; the CLI calls it before opening
+// the source. Throws ConfigError "<file>: /source/path: ...".
 void checkSourceExists(const Deployment& deployment);
 
 // "none" | "huber" | "cauchy", the spelling used in the deployment file.

@@ -49,6 +49,27 @@ std::string deploymentToJson(const Deployment& d) {
   src["start_offset_s"] = d.source.start_offset_s;
   src["duration_s"] = d.source.duration_s;
   src["ground_truth_topic"] = d.source.ground_truth_topic;
+  if (d.source.type == "ros") {
+    // A live source has no recording keys; it re-reads as itself with its own.
+    for (const char* k :
+         {"path", "reorder_window_s", "start_offset_s", "duration_s", "ground_truth_topic"})
+      src.erase(k);
+    const RosSourceConfig& r = d.source.ros;
+    src["use_sim_time"] = r.use_sim_time;
+    src["frames"] = {{"odom", r.odom_frame}, {"body", r.body_frame}, {"sensors", r.sensor_frames}};
+    src["publish_tf"] = r.publish_tf;
+    src["publish_static_tf"] = r.publish_static_tf;
+    src["odometry_topic"] = r.odometry_topic;
+    src["path_topic"] = r.path_topic;
+    src["diagnostics_topic"] = r.diagnostics_topic;
+    src["product_prefix"] = r.product_prefix;
+    src["path_max_poses"] = r.path_max_poses;
+    src["diagnostics_period_s"] = r.diagnostics_period_s;
+    src["stale_timeout_s"] = r.stale_timeout_s;
+    src["master_timeout_s"] = r.master_timeout_s;
+    src["clock_jump_back_s"] = r.clock_jump_back_s;
+    src["queue_size"] = r.queue_size;
+  }
 
   json& imu = j["imu"];
   imu["sensor"] = d.imu.sensor;

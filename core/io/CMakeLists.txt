@@ -8,6 +8,7 @@ add_library(superodom_io STATIC
   trajectory_io.cpp
   source.cpp
   point_cloud_decode.cpp
+  ros_message_convert.cpp
   rosbag_source.cpp
   rosbag_writer.cpp
   euroc_source.cpp)

@@ -14,7 +14,7 @@
 #include <fstream>
 #include <set>
 
-#include "core/io/point_cloud_decode.h"
+#include "core/io/ros_message_convert.h"
 
 namespace superodom {
 namespace {
@@ -24,6 +24,7 @@ const std::string kCloud = "sensor_msgs/PointCloud2";
 const std::string kImage = "sensor_msgs/Image";
 const std::string kFix = "sensor_msgs/NavSatFix";
 const std::string kOdom = "nav_msgs/Odometry";
+const std::string kTwist = "geometry_msgs/TwistStamped";
 const std::string kPose = "geometry_msgs/PoseStamped";
 
 // ------------------------------------------------------------------ structure validation
@@ -276,7 +277,7 @@ void requireTopic(const std::string& path, const std::vector<BagTopicInfo>& topi
   throw SourceError(path + ": topic " + topic + " is not in the bag; it has: " + topicList(topics));
 }
 
-sod_time_ns stampNs(const ros::Time& t) { return static_cast<sod_time_ns>(t.toNSec()); }
+using rosmsg::stampNs;
 
 template <typename Msg>
 boost::shared_ptr<Msg> decode(const rosbag::MessageInstance& m, const std::string& path,
@@ -289,25 +290,6 @@ boost::shared_ptr<Msg> decode(const rosbag::MessageInstance& m, const std::strin
     throw SourceError(path + ": message " + std::to_string(index) + " on " + m.getTopic() +
                       " cannot be decoded: " + e.what());
   }
-}
-
-bool imageEncoding(const std::string& enc, sod_image_encoding& out, uint32_t& bpp) {
-  if (enc == "mono8" || enc == "8UC1") {
-    out = SOD_IMAGE_MONO8;
-    bpp = 1;
-  } else if (enc == "bgr8" || enc == "8UC3") {
-    out = SOD_IMAGE_BGR8;
-    bpp = 3;
-  } else if (enc == "rgb8") {
-    out = SOD_IMAGE_RGB8;
-    bpp = 3;
-  } else if (enc == "mono16" || enc == "16UC1") {
-    out = SOD_IMAGE_MONO16;
-    bpp = 2;
-  } else {
-    return false;
-  }
-  return true;
 }
 
 // ------------------------------------------------------------------ the source
@@ -390,88 +372,21 @@ class RosbagSource : public OrderedSource {
     const std::string& type = m.getDataType();
     out = Measurement{};
     out.sensor = topic_to_sensor_.at(m.getTopic());
+    std::string why;
+    bool ok = true;
     if (type == kImu) {
-      const auto msg = decode<sensor_msgs::Imu>(m, path_, index);
-      out.kind = SOD_MEAS_IMU;
-      out.t = stampNs(msg->header.stamp);
-      const auto& w = msg->angular_velocity;
-      const auto& a = msg->linear_acceleration;
-      out.imu.gyro[0] = w.x, out.imu.gyro[1] = w.y, out.imu.gyro[2] = w.z;
-      out.imu.acc[0] = a.x, out.imu.acc[1] = a.y, out.imu.acc[2] = a.z;
-      for (double v : {w.x, w.y, w.z, a.x, a.y, a.z}) {
-        if (!std::isfinite(v)) {
-          malformed(m, index, "non-finite IMU value");
-          return false;
-        }
-      }
+      ok = rosmsg::fromImu(*decode<sensor_msgs::Imu>(m, path_, index), out, why);
     } else if (type == kCloud) {
-      const auto msg = decode<sensor_msgs::PointCloud2>(m, path_, index);
-      out.kind = SOD_MEAS_POINT_CLOUD;
-      out.t = stampNs(msg->header.stamp);
-      PointCloud2View v;
-      v.width = msg->width;
-      v.height = msg->height;
-      v.point_step = msg->point_step;
-      v.row_step = msg->row_step;
-      v.is_bigendian = msg->is_bigendian;
-      v.data = msg->data.data();
-      v.data_size = msg->data.size();
-      v.stamp = out.t;
-      for (const auto& f : msg->fields) v.fields.push_back({f.name, f.offset, f.datatype, f.count});
-      std::string why;
-      if (!decodePointCloud2(v, out.cloud, why)) {
-        malformed(m, index, why);
-        return false;
-      }
+      ok = rosmsg::fromPointCloud2(*decode<sensor_msgs::PointCloud2>(m, path_, index), out, why);
     } else if (type == kImage) {
-      const auto msg = decode<sensor_msgs::Image>(m, path_, index);
-      out.kind = SOD_MEAS_IMAGE;
-      out.t = stampNs(msg->header.stamp);
-      ImageData img;
-      uint32_t bpp = 1;
-      if (!imageEncoding(msg->encoding, img.encoding, bpp)) {
-        malformed(m, index, "unsupported image encoding '" + msg->encoding + "'");
-        return false;
-      }
-      img.width = msg->width;
-      img.height = msg->height;
-      img.stride = msg->step;
-      if (static_cast<uint64_t>(msg->step) < static_cast<uint64_t>(msg->width) * bpp ||
-          static_cast<uint64_t>(msg->step) * msg->height > msg->data.size()) {
-        malformed(m, index,
-                  "image data (" + std::to_string(msg->data.size()) + " bytes, step " +
-                      std::to_string(msg->step) + ") too small for " + std::to_string(msg->width) +
-                      "x" + std::to_string(msg->height));
-        return false;
-      }
-      img.data.assign(msg->data.begin(),
-                      msg->data.begin() + static_cast<size_t>(msg->step) * msg->height);
-      if (img.encoding == SOD_IMAGE_MONO16 && msg->is_bigendian) {
-        for (size_t k = 0; k + 1 < img.data.size(); k += 2) std::swap(img.data[k], img.data[k + 1]);
-      }
-      out.images.push_back(std::move(img));
+      ok = rosmsg::fromImage(*decode<sensor_msgs::Image>(m, path_, index), out, why);
     } else if (type == kFix) {
-      const auto msg = decode<sensor_msgs::NavSatFix>(m, path_, index);
-      out.kind = SOD_MEAS_GNSS;
-      out.t = stampNs(msg->header.stamp);
-      out.gnss.status = msg->status.status;
-      out.gnss.latitude_deg = msg->latitude;
-      out.gnss.longitude_deg = msg->longitude;
-      out.gnss.altitude_m = msg->altitude;
-      std::copy(msg->position_covariance.begin(), msg->position_covariance.end(),
-                out.gnss.position_covariance);
-      out.gnss.covariance_type = msg->position_covariance_type;
+      ok = rosmsg::fromNavSatFix(*decode<sensor_msgs::NavSatFix>(m, path_, index), out, why);
     } else if (type == kOdom) {
-      const auto msg = decode<nav_msgs::Odometry>(m, path_, index);
-      out.kind = SOD_MEAS_WHEEL;
-      out.t = stampNs(msg->header.stamp);
-      out.wheel.kind = SOD_WHEEL_BODY_TWIST;
-      const auto& tw = msg->twist.twist;
-      out.wheel.linear[0] = tw.linear.x, out.wheel.linear[1] = tw.linear.y;
-      out.wheel.linear[2] = tw.linear.z;
-      out.wheel.angular[0] = tw.angular.x, out.wheel.angular[1] = tw.angular.y;
-      out.wheel.angular[2] = tw.angular.z;
-      std::copy(msg->twist.covariance.begin(), msg->twist.covariance.end(), out.wheel.covariance);
+      ok = rosmsg::fromOdometry(*decode<nav_msgs::Odometry>(m, path_, index), out, why);
+    } else if (type == kTwist) {
+      ok =
+          rosmsg::fromTwistStamped(*decode<geometry_msgs::TwistStamped>(m, path_, index), out, why);
     } else {
       out.kind = SOD_MEAS_GENERIC;
       out.t = stampNs(m.getTime());
@@ -481,7 +396,8 @@ class RosbagSource : public OrderedSource {
                                     static_cast<uint32_t>(out.generic.bytes.size()));
       m.write(s);
     }
-    return true;
+    if (!ok) malformed(m, index, why);
+    return ok;
   }
 
   std::string path_;

@@ -5,9 +5,11 @@
 //   sensor_msgs/Image        -> image (mono8, bgr8, rgb8, mono16/16UC1, 8UC1; passed through)
 //   sensor_msgs/NavSatFix    -> GNSS fix
 //   nav_msgs/Odometry        -> wheel body twist (twist in child_frame_id) with its covariance
+//   geometry_msgs/TwistStamped -> wheel body twist, covariance unknown (zero)
 //   anything else            -> generic payload (serialised bytes, stamped with the bag time)
 // Time is header.stamp (the bag's receive time only for generic payloads). The ROS headers stay
-// inside the .cpp files.
+// inside the .cpp files; the conversions are core/io/ros_message_convert.h, shared with the live
+// node.
 #pragma once
 
 #include <cstdint>

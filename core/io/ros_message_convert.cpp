@@ -1,0 +1,127 @@
+#include "core/io/ros_message_convert.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/io/point_cloud_decode.h"
+
+namespace superodom::rosmsg {
+namespace {
+
+bool imageEncoding(const std::string& enc, sod_image_encoding& out, uint32_t& bpp) {
+  if (enc == "mono8" || enc == "8UC1") {
+    out = SOD_IMAGE_MONO8;
+    bpp = 1;
+  } else if (enc == "bgr8" || enc == "8UC3") {
+    out = SOD_IMAGE_BGR8;
+    bpp = 3;
+  } else if (enc == "rgb8") {
+    out = SOD_IMAGE_RGB8;
+    bpp = 3;
+  } else if (enc == "mono16" || enc == "16UC1") {
+    out = SOD_IMAGE_MONO16;
+    bpp = 2;
+  } else {
+    return false;
+  }
+  return true;
+}
+
+void setTwist(const geometry_msgs::Twist& tw, Measurement& out) {
+  out.kind = SOD_MEAS_WHEEL;
+  out.wheel.kind = SOD_WHEEL_BODY_TWIST;
+  out.wheel.linear[0] = tw.linear.x, out.wheel.linear[1] = tw.linear.y;
+  out.wheel.linear[2] = tw.linear.z;
+  out.wheel.angular[0] = tw.angular.x, out.wheel.angular[1] = tw.angular.y;
+  out.wheel.angular[2] = tw.angular.z;
+}
+
+}  // namespace
+
+bool fromImu(const sensor_msgs::Imu& msg, Measurement& out, std::string& why) {
+  out.kind = SOD_MEAS_IMU;
+  out.t = stampNs(msg.header.stamp);
+  const auto& w = msg.angular_velocity;
+  const auto& a = msg.linear_acceleration;
+  out.imu.gyro[0] = w.x, out.imu.gyro[1] = w.y, out.imu.gyro[2] = w.z;
+  out.imu.acc[0] = a.x, out.imu.acc[1] = a.y, out.imu.acc[2] = a.z;
+  for (double v : {w.x, w.y, w.z, a.x, a.y, a.z}) {
+    if (!std::isfinite(v)) {
+      why = "non-finite IMU value";
+      return false;
+    }
+  }
+  return true;
+}
+
+bool fromPointCloud2(const sensor_msgs::PointCloud2& msg, Measurement& out, std::string& why) {
+  out.kind = SOD_MEAS_POINT_CLOUD;
+  out.t = stampNs(msg.header.stamp);
+  PointCloud2View v;
+  v.width = msg.width;
+  v.height = msg.height;
+  v.point_step = msg.point_step;
+  v.row_step = msg.row_step;
+  v.is_bigendian = msg.is_bigendian;
+  v.data = msg.data.data();
+  v.data_size = msg.data.size();
+  v.stamp = out.t;
+  for (const auto& f : msg.fields) v.fields.push_back({f.name, f.offset, f.datatype, f.count});
+  return decodePointCloud2(v, out.cloud, why);
+}
+
+bool fromImage(const sensor_msgs::Image& msg, Measurement& out, std::string& why) {
+  out.kind = SOD_MEAS_IMAGE;
+  out.t = stampNs(msg.header.stamp);
+  ImageData img;
+  uint32_t bpp = 1;
+  if (!imageEncoding(msg.encoding, img.encoding, bpp)) {
+    why = "unsupported image encoding '" + msg.encoding + "'";
+    return false;
+  }
+  img.width = msg.width;
+  img.height = msg.height;
+  img.stride = msg.step;
+  if (static_cast<uint64_t>(msg.step) < static_cast<uint64_t>(msg.width) * bpp ||
+      static_cast<uint64_t>(msg.step) * msg.height > msg.data.size()) {
+    why = "image data (" + std::to_string(msg.data.size()) + " bytes, step " +
+          std::to_string(msg.step) + ") too small for " + std::to_string(msg.width) + "x" +
+          std::to_string(msg.height);
+    return false;
+  }
+  img.data.assign(msg.data.begin(), msg.data.begin() + static_cast<size_t>(msg.step) * msg.height);
+  if (img.encoding == SOD_IMAGE_MONO16 && msg.is_bigendian) {
+    for (size_t k = 0; k + 1 < img.data.size(); k += 2) std::swap(img.data[k], img.data[k + 1]);
+  }
+  out.images.push_back(std::move(img));
+  return true;
+}
+
+bool fromNavSatFix(const sensor_msgs::NavSatFix& msg, Measurement& out, std::string&) {
+  out.kind = SOD_MEAS_GNSS;
+  out.t = stampNs(msg.header.stamp);
+  out.gnss.status = msg.status.status;
+  out.gnss.latitude_deg = msg.latitude;
+  out.gnss.longitude_deg = msg.longitude;
+  out.gnss.altitude_m = msg.altitude;
+  std::copy(msg.position_covariance.begin(), msg.position_covariance.end(),
+            out.gnss.position_covariance);
+  out.gnss.covariance_type = msg.position_covariance_type;
+  return true;
+}
+
+bool fromOdometry(const nav_msgs::Odometry& msg, Measurement& out, std::string&) {
+  out.t = stampNs(msg.header.stamp);
+  setTwist(msg.twist.twist, out);
+  std::copy(msg.twist.covariance.begin(), msg.twist.covariance.end(), out.wheel.covariance);
+  return true;
+}
+
+bool fromTwistStamped(const geometry_msgs::TwistStamped& msg, Measurement& out, std::string&) {
+  out.t = stampNs(msg.header.stamp);
+  setTwist(msg.twist, out);
+  std::fill(std::begin(out.wheel.covariance), std::end(out.wheel.covariance), 0.0);
+  return true;
+}
+
+}  // namespace superodom::rosmsg

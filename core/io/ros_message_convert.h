@@ -1,0 +1,37 @@
+// ROS 1 message -> Measurement conversions, shared by the bag source (core/io/rosbag_source.cpp)
+// and the live node (core/ros1/), so that a message means the same thing recorded or live.
+// This header includes the ROS message headers: only code that links them includes it.
+//   sensor_msgs/Imu               -> IMU (angular_velocity, linear_acceleration)
+//   sensor_msgs/PointCloud2       -> point cloud (point_cloud_decode.h for the field layouts)
+//   sensor_msgs/Image             -> image (mono8/8UC1, bgr8/8UC3, rgb8, mono16/16UC1)
+//   sensor_msgs/NavSatFix         -> GNSS fix
+//   nav_msgs/Odometry             -> wheel body twist (twist in child_frame_id), its covariance
+//   geometry_msgs/TwistStamped    -> wheel body twist without covariance (all zero: unknown)
+// Time is header.stamp [ns] on the sensor's clock (the caller applies the time offset).
+#pragma once
+
+#include <geometry_msgs/TwistStamped.h>
+#include <nav_msgs/Odometry.h>
+#include <sensor_msgs/Image.h>
+#include <sensor_msgs/Imu.h>
+#include <sensor_msgs/NavSatFix.h>
+#include <sensor_msgs/PointCloud2.h>
+
+#include <string>
+
+#include "core/io/measurement.h"
+
+namespace superodom::rosmsg {
+
+inline sod_time_ns stampNs(const ros::Time& t) { return static_cast<sod_time_ns>(t.toNSec()); }
+
+// Each fills kind, t and the payload of `out` (not its sensor name) and returns false with the
+// reason in `why` for a message that cannot be used.
+bool fromImu(const sensor_msgs::Imu& msg, Measurement& out, std::string& why);
+bool fromPointCloud2(const sensor_msgs::PointCloud2& msg, Measurement& out, std::string& why);
+bool fromImage(const sensor_msgs::Image& msg, Measurement& out, std::string& why);
+bool fromNavSatFix(const sensor_msgs::NavSatFix& msg, Measurement& out, std::string& why);
+bool fromOdometry(const nav_msgs::Odometry& msg, Measurement& out, std::string& why);
+bool fromTwistStamped(const geometry_msgs::TwistStamped& msg, Measurement& out, std::string& why);
+
+}  // namespace superodom::rosmsg
