@@ -25,6 +25,7 @@ set(SUPERODOM_PLUGIN_OUTPUT_DIR ${CMAKE_BINARY_DIR}/${SUPERODOM_PLUGIN_SUBDIR})
 
 option(SUPERODOM_BUILD_TESTS "Build the test suite" ON)
 option(SUPERODOM_BUILD_BENCHMARKS "Build superodom_bench" ON)
+option(SUPERODOM_BUILD_ROS1 "Build the live ROS 1 node (superodom ros; needs roscpp)" ON)
 
 add_compile_options(-Wall -Wextra)
 
@@ -36,6 +37,9 @@ find_package(CLI11 REQUIRED)
 find_package(Boost 1.71 REQUIRED COMPONENTS filesystem)
 find_package(Threads REQUIRED)
 find_package(RosbagStorage REQUIRED)
+if(SUPERODOM_BUILD_ROS1)
+  find_package(Roscpp REQUIRED)
+endif()
 
 include(SuperodomHelpers)
 

@@ -1,5 +1,11 @@
 add_executable(superodom main.cpp commands.cpp)
 target_link_libraries(superodom PRIVATE superodom_core superodom_sweep CLI11::CLI11)
+if(SUPERODOM_BUILD_ROS1)
+  # `superodom ros` (core/ros1): the live node.
+  target_sources(superodom PRIVATE ros_command.cpp)
+  target_link_libraries(superodom PRIVATE superodom_ros1)
+  target_compile_definitions(superodom PRIVATE SUPERODOM_WITH_ROS1=1)
+endif()
 target_include_directories(superodom PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(superodom PRIVATE SUPERODOM_VERSION="${PROJECT_VERSION}")
 install(TARGETS superodom RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -271,6 +271,9 @@ void registerCommands(CLI::App& app) {
   registerGnssTrack(app);
   registerSimulate(app);
   registerSweep(app);
+#ifdef SUPERODOM_WITH_ROS1
+  registerRos(app, &g_exit_code);
+#endif
 }
 
 }  // namespace superodom::app

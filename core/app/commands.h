@@ -11,6 +11,8 @@ class App;
 namespace superodom::app {
 
 void registerCommands(CLI::App& app);
+// `superodom ros` (ros_command.cpp), when built with SUPERODOM_BUILD_ROS1.
+void registerRos(CLI::App& app, int* exit_code);
 int exitCode();
 std::string abiVersionString();
 

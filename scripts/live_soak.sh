@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# Memory and latency of `superodom ros` over a long live run: simulates a LiDAR bag of
+# DURATION seconds (default 660), plays it at RATE (default 1) into the node on a private ROS
+# master (free loopback port), samples the node's VmRSS from /proc/PID/status every 10 s, and
+# prints the samples and the node's report.json "live" section.
+#
+#   scripts/live_soak.sh OUT_DIR        (BUILD=build DURATION=660 RATE=1 SCENARIO=courtyard)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=${1:?usage: scripts/live_soak.sh OUT_DIR}
+BIN=${BUILD:-build}/bin/superodom
+DURATION=${DURATION:-660}
+RATE=${RATE:-1}
+SCENARIO=${SCENARIO:-courtyard}
+PY=/usr/bin/python3
+mkdir -p "$OUT"
+TMP=$(mktemp -d)
+PIDS=()
+cleanup() {
+  for p in "${PIDS[@]}"; do kill -KILL "$p" 2>/dev/null || true; done
+  rm -rf "$TMP"
+}
+trap cleanup EXIT
+PORT=$($PY -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+export ROS_MASTER_URI=http://127.0.0.1:$PORT ROS_IP=127.0.0.1 ROS_HOSTNAME=127.0.0.1
+export ROS_HOME=$TMP/ros_home ROS_LOG_DIR=$TMP/log
+mkdir -p "$ROS_HOME" "$ROS_LOG_DIR"
+
+"$BIN" simulate --scenario "$SCENARIO" --duration "$DURATION" --seed 1 --no-gnss --no-wheel \
+  --no-camera --out "$TMP/sim.bag" >/dev/null
+$PY - "$TMP/live.json" <<'PYEOF'
+import json, sys
+d = json.load(open("configs/sim_lio.json"))
+d["source"] = {"type": "ros", "topics": d["source"]["topics"], "use_sim_time": True}
+json.dump(d, open(sys.argv[1], "w"), indent=2)
+PYEOF
+rosmaster --core -p "$PORT" >"$TMP/master.log" 2>&1 &
+PIDS+=($!)
+for _ in $(seq 100); do $PY -c "import socket; socket.create_connection(('127.0.0.1', $PORT), 1)" \
+  2>/dev/null && break; sleep 0.1; done
+"$BIN" ros "$TMP/live.json" --out "$OUT/live" >"$OUT/node.log" 2>&1 &
+NODE=$!
+PIDS+=($NODE)
+for _ in $(seq 300); do grep -q "subscribed to" "$OUT/node.log" && break; sleep 0.1; done
+rosbag play --clock -q --wait-for-subscribers -r "$RATE" "$TMP/sim.bag" --topics /imu/data \
+  /velodyne_points >"$OUT/play.log" 2>&1 &
+PLAY=$!
+PIDS+=($PLAY)
+T0=$(date +%s)
+echo "elapsed_s,vmrss_kb" >"$OUT/rss.csv"
+while kill -0 "$PLAY" 2>/dev/null; do
+  echo "$(( $(date +%s) - T0 )),$(awk '/VmRSS/ {print $2}' /proc/$NODE/status)" >>"$OUT/rss.csv"
+  sleep 10
+done
+kill -INT "$NODE"
+wait "$NODE"
+cat "$OUT/rss.csv"
+$PY -c "import json; print(json.dumps(json.load(open('$OUT/live/report.json'))['live'], indent=1))" \
+  | head -40
