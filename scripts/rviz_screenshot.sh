@@ -25,9 +25,11 @@ done
 TMP=$(mktemp -d)
 PIDS=()
 cleanup() {
-  for p in "${PIDS[@]}"; do kill -INT "$p" 2>/dev/null || true; done
+  # Newest first: rviz before the X server, the node before the master.
+  for ((i = ${#PIDS[@]} - 1; i >= 0; i--)); do kill -INT "${PIDS[i]}" 2>/dev/null || true; done
   sleep 1
   for p in "${PIDS[@]}"; do kill -KILL "$p" 2>/dev/null || true; done
+  wait 2>/dev/null || true
   rm -rf "$TMP"
 }
 trap cleanup EXIT
@@ -71,5 +73,6 @@ echo "rviz_screenshot: playing the bag at 1x" >&2
 rosbag play --clock -q --wait-for-subscribers "$TMP/sim.bag" --topics /imu/data /velodyne_points
 sleep 2
 mkdir -p "$(dirname "$OUT")"
-import -window root "$OUT"
+import -window root "$TMP/shot.png"
+convert "$TMP/shot.png" -colors 192 "PNG8:$OUT"  # a palette image: a third of the size
 echo "rviz_screenshot: wrote $OUT" >&2

@@ -19,6 +19,9 @@ void registerRos(CLI::App& app, int* exit_code) {
   cmd->add_flag("--no-output", opt.no_output, "Write no output files at shutdown");
   cmd->add_option("--mode", opt.mode, "realtime (default) or replay (every push to completion)")
       ->check(CLI::IsMember({"replay", "realtime"}));
+  cmd->add_flag("--wait-for-plugins", opt.wait_for_plugins,
+                "Each IMU sample waits for the plugins and the core solves after every sample "
+                "(deterministic; latency includes the plugins' processing)");
   cmd->add_option("--master-timeout", opt.master_timeout_s,
                   "Seconds to wait for the ROS master (default: source.master_timeout_s)")
       ->check(CLI::NonNegativeNumber);

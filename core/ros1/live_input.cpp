@@ -51,29 +51,37 @@ bool StaleTracker::imuAt(int64_t t) {
 }
 
 namespace {
-constexpr int64_t kFineNs = 1000;           // 1 us bins ...
-constexpr int64_t kFineEnd = 20000000;      // ... up to 20 ms
-constexpr int64_t kCoarseNs = 100000;       // 100 us bins ...
-constexpr int64_t kCoarseEnd = 1000000000;  // ... up to 1 s
+// Three tiers of bins: 1 us up to 20 ms, 100 us up to 1 s, 10 ms up to 100 s; one overflow bin.
+constexpr int64_t kFineNs = 1000;
+constexpr int64_t kFineEnd = 20000000;
+constexpr int64_t kMidNs = 100000;
+constexpr int64_t kMidEnd = 1000000000;
+constexpr int64_t kCoarseNs = 10000000;
+constexpr int64_t kCoarseEnd = 100000000000;
 constexpr size_t kFineBins = kFineEnd / kFineNs;
-constexpr size_t kCoarseBins = (kCoarseEnd - kFineEnd) / kCoarseNs;
+constexpr size_t kMidBins = (kMidEnd - kFineEnd) / kMidNs;
+constexpr size_t kCoarseBins = (kCoarseEnd - kMidEnd) / kCoarseNs;
+constexpr size_t kBins = kFineBins + kMidBins + kCoarseBins + 1;
 
 size_t binOf(int64_t ns) {
   if (ns < 0) ns = 0;
   if (ns < kFineEnd) return static_cast<size_t>(ns / kFineNs);
-  if (ns < kCoarseEnd) return kFineBins + static_cast<size_t>((ns - kFineEnd) / kCoarseNs);
-  return kFineBins + kCoarseBins;
+  if (ns < kMidEnd) return kFineBins + static_cast<size_t>((ns - kFineEnd) / kMidNs);
+  if (ns < kCoarseEnd)
+    return kFineBins + kMidBins + static_cast<size_t>((ns - kMidEnd) / kCoarseNs);
+  return kBins - 1;
 }
 
 double upperEdgeMs(size_t bin) {
   if (bin < kFineBins) return static_cast<double>((bin + 1) * kFineNs) * 1e-6;
-  if (bin < kFineBins + kCoarseBins)
-    return static_cast<double>(kFineEnd + (bin - kFineBins + 1) * kCoarseNs) * 1e-6;
-  return static_cast<double>(kCoarseEnd) * 1e-6;
+  bin -= kFineBins;
+  if (bin < kMidBins) return static_cast<double>(kFineEnd + (bin + 1) * kMidNs) * 1e-6;
+  bin -= kMidBins;
+  return static_cast<double>(kMidEnd + (bin + 1) * kCoarseNs) * 1e-6;
 }
 }  // namespace
 
-LatencyHistogram::LatencyHistogram() : bins_(kFineBins + kCoarseBins + 1, 0) {}
+LatencyHistogram::LatencyHistogram() : bins_(kBins, 0) {}
 
 void LatencyHistogram::add(int64_t ns) {
   ++bins_[binOf(ns)];

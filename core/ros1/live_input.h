@@ -73,8 +73,8 @@ class StaleTracker {
   int64_t last_ = 0;
 };
 
-// Latency samples in fixed bins: 1 us wide up to 20 ms, 100 us wide up to 1 s, then one
-// overflow bin. Quantiles are exact to the bin width; memory is constant.
+// Latency samples in fixed bins: 1 us wide up to 20 ms, 100 us up to 1 s, 10 ms up to 100 s,
+// then one overflow bin. Quantiles are exact to the bin width; memory is constant (240 kB).
 class LatencyHistogram {
  public:
   LatencyHistogram();

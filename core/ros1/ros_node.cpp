@@ -91,9 +91,11 @@ void onSignal(int sig) {
 class ArrivalStampingQueue : public ros::CallbackQueueInterface {
  public:
   void addCallback(const ros::CallbackInterfacePtr& callback, uint64_t owner_id) override {
+    const int64_t now = steadyNs();
+    newest_ = now;
     {
       std::lock_guard<std::mutex> lk(mu_);
-      arrivals_.push_back(steadyNs());
+      arrivals_.push_back(now);
     }
     queue_.addCallback(callback, owner_id);
   }
@@ -106,8 +108,11 @@ class ArrivalStampingQueue : public ros::CallbackQueueInterface {
     return t;
   }
   ros::CallbackQueue* queue() { return &queue_; }
+  // Arrival of the newest message, whether or not the IMU thread has got to it yet.
+  int64_t newestArrival() const { return newest_; }
 
  private:
+  std::atomic<int64_t> newest_{0};
   ros::CallbackQueue queue_;
   std::mutex mu_;
   std::deque<int64_t> arrivals_;
@@ -285,7 +290,7 @@ class LiveNode {
   void publishDiagnostics();
   void checkStaleness();
   std::string frameOf(const std::string& frame) const;
-  std::string liveReport() const;
+  std::string liveReport();
 
   const RosNodeOptions& opt_;
   const Deployment& d_;
@@ -322,7 +327,6 @@ class LiveNode {
   int64_t imu_offset_ns_ = 0;
   int64_t imu_period_ns_ = 0;  // median-free running estimate: the newest accepted interval
   std::atomic<int64_t> newest_imu_t_{0};
-  std::atomic<int64_t> last_imu_steady_ns_{0};
   std::atomic<bool> imu_stale_{false};
   int64_t imu_stale_ns_;
   std::atomic<uint64_t> imu_duplicates_{0}, imu_out_of_order_{0};  // copies of the gate's
@@ -506,7 +510,6 @@ void LiveNode::resetPipeline(const std::string& reason, int64_t new_t) {
 void LiveNode::onImuMessage(Topic* t, const ros::MessageEvent<const ShapeShifter>& ev) {
   const int64_t arrival = imu_queue_.popArrival();
   ++t->received;
-  last_imu_steady_ns_ = arrival;
   if (!checkType(*t, ev)) return;
   Measurement m;
   m.sensor = t->sensor;
@@ -807,8 +810,9 @@ void LiveNode::checkStaleness() {
                   "); the estimator continues on the IMU and the other sensors");
     }
   }
-  // The IMU itself, on the steady clock while ROS time runs (a paused bag is no fault).
-  const int64_t last = last_imu_steady_ns_.load();
+  // The IMU itself, on the steady clock while ROS time runs (a paused bag is no fault): the
+  // newest arrival at the socket, so an IMU thread that is behind is not taken for a silent IMU.
+  const int64_t last = imu_queue_.newestArrival();
   const ros::Time now_ros = ros::Time::now();
   const bool ros_time_moves = now_ros != last_ros_check_;
   last_ros_check_ = now_ros;
@@ -904,15 +908,16 @@ void LiveNode::publishDiagnostics() {
   diag_pub_.publish(a);
 }
 
-std::string LiveNode::liveReport() const {
+std::string LiveNode::liveReport() {
   json live;
-  auto& self = const_cast<LiveNode&>(*this);
-  std::lock_guard<std::mutex> lk(self.stats_mu_);
-  live["latency_ms"] = {
-      {"from", "IMU callback entry"},     {"to", "return of the odometry (and TF) publish"},
-      {"samples", latency_.count()},      {"median", latency_.quantileMs(0.5)},
-      {"p99", latency_.quantileMs(0.99)}, {"max", latency_.maxMs()},
-      {"mean", latency_.meanMs()}};
+  std::lock_guard<std::mutex> lk(stats_mu_);
+  live["latency_ms"] = {{"from", "IMU message handed over by roscpp (arrival)"},
+                        {"to", "return of the odometry (and TF) publish"},
+                        {"samples", latency_.count()},
+                        {"median", latency_.quantileMs(0.5)},
+                        {"p99", latency_.quantileMs(0.99)},
+                        {"max", latency_.maxMs()},
+                        {"mean", latency_.meanMs()}};
   live["odometry_published"] = odometry_published_;
   live["keyframes_published"] = keyframes_;
   live["products_published"] = products_published_.load();
@@ -975,7 +980,7 @@ int LiveNode::run() {
 
   rt::Options o;
   o.mode = opt_.mode;
-  o.rate = 1.0;
+  o.rate = opt_.wait_for_plugins ? 0.0 : 1.0;
   o.verbose = opt_.verbose;
   o.log = [this](const std::string& line) { log(line); };
   // The IMU-rate trajectory streams into temporary files from the start (memory stays flat);

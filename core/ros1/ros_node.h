@@ -17,7 +17,12 @@ struct RosNodeOptions {
   std::string out_dir;            // overrides output.directory when not empty
   bool no_output = false;         // write no output files at shutdown
   std::string mode = "realtime";  // the pipeline's mode ("replay": every push to completion)
-  double master_timeout_s = -1;   // < 0: source.master_timeout_s
+  // Real-time mode: each IMU sample waits until the plugins have processed what was released
+  // to them, and the core solves after every sample (Options::rate 0), instead of solving
+  // every 20 ms of wall time while the plugins run free. Deterministic given the arrival
+  // order; the odometry's latency then includes the plugins' processing time.
+  bool wait_for_plugins = false;
+  double master_timeout_s = -1;  // < 0: source.master_timeout_s
   std::string node_name = "superodom";
   bool verbose = false;  // plugin info/debug logs too
 };

@@ -76,12 +76,14 @@ TEST(LatencyHistogram, QuantilesWithinOneBinOfTheExactOnes) {
   std::sort(v.begin(), v.end());
   for (double q : {0.5, 0.9, 0.99}) {
     const double exact = v[static_cast<size_t>(std::ceil(q * v.size())) - 1] * 1e-6;
-    const double bin = exact < 20.0 ? 1e-3 : 0.1;
+    const double bin = exact < 20.0 ? 1e-3 : exact < 1000.0 ? 0.1 : 10.0;
     EXPECT_GE(h.quantileMs(q), exact) << q;
     EXPECT_LE(h.quantileMs(q), exact + bin) << q;
   }
   EXPECT_EQ(h.count(), 20000u);
   EXPECT_DOUBLE_EQ(h.maxMs(), v.back() * 1e-6);
-  h.add(5'000'000'000);  // beyond the last bin: kept in the overflow bin and the max
+  h.add(5'000'000'000);  // 5 s: a 10 ms bin
   EXPECT_DOUBLE_EQ(h.quantileMs(1.0), 5000.0);
+  h.add(200'000'000'000);  // beyond the last bin: the overflow bin, reported as the max
+  EXPECT_DOUBLE_EQ(h.quantileMs(1.0), 200000.0);
 }

@@ -5,7 +5,9 @@
 //
 // Environment (for the measurements in docs/live.md; CI uses the defaults):
 //   SUPERODOM_ROS_HUSKY_SECONDS  seconds of the Husky bag to play (default 120; 0 = all 395 s)
-//   SUPERODOM_ROS_RATE           rosbag play rate (default 1)
+//   SUPERODOM_ROS_RATE           rosbag play rate of the Husky and simulated bags (default 1)
+//   SUPERODOM_ROS_NODE_ARGS      arguments of `superodom ros` in the Husky test (default
+//                                --wait-for-plugins; "" for the free-running real-time mode)
 //   SUPERODOM_ROS_KEEP           keep the test's directory (its path is printed)
 #include <gtest/gtest.h>
 
@@ -216,7 +218,13 @@ TEST_F(LiveNodeTest, HuskyLiveKeyframesMatchReplayAndOdometryRunsAtImuRate) {
   const double seconds = envNumber("SUPERODOM_ROS_HUSKY_SECONDS", 120);
   const double rate = envNumber("SUPERODOM_ROS_RATE", 1.0);
   const fs::path bag = seconds > 0 ? cropHusky(seconds) : fs::path(huskyBag());
-  auto node = startNode(liveDeployment("husky"), "node", "--out " + q(dir() / "live"));
+  // --wait-for-plugins: the wheel plugin's factor for each message is in before the next IMU
+  // sample is integrated and the core solves after every sample, as in `superodom run`, so the
+  // comparison does not depend on how the threads happened to interleave (docs/live.md).
+  const char* extra = std::getenv("SUPERODOM_ROS_NODE_ARGS");
+  auto node =
+      startNode(liveDeployment("husky"), "node",
+                "--out " + q(dir() / "live") + " " + (extra ? extra : "--wait-for-plugins"));
   auto rec = startRecorder(dir() / "rec");
   play(bag, {"/imu/data", "/husky_velocity_controller/odom"}, rate);
   std::this_thread::sleep_for(std::chrono::seconds(2));
@@ -287,7 +295,8 @@ TEST_F(LiveNodeTest, SimulatedLidarCameraBagAtImuRateWithProducts) {
   ASSERT_EQ(src, 0) << sout;
   auto node = startNode(liveDeployment("sim_full"), "node", "--out " + q(dir() / "live"));
   auto rec = startRecorder(dir() / "rec");
-  play(bag, {"/imu/data", "/velodyne_points", "/camera/image_raw"});
+  const double rate = envNumber("SUPERODOM_ROS_RATE", 1.0);
+  play(bag, {"/imu/data", "/velodyne_points", "/camera/image_raw"}, rate);
   std::this_thread::sleep_for(std::chrono::seconds(2));
   ASSERT_EQ(stopNode(node), 0) << node->output();
   rec->kill(SIGINT);
@@ -306,7 +315,8 @@ TEST_F(LiveNodeTest, SimulatedLidarCameraBagAtImuRateWithProducts) {
   const OdomLog odom = readOdometry(dir() / "rec/odometry.csv");
   const json live = readJson(dir() / "live/report.json")["live"];
   const size_t live_states = countLines(dir() / "live/trajectory.tum");
-  std::cout << "sim_full courtyard 12 s at 1x: live vs replay keyframe ATE (no alignment) "
+  std::cout << "sim_full courtyard 12 s at " << rate
+            << "x: live vs replay keyframe ATE (no alignment) "
             << e["ate"]["translation_m"]["rmse"].get<double>() * 1000 << " mm over " << e["matched"]
             << " keyframes; odometry " << odom.stamps.size() << " received, " << live_states
             << " IMU-rate states; latency median " << live["latency_ms"]["median"] << " ms, p99 "
