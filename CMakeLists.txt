@@ -37,12 +37,14 @@ find_package(CLI11 REQUIRED)
 find_package(Boost 1.71 REQUIRED COMPONENTS filesystem)
 find_package(Threads REQUIRED)
 find_package(RosbagStorage REQUIRED)
-# The live node is an adapter over the embedding API (core/runtime): without it, not built.
+# The live node is an adapter over the embedding API (core/runtime): without it, only its
+# ROS-free parts are built (SUPERODOM_ROS1_NODE off).
+set(SUPERODOM_ROS1_NODE ${SUPERODOM_BUILD_ROS1})
 if(SUPERODOM_BUILD_ROS1 AND NOT EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/core/runtime/CMakeLists.txt)
   message(STATUS "superodom ros (core/ros1) not built: it needs the embedding API (core/runtime)")
-  set(SUPERODOM_BUILD_ROS1 OFF)
+  set(SUPERODOM_ROS1_NODE OFF)
 endif()
-if(SUPERODOM_BUILD_ROS1)
+if(SUPERODOM_ROS1_NODE)
   find_package(Roscpp REQUIRED)
 endif()
 

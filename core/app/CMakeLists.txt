@@ -1,6 +1,6 @@
 add_executable(superodom main.cpp commands.cpp)
 target_link_libraries(superodom PRIVATE superodom_core superodom_sweep CLI11::CLI11)
-if(SUPERODOM_BUILD_ROS1)
+if(SUPERODOM_ROS1_NODE)
   # `superodom ros` (core/ros1): the live node.
   target_sources(superodom PRIVATE ros_command.cpp)
   target_link_libraries(superodom PRIVATE superodom_ros1)

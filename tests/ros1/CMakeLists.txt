@@ -7,6 +7,9 @@ superodom_add_test(test_ros1_unit
   SOURCES live_input_test.cpp ros_covariance_test.cpp ros_config_test.cpp
   LIBS superodom_ros1_support superodom_config Eigen3::Eigen nlohmann_json::nlohmann_json)
 
+if(NOT SUPERODOM_ROS1_NODE)
+  return()
+endif()
 superodom_add_test(test_ros1_live
   SOURCES live_node_test.cpp
   LIBS superodom_io nlohmann_json::nlohmann_json Threads::Threads
