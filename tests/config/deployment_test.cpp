@@ -268,7 +268,7 @@ TEST(Deployment, MissingRequiredField) {
   j["source"].erase("type");
   EXPECT_EQ(errorOf(j),
             "test.json: /source/type: required field is missing (expected one of "
-            "'rosbag', 'euroc')");
+            "'rosbag', 'euroc', 'ros')");
   j = validDeployment();
   j["sensors"]["cam1"].erase("T_B_S");
   EXPECT_EQ(errorOf(j), "test.json: /sensors/cam1/T_B_S: required field is missing");
@@ -291,7 +291,7 @@ TEST(Deployment, BadEnumValue) {
   j = validDeployment();
   j["source"]["type"] = "bag";
   EXPECT_EQ(errorOf(j),
-            "test.json: /source/type: expected one of 'rosbag', 'euroc', got string "
+            "test.json: /source/type: expected one of 'rosbag', 'euroc', 'ros', got string "
             "\"bag\"");
 }
 
@@ -700,7 +700,7 @@ TEST(Deployment, MessagesStayOnOneLine) {
   j = validDeployment();
   j["source"]["type"] = "ros\nbag";
   EXPECT_EQ(errorOf(j),
-            "test.json: /source/type: expected one of 'rosbag', 'euroc', got string "
+            "test.json: /source/type: expected one of 'rosbag', 'euroc', 'ros', got string "
             "\"ros\\nbag\" (did you mean 'rosbag'?)");
 }
 
