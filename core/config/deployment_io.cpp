@@ -51,8 +51,8 @@ std::string deploymentToJson(const Deployment& d) {
   src["ground_truth_topic"] = d.source.ground_truth_topic;
   if (d.source.type == "ros") {
     // A live source has no recording keys; it re-reads as itself with its own.
-    for (const char* k :
-         {"path", "reorder_window_s", "start_offset_s", "duration_s", "ground_truth_topic"})
+    for (const char* k : {"path", "reorder_window_s", "start_offset_s", "duration_s",
+                          "ground_truth_topic", "max_time_jump_s"})
       src.erase(k);
     const RosSourceConfig& r = d.source.ros;
     src["use_sim_time"] = r.use_sim_time;
