@@ -2,7 +2,7 @@
 
 #include "core/config/deployment.h"
 #include "core/config/deployment_io.h"
-#include "core/estimator/run.h"
+#include "core/runtime/run.h"
 #include "core/eval/eval_command.h"
 #include "core/host/plugin_check.h"
 #include "core/host/plugin_host.h"

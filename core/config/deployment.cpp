@@ -437,6 +437,9 @@ OutputConfig readOutput(Reader r) {
   if (o.directory.empty()) throw ParamError(r.pathOf("directory"), "expected a non-empty string");
   o.imu_rate_trajectory = r.get<bool>("imu_rate_trajectory", o.imu_rate_trajectory);
   o.write_map = r.get<bool>("write_map", o.write_map);
+  o.map_voxel_m = r.get<double>("map_voxel_m", o.map_voxel_m);
+  if (!(o.map_voxel_m >= 0.01 && o.map_voxel_m <= 100.0))
+    throw ParamError(r.pathOf("map_voxel_m"), "expected a voxel size in [0.01, 100] m");
   r.finish();
   return o;
 }

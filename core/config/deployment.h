@@ -154,7 +154,8 @@ struct EstimatorConfig {
 struct OutputConfig {
   std::string directory = "out";  // --out overrides
   bool imu_rate_trajectory = true;
-  bool write_map = false;
+  bool write_map = false;     // map.pcd from the plugins' registered scans (products)
+  double map_voxel_m = 0.2;   // its voxel grid: one point (the centroid) per voxel [m]
 };
 
 struct Deployment {

@@ -134,7 +134,8 @@ std::string deploymentToJson(const Deployment& d) {
                     {"imu_lookahead_s", e.imu_lookahead_s}};
   j["output"] = {{"directory", d.output.directory},
                  {"imu_rate_trajectory", d.output.imu_rate_trajectory},
-                 {"write_map", d.output.write_map}};
+                 {"write_map", d.output.write_map},
+                 {"map_voxel_m", d.output.map_voxel_m}};
   escapeAll(j);
   return j.dump(2) + "\n";
 }

@@ -1,4 +1,4 @@
-add_library(superodom_estimator STATIC estimator.cpp outputs.cpp run.cpp
+add_library(superodom_estimator STATIC estimator.cpp outputs.cpp
   shared_information.cpp)
 target_include_directories(superodom_estimator PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(superodom_estimator

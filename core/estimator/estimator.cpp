@@ -116,6 +116,13 @@ void Estimator::addEvent(sod_time_ns t, const std::string& module, const std::st
 // ---------------------------------------------------------------------------------------------
 // IMU input and IMU odometry.
 
+std::vector<HealthEvent> Estimator::healthEventsFrom(size_t first) const {
+  std::lock_guard<std::recursive_mutex> lk(mu_);
+  if (first >= events_.size()) return {};
+  return std::vector<HealthEvent>(events_.begin() + static_cast<std::ptrdiff_t>(first),
+                                  events_.end());
+}
+
 bool Estimator::addImu(sod_time_ns t, const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro) {
   std::lock_guard<std::recursive_mutex> lk(mu_);
   if (!acc.allFinite() || !gyro.allFinite()) {
@@ -825,6 +832,12 @@ void Estimator::update() {
   std::lock_guard<std::recursive_mutex> lk(mu_);
   if (!initialized_ || staged_.empty()) return;
   commitStaged(last_imu_t_ - commit_lag_ns_);
+}
+
+void Estimator::update(sod_time_ns horizon_cap) {
+  std::lock_guard<std::recursive_mutex> lk(mu_);
+  if (!initialized_ || staged_.empty()) return;
+  commitStaged(std::min(last_imu_t_ - commit_lag_ns_, horizon_cap));
 }
 
 void Estimator::finish() {

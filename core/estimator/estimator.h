@@ -73,6 +73,9 @@ class Estimator : public HostServices {
   bool addImu(sod_time_ns t, const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro);
   // Stages submitted factors whose nodes can be committed, solves, slides the window.
   void update();
+  // The same, never committing past `horizon_cap` (real time: a measurement still being
+  // processed by a plugin may yet produce factors from its stamp on).
+  void update(sod_time_ns horizon_cap);
   // End of input: commits every staged factor, solves, and flushes the window into keyframes().
   void finish();
 
@@ -84,6 +87,8 @@ class Estimator : public HostServices {
   const std::vector<KeyframeRecord>& keyframes() const { return keyframes_; }
   std::optional<std::pair<double, Eigen::Vector3d>> enuAlignment() const;  // yaw, t of T_E_W
   const std::vector<HealthEvent>& healthEvents() const { return events_; }
+  // Copy of the events from index `first` on (thread-safe: plugins report from their threads).
+  std::vector<HealthEvent> healthEventsFrom(size_t first) const;
   const std::map<std::string, FactorCounts>& factorCounts() const { return counts_; }
   const std::map<std::string, TimingSeries>& timing() const { return timing_; }
   void addTiming(const std::string& module, double ms);

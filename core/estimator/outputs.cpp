@@ -94,6 +94,10 @@ void OutputWriter::imuState(const NavState& x, const Matrix15d& covariance) {
   }
 }
 
+void OutputWriter::addFile(const std::string& name, std::string content) {
+  extra_files_.emplace_back(name, std::move(content));
+}
+
 std::string OutputWriter::fileList() const {
   std::string s;
   for (const auto& f : written_) s += (s.empty() ? "" : ",") + f;
@@ -226,6 +230,17 @@ void OutputWriter::finish(const Estimator& est, const RunSummary& sum) {
         {"yaw_rad", align->first},
         {"t_E_W", {align->second.x(), align->second.y(), align->second.z()}}};
 
+  if (!sum.extra_report_json.empty()) {
+    const json extra = json::parse(sum.extra_report_json);
+    if (!extra.is_object()) throw FileWriteError("report.json: the extra report is not an object");
+    for (const auto& [key, value] : extra.items()) {
+      if (report.contains(key))
+        throw FileWriteError("report.json: the extra report's key '" + key +
+                             "' collides with the report's own");
+      report[key] = value;
+    }
+  }
+
   // Commit: the IMU-rate trajectory first (largest), then the small files.
   if (trajectory_) {
     trajectory_->write(buffer_);
@@ -244,6 +259,10 @@ void OutputWriter::finish(const Estimator& est, const RunSummary& sum) {
   if (align) {
     writeFileAtomically(dir_ + "/trajectory_enu.tum", enu);
     written_.push_back("trajectory_enu.tum");
+  }
+  for (const auto& [name, content] : extra_files_) {
+    writeFileAtomically(dir_ + "/" + name, content);
+    written_.push_back(name);
   }
   writeFileAtomically(dir_ + "/report.json", report.dump(2) + "\n");
   written_.push_back("report.json");

@@ -40,6 +40,9 @@ struct RunSummary {
   uint64_t measurements = 0, imu_samples = 0;
   SourceStats source_stats;
   std::vector<PluginProvenance> plugins;
+  // A JSON object whose members are added to report.json's top level (a front end's own
+  // figures, e.g. a live node's latency); its keys must not collide with the report's own.
+  std::string extra_report_json;
 };
 
 // The provenance of a loaded library file.
@@ -52,6 +55,8 @@ class OutputWriter {
   OutputWriter(const std::string& directory, bool imu_rate_trajectory);
   // One IMU-rate state with its covariance (appended to trajectory.tum / trajectory_sd.csv).
   void imuState(const NavState& x, const Matrix15d& covariance);
+  // One more file of the set (e.g. map.pcd), committed with the others by finish().
+  void addFile(const std::string& name, std::string content);
   // Writes the remaining files and commits all of them.
   void finish(const Estimator& estimator, const RunSummary& summary);
   std::string fileList() const;
@@ -61,6 +66,7 @@ class OutputWriter {
   std::unique_ptr<AtomicFileWriter> trajectory_, trajectory_sd_;
   std::vector<std::string> written_;
   std::string buffer_, sd_buffer_;
+  std::vector<std::pair<std::string, std::string>> extra_files_;
 };
 
 // One TUM line "t x y z qx qy qz qw" (seconds with nanosecond digits).

@@ -290,8 +290,26 @@ class CheckHost : public HostServices {
     return SOD_OK;
   }
 
+  // ABI 1.2: the check consumes every product name, so a plugin builds all it offers.
+  sod_status publishProduct(const std::string&, const sod_product& p) override {
+    if (p.num_points == 0) return SOD_OK;  // "is anybody interested?"
+    std::lock_guard<std::mutex> lk(mu_);
+    const std::string frame = p.frame;
+    static const char* sensors[] = {"imu", "lidar", "camera", "camera/1", "wheel", "gnss",
+                                    "generic"};
+    const bool known = frame == "W" || frame == "B" ||
+                       std::any_of(std::begin(sensors), std::end(sensors),
+                                   [&](const char* k) { return frame == k; });
+    auto& entry = products_[std::string(p.name) + " in " + frame];
+    ++entry.first;
+    entry.second += p.num_points;
+    if (!known) bad_products_.push_back(std::string(p.name) + ": unknown frame '" + frame + "'");
+    return SOD_OK;
+  }
+
   std::vector<sod_factor> factors_;
-  std::vector<std::string> rejected_, warnings_;
+  std::vector<std::string> rejected_, warnings_, bad_products_;
+  std::map<std::string, std::pair<size_t, size_t>> products_;  // name in frame -> count, points
   size_t health_reports_ = 0;
 
  private:
@@ -307,6 +325,8 @@ struct RunOutcome {
   std::vector<sod_factor> factors;
   std::vector<std::string> rejected;
   size_t health_reports = 0;
+  std::map<std::string, std::pair<size_t, size_t>> products;
+  std::vector<std::string> bad_products;  // unknown frames, and products the host refused
 };
 
 RunOutcome runOnce(const std::shared_ptr<PluginLibrary>& lib, const std::string& params,
@@ -332,6 +352,10 @@ RunOutcome runOnce(const std::shared_ptr<PluginLibrary>& lib, const std::string&
   r.factors = host.factors_;
   r.rejected = host.rejected_;
   r.health_reports = host.health_reports_;
+  r.products = host.products_;
+  r.bad_products = host.bad_products_;
+  for (const auto& w : host.warnings_)
+    if (w.rfind("product refused: ", 0) == 0) r.bad_products.push_back(w.substr(17));
   return r;
 }
 
@@ -447,6 +471,25 @@ PluginCheckResult runPluginCheck(const PluginCheckOptions& opt) {
           : outside ? std::to_string(outside) + " factors stamped outside the input's time span"
                     : "non-decreasing, within the input's time span");
     }
+  }
+  // ABI 1.2 products: valid (named, finite points, a frame the host knows), or none at all.
+  if (!serial.bad_products.empty()) {
+    // Each distinct problem once (a plugin repeats the same mistake every measurement).
+    std::vector<std::string> distinct;
+    for (const auto& b : serial.bad_products)
+      if (std::find(distinct.begin(), distinct.end(), b) == distinct.end() && distinct.size() < 3)
+        distinct.push_back(b);
+    std::string detail = std::to_string(serial.bad_products.size()) + " invalid:";
+    for (const auto& b : distinct) detail += " [" + b + "]";
+    add(V::kFail, "products", detail);
+  } else if (!serial.products.empty()) {
+    std::string detail;
+    for (const auto& [what, n] : serial.products)
+      detail += (detail.empty() ? "" : ", ") + what + " x" + std::to_string(n.first) + " (" +
+                std::to_string(n.second / std::max<size_t>(1, n.first)) + " points each)";
+    add(V::kPass, "products", detail);
+  } else {
+    add(V::kPass, "products", "none published (optional)");
   }
   // Two instances on two threads at once: no shared mutable state, thread-safe submission.
   if (serial.error.empty()) {

@@ -31,6 +31,48 @@ sod_status HostServices::preintegrate(const std::string&, sod_time_ns, sod_time_
 void HostServices::factorRejected(const std::string&, const sod_factor&, const std::string&) {}
 void HostServices::reportHealth(const std::string&, sod_health_state, sod_time_ns,
                                 const std::string&) {}
+sod_status HostServices::publishProduct(const std::string&, const sod_product&) {
+  return SOD_UNAVAILABLE;
+}
+
+bool validateProduct(const sod_product& p, std::string* reason) {
+  if (p.kind != SOD_PRODUCT_POINT_CLOUD) {
+    *reason = "unknown product kind " + std::to_string(p.kind);
+    return false;
+  }
+  // Names and frames become ROS frame ids and topic names: up to 255 printable ASCII
+  // characters without spaces, read no further than that (a missing NUL stays harmless).
+  auto wellFormed = [](const char* s) {
+    if (!s) return false;
+    const size_t n = strnlen(s, 256);
+    if (n == 0 || n == 256) return false;
+    for (size_t i = 0; i < n; ++i)
+      if (s[i] <= ' ' || s[i] > '~') return false;
+    return true;
+  };
+  if (!wellFormed(p.name)) {
+    *reason = "product name missing, longer than 255 or not printable ASCII";
+    return false;
+  }
+  if (p.num_points == 0) return true;  // the "does anybody want it" question
+  if (!wellFormed(p.frame)) {
+    *reason = std::string("product '") + p.name +
+              "': frame missing, longer than 255 or not printable ASCII";
+    return false;
+  }
+  if (!p.xyz) {
+    *reason = std::string("product '") + p.name + "' has num_points > 0 but no xyz";
+    return false;
+  }
+  for (size_t i = 0; i < 3u * p.num_points; ++i)
+    if (!std::isfinite(p.xyz[i])) {
+      *reason = std::string("product '") + p.name + "' has a non-finite coordinate at point " +
+                std::to_string(i / 3);
+      return false;
+    }
+  return true;
+}
+
 sod_status HostServices::getExtrinsic(const std::string&, const std::string&, sod_pose*) {
   return SOD_INVALID_ARGUMENT;
 }
@@ -401,6 +443,22 @@ int32_t hostGetExtrinsic(void* ctx, const char* sensor, sod_pose* T_B_S) {
   return c->services->getExtrinsic(c->name, sensor, T_B_S);
 }
 
+int32_t hostPublishProduct(void* ctx, const sod_product* product) {
+  auto* c = ctxOf(ctx);
+  if (!c || !c->services || !product || product->struct_size < offsetof(sod_product, xyz))
+    return SOD_INVALID_ARGUMENT;
+  sod_product p;
+  std::memset(&p, 0, sizeof(p));
+  std::memcpy(&p, product, std::min<size_t>(product->struct_size, sizeof(p)));
+  p.struct_size = sizeof(p);
+  std::string reason;
+  if (!validateProduct(p, &reason)) {
+    c->services->log(c->name, SOD_LOG_WARN, "product refused: " + reason);
+    return SOD_INVALID_ARGUMENT;
+  }
+  return c->services->publishProduct(c->name, p);
+}
+
 // The plugin's err buffer, read within its capacity: a plugin that breaks the ABI's rule (a
 // NUL-terminated message of at most err_cap bytes) must not make the host read past the buffer.
 std::string messageOf(const char* buf, size_t cap) {
@@ -429,6 +487,7 @@ PluginInstance::PluginInstance(std::shared_ptr<PluginLibrary> library, std::stri
   api_.submit_factor = &hostSubmitFactor;
   api_.report_health = &hostReportHealth;
   api_.get_extrinsic = &hostGetExtrinsic;
+  api_.publish_product = &hostPublishProduct;
   char err[kErrorCapacity] = {0};
   const int32_t st = descriptor().create(&api_, params_json.c_str(), &instance_, err, sizeof(err));
   if (st != SOD_OK || !instance_) {

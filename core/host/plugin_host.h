@@ -40,6 +40,9 @@ class HostServices {
                             const std::string& reason);
   virtual sod_status getExtrinsic(const std::string& plugin, const std::string& sensor,
                                   sod_pose* T_B_S);
+  // ABI 1.2. `product` has passed validateProduct(); its pointers are valid during the call
+  // only. num_points 0 asks whether anybody consumes products of that name. Default: nobody.
+  virtual sod_status publishProduct(const std::string& plugin, const sod_product& product);
 };
 
 // `in` with every byte that does not start a well-formed UTF-8 sequence replaced by U+FFFD.
@@ -52,6 +55,9 @@ std::string sanitizeUtf8(std::string_view in);
 // uncertainty, and its information (1e12 .. 1e-8 of a unit variance) breaks the solve.
 constexpr double kMinFactorVariance = 1e-12;
 constexpr double kMaxFactorVariance = 1e8;
+
+// Checks a product: known kind, name and frame set, xyz present and finite for num_points > 0.
+bool validateProduct(const sod_product& product, std::string* reason);
 
 // Checks a factor against the ABI's contract: known kind, finite values, unit quaternion,
 // symmetric positive-definite covariance of the kind's dimension with eigenvalues within

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <stdexcept>
 
 namespace superodom {
 
@@ -74,6 +75,88 @@ MeasurementView::MeasurementView(const Measurement& m) {
       envelope_.payload = &generic_;
       break;
   }
+}
+
+Measurement measurementFromView(const sod_measurement& v) {
+  if (!v.payload) throw std::invalid_argument("measurement without a payload");
+  if (!v.sensor || !v.sensor[0]) throw std::invalid_argument("measurement without a sensor name");
+  Measurement m;
+  m.sensor = v.sensor;
+  m.kind = static_cast<sod_measurement_kind>(v.kind);
+  switch (v.kind) {
+    case SOD_MEAS_IMU: {
+      const auto& s = *static_cast<const sod_imu_sample*>(v.payload);
+      m.t = s.t;
+      std::copy(s.gyro, s.gyro + 3, m.imu.gyro);
+      std::copy(s.acc, s.acc + 3, m.imu.acc);
+      break;
+    }
+    case SOD_MEAS_POINT_CLOUD: {
+      const auto& c = *static_cast<const sod_point_cloud*>(v.payload);
+      m.t = c.t;
+      const size_t n = c.num_points;
+      if (n > 0 && !c.xyz) throw std::invalid_argument("point cloud with points but no xyz");
+      if (n > 0) m.cloud.xyz.assign(c.xyz, c.xyz + 3 * n);
+      if (n > 0 && c.time_offset) m.cloud.time_offset.assign(c.time_offset, c.time_offset + n);
+      if (n > 0 && c.ring) m.cloud.ring.assign(c.ring, c.ring + n);
+      if (n > 0 && c.intensity) m.cloud.intensity.assign(c.intensity, c.intensity + n);
+      break;
+    }
+    case SOD_MEAS_IMAGE: {
+      const auto& f = *static_cast<const sod_image_frame*>(v.payload);
+      m.t = f.t;
+      if (f.num_views < 1 || f.num_views > 2)
+        throw std::invalid_argument("image frame with " + std::to_string(f.num_views) +
+                                    " views (1 or 2 expected)");
+      for (uint32_t i = 0; i < f.num_views; ++i) {
+        const sod_image_view& iv = f.views[i];
+        ImageData d;
+        d.width = iv.width;
+        d.height = iv.height;
+        d.stride = iv.stride;
+        d.encoding = iv.encoding;
+        const size_t bytes = static_cast<size_t>(iv.height) * iv.stride;
+        if (bytes > 0 && !iv.data) throw std::invalid_argument("image view without data");
+        if (bytes > 0) d.data.assign(iv.data, iv.data + bytes);
+        m.images.push_back(std::move(d));
+      }
+      break;
+    }
+    case SOD_MEAS_WHEEL: {
+      const auto& w = *static_cast<const sod_wheel_odometry*>(v.payload);
+      m.t = w.t;
+      m.wheel.kind = w.kind;
+      std::copy(w.linear, w.linear + 3, m.wheel.linear);
+      std::copy(w.angular, w.angular + 3, m.wheel.angular);
+      std::copy(w.covariance, w.covariance + 36, m.wheel.covariance);
+      m.wheel.wheel_speed_left = w.wheel_speed_left;
+      m.wheel.wheel_speed_right = w.wheel_speed_right;
+      break;
+    }
+    case SOD_MEAS_GNSS: {
+      const auto& g = *static_cast<const sod_gnss_fix*>(v.payload);
+      m.t = g.t;
+      m.gnss.status = g.status;
+      m.gnss.latitude_deg = g.latitude_deg;
+      m.gnss.longitude_deg = g.longitude_deg;
+      m.gnss.altitude_m = g.altitude_m;
+      std::copy(g.position_covariance, g.position_covariance + 9, m.gnss.position_covariance);
+      m.gnss.covariance_type = g.covariance_type;
+      break;
+    }
+    case SOD_MEAS_GENERIC: {
+      const auto& g = *static_cast<const sod_generic_payload*>(v.payload);
+      m.t = g.t;
+      m.generic.type_name = g.type_name ? g.type_name : "";
+      if (g.size > 0 && !g.data) throw std::invalid_argument("generic payload without data");
+      const auto* b = static_cast<const uint8_t*>(g.data);
+      if (g.size > 0) m.generic.bytes.assign(b, b + g.size);
+      break;
+    }
+    default:
+      throw std::invalid_argument("unknown measurement kind " + std::to_string(v.kind));
+  }
+  return m;
 }
 
 }  // namespace superodom

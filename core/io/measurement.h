@@ -79,4 +79,9 @@ class MeasurementView {
   sod_generic_payload generic_{};
 };
 
+// The owning copy of a borrowed C-ABI measurement (the inverse of MeasurementView). Throws
+// std::invalid_argument for an unknown kind, a missing payload or sensor name, or array
+// pointers missing for a non-empty cloud or image.
+Measurement measurementFromView(const sod_measurement& m);
+
 }  // namespace superodom

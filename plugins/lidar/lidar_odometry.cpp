@@ -102,6 +102,7 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
                               static_cast<int64_t>(params_.deskew_sample_interval * 1e9));
   }
   out.points_downsampled = ds.size();
+  if (keep_scan_) out.scan_L = ds;
 
   PredictedPose pred_cur;
   const bool have_pred_cur = predict(scan.t, &pred_cur);

@@ -57,6 +57,9 @@ struct ScanOutput {
   bool waiting_for_prediction = false;
   bool used_imu_prior = false;
   size_t points_in = 0, points_filtered = 0, points_downsampled = 0;
+  // With keepScan(true): the downsampled (and, when deskewed, motion-corrected) sweep in L at
+  // the stamp, i.e. the points registered and inserted into the map.
+  std::vector<Vec3> scan_L;
   std::string problem;  // why there is no factor (empty when has_factor or first scan)
 };
 
@@ -67,6 +70,8 @@ class LidarOdometry {
   ScanOutput process(const ScanInput& scan, const PosePredictor& predict);
 
   const DynamicOctreeMap& map() const { return map_; }
+  // Whether process() hands the processed sweep back in ScanOutput::scan_L (a copy).
+  void keepScan(bool on) { keep_scan_ = on; }
   const LidarParams& params() const { return params_; }
 
  private:
@@ -81,6 +86,7 @@ class LidarOdometry {
   bool have_prev2_ = false;
   PredictedPose pred_prev_;
   bool have_pred_prev_ = false;
+  bool keep_scan_ = false;
 };
 
 // d xi_out / d xi_in for T_out = T_B_L * T_in * T_L_B with both poses perturbed as

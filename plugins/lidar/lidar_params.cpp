@@ -57,6 +57,7 @@ LidarParams parseLidarParams(const std::string& json_text) {
   number(r, "prior_default_sigma_translation", p.prior_default_sigma_translation, kPositive);
   number(r, "prior_default_sigma_rotation", p.prior_default_sigma_rotation, kPositive);
   p.map_output_pcd = r.get<std::string>("map_output_pcd", p.map_output_pcd);
+  number(r, "local_map_period_s", p.local_map_period_s, kNonNegative);
   number(r, "map_degenerate_variance", p.map_degenerate_variance, kPositive);
   {
     const std::string f = r.get<std::string>("factor", "relative_pose");

@@ -59,6 +59,10 @@ struct LidarParams {
   double prior_default_sigma_translation = 0.2;     // [m]
   double prior_default_sigma_rotation = 0.05;       // [rad]
   std::string map_output_pcd;                       // write the map here at stop ("" = do not)
+  // Products (ABI 1.2), built only when the host has a consumer: the deskewed, downsampled
+  // sweep in B at its stamp ("registered_scan", every sweep) and the map's points in W
+  // ("local_map", at most once per local_map_period_s of sweep time; 0 = never).
+  double local_map_period_s = 1.0;  // [s]
   LidarFactor factor = LidarFactor::kRelativePose;  // "relative_pose" | "map_pose"
   // Variance of a map pose along a degenerate direction [m^2 or rad^2]. Larger than
   // degeneracy.degenerate_variance because absolute factors on one state pile up in the

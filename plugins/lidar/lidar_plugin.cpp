@@ -85,7 +85,9 @@ class LidarPlugin : public Plugin {
           out->covariance.allFinite() && Eigen::LLT<Mat6>(out->covariance).info() == Eigen::Success;
       return true;
     };
+    odometry_->keepScan(host_.wantsProduct("registered_scan"));
     const ScanOutput o = odometry_->process(scan, predict);
+    publishProducts(c.t, o);
     if (scan.time_offset.size() && params_.deskew && !o.deskewed)
       host_.debug("lidar: no IMU prediction across the sweep at t=" + std::to_string(c.t) +
                   " ns; scan used without deskew");
@@ -124,6 +126,34 @@ class LidarPlugin : public Plugin {
       setHealth(SOD_HEALTH_OK, c.t, "scan matching well constrained");
   }
 
+  // The products a host has consumers for (ABI 1.2): the sweep as registered, in B at its
+  // stamp, and the local map in W (the map frame is W at the first sweep; it drifts from the
+  // fused estimate as the LiDAR odometry does).
+  void publishProducts(sod_time_ns t, const ScanOutput& o) {
+    if (!o.scan_L.empty()) {
+      const Pose T_B_L = toPose(host_.extrinsic(sensor_));
+      std::vector<float> xyz(3 * o.scan_L.size());
+      for (size_t i = 0; i < o.scan_L.size(); ++i) {
+        const Vec3 p_B = T_B_L * o.scan_L[i];
+        for (int a = 0; a < 3; ++a) xyz[3 * i + a] = static_cast<float>(p_B[a]);
+      }
+      host_.publishPointCloud("registered_scan", "B", t, xyz.data(),
+                              static_cast<uint32_t>(o.scan_L.size()));
+    }
+    if (params_.local_map_period_s <= 0 || odometry_->map().empty()) return;
+    if (have_map_product_ &&
+        static_cast<double>(t - last_map_product_t_) * 1e-9 < params_.local_map_period_s)
+      return;
+    if (!host_.wantsProduct("local_map")) return;
+    const std::vector<Eigen::Vector3d> pts = odometry_->map().points();
+    std::vector<float> xyz(3 * pts.size());
+    for (size_t i = 0; i < pts.size(); ++i)
+      for (int a = 0; a < 3; ++a) xyz[3 * i + a] = static_cast<float>(pts[i][a]);
+    host_.publishPointCloud("local_map", "W", t, xyz.data(), static_cast<uint32_t>(pts.size()));
+    have_map_product_ = true;
+    last_map_product_t_ = t;
+  }
+
   void stop() override {
     if (stopped_) return;
     stopped_ = true;
@@ -157,6 +187,8 @@ class LidarPlugin : public Plugin {
   bool warned_no_time_ = false;
   std::set<std::string> warned_other_;
   bool stopped_ = false;
+  bool have_map_product_ = false;
+  sod_time_ns last_map_product_t_ = 0;
   bool have_health_ = false;
   sod_health_state health_ = SOD_HEALTH_OK;
   std::string health_reason_;

@@ -404,6 +404,16 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
   // LiDAR depth: the local depth map projected into this keyframe's camera.
   const bool with_depth = depth_map_.sweeps() > 0 &&
                           depth_map_.prepare(t, T_B_C0_, cam0_.focal(), hostPoseAt(host_)) > 0;
+  // Product (ABI 1.2) "features": every tracked feature with a depth (LiDAR prior, else
+  // stereo) as a point in C0 at t, p_C0 = z * (m_x, m_y, 1); built only when consumed.
+  std::vector<float> feature_xyz;
+  const bool publish_features = host_.wantsProduct("features");
+  auto addFeaturePoint = [&](const Eigen::Vector2d& m, double z) {
+    if (!publish_features || !(z > 0) || !std::isfinite(z)) return;
+    feature_xyz.push_back(static_cast<float>(z * m.x()));
+    feature_xyz.push_back(static_cast<float>(z * m.y()));
+    feature_xyz.push_back(static_cast<float>(z));
+  };
   for (const auto& f : tracker_->features()) {
     FeatureObservation o;
     o.id = f.id;
@@ -418,8 +428,15 @@ void VisualOdometry::onImage(const std::string& sensor, const sod_image_frame& f
         ++counters_.depth_priors;
       }
     }
+    if (o.has_depth_prior)
+      addFeaturePoint(f.m, o.depth);
+    else if (f.has_stereo)
+      addFeaturePoint(f.m, f.stereo_depth);
     kf.features.push_back(o);
   }
+  if (!feature_xyz.empty())
+    host_.publishPointCloud("features", sensor_, t, feature_xyz.data(),
+                            static_cast<uint32_t>(feature_xyz.size() / 3));
   WindowResult res = window_->addKeyframe(kf);
   ++counters_.keyframes;
   ++keyframes_since_reset_;

@@ -174,6 +174,20 @@ TEST(Cli, PluginCheckPassesAndFails) {
   r = run("plugin-check " + kTestPlugins + "/libsuperodom_bad_factor.so");
   EXPECT_NE(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("FAIL  factors valid"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("PASS  products: none published"), std::string::npos) << r.output;
+}
+
+// ABI 1.2 products: plugin-check consumes them all and checks them.
+TEST(Cli, PluginCheckChecksProducts) {
+  Result r = run("plugin-check " + kTestPlugins +
+                 "/libsuperodom_bad_factor.so --params '{\"bad_products\": true}'");
+  EXPECT_NE(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("FAIL  products:"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("non-finite coordinate"), std::string::npos) << r.output;
+  r = run("plugin-check lidar");
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("PASS  products: local_map in W x"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("registered_scan in B x"), std::string::npos) << r.output;
 }
 
 TEST(Cli, RunWritesEveryOutputAndIsDeterministic) {

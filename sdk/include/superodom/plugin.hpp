@@ -88,6 +88,35 @@ class Host {
     return pose;
   }
 
+  // Products (ABI 1.2): whether anybody consumes products called `name` (false on an older
+  // host), and handing one over (copied by the host; returns false when nobody takes it).
+  bool wantsProduct(const std::string& name) const {
+    if (!api_ || !api_->publish_product) return false;
+    sod_product p;
+    std::memset(&p, 0, sizeof(p));
+    p.struct_size = sizeof(p);
+    p.kind = SOD_PRODUCT_POINT_CLOUD;
+    p.name = name.c_str();
+    p.frame = "";
+    return api_->publish_product(api_->ctx, &p) == SOD_OK;
+  }
+  // xyz: 3*n floats [m] in `frame` ("W", "B" or a sensor name); intensity: n floats or NULL.
+  bool publishPointCloud(const std::string& name, const std::string& frame, sod_time_ns t,
+                         const float* xyz, uint32_t n, const float* intensity = nullptr) const {
+    if (!api_ || !api_->publish_product || n == 0 || !xyz) return false;
+    sod_product p;
+    std::memset(&p, 0, sizeof(p));
+    p.struct_size = sizeof(p);
+    p.kind = SOD_PRODUCT_POINT_CLOUD;
+    p.t = t;
+    p.name = name.c_str();
+    p.frame = frame.c_str();
+    p.num_points = n;
+    p.xyz = xyz;
+    p.intensity = intensity;
+    return api_->publish_product(api_->ctx, &p) == SOD_OK;
+  }
+
  private:
   const sod_host_api* api_;
 };

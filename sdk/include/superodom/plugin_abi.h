@@ -55,7 +55,7 @@ extern "C" {
 #endif
 
 #define SOD_ABI_VERSION_MAJOR 1u
-#define SOD_ABI_VERSION_MINOR 1u
+#define SOD_ABI_VERSION_MINOR 2u
 
 /* The one symbol a plugin library exports (C linkage, default visibility). */
 #define SOD_PLUGIN_ENTRY_SYMBOL "superodom_plugin_entry"
@@ -297,6 +297,23 @@ typedef struct sod_factor {
   uint32_t flags;    /* sod_factor_flag bits (ABI 1.1) */
 } sod_factor;
 
+/* Products (ABI 1.2): something a plugin hands the host to show or save, never an input of the
+ * estimate. The host copies what it keeps before publish_product returns. */
+typedef enum sod_product_kind {
+  SOD_PRODUCT_POINT_CLOUD = 1 /* points (and optional intensities) in `frame` */
+} sod_product_kind;
+
+typedef struct sod_product {
+  uint32_t struct_size;
+  uint32_t kind;     /* one sod_product_kind */
+  sod_time_ns t;     /* the time the product refers to (e.g. the sweep's stamp) */
+  const char* name;  /* what it is, e.g. "registered_scan", "local_map", "features" */
+  const char* frame; /* "W" (world), "B" (body at t) or a sensor name (that sensor at t) */
+  uint32_t num_points;
+  const float* xyz;       /* 3*num_points [m] in frame */
+  const float* intensity; /* num_points or NULL */
+} sod_product;
+
 typedef struct sod_host_api {
   uint32_t struct_size;
   uint32_t abi_major, abi_minor;
@@ -320,6 +337,12 @@ typedef struct sod_host_api {
 
   /* T_B_S of a sensor named in the deployment file. SOD_INVALID_ARGUMENT if unknown. */
   int32_t (*get_extrinsic)(void* ctx, const char* sensor, sod_pose* T_B_S);
+
+  /* ABI 1.2 (NULL from an older host). Hand the host a product to show or save (copied).
+   * Thread-safe. Returns SOD_UNAVAILABLE when nobody consumes products of that name; a call
+   * with num_points 0 and xyz NULL only asks that question (SOD_OK: somebody does), so a plugin
+   * can skip building a product nobody wants. */
+  int32_t (*publish_product)(void* ctx, const sod_product* product);
 } sod_host_api;
 
 /* ---------------------------------------------------------------------------------------- */

@@ -1,0 +1,143 @@
+// The pipeline every front end shares: measurements in, plugins and the IMU-centric estimator,
+// outputs out. `superodom run` drives it from a file source, the live nodes from their
+// subscriptions, and the public embedding API (superodom/runtime.hpp) wraps it.
+//
+// Threads (docs/architecture.md, "Execution modes"): push() runs on the caller's thread and is
+// serialised by one mutex. In replay every plugin call and every solve happens inside push();
+// in real time each plugin instance has a worker thread with its own queue, and push() only
+// integrates the IMU, hands measurements to the workers and solves every 20 ms of wall time.
+#pragma once
+
+#include "core/config/deployment.h"
+#include "core/estimator/estimator.h"
+#include "core/estimator/outputs.h"
+#include "core/io/measurement.h"
+
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <set>
+#include <string>
+#include <vector>
+
+namespace superodom {
+
+class PluginInstance;
+
+// A point cloud a plugin published (ABI 1.2 sod_product), copied.
+struct ProductRecord {
+  std::string plugin, name, frame;
+  sod_time_ns t = 0;
+  std::vector<float> xyz;        // 3*N [m] in `frame`
+  std::vector<float> intensity;  // N or empty
+};
+
+struct PipelineOptions {
+  double rate = 1.0;     // realtime: 0 = backpressure (the input waits for the plugins)
+  bool verbose = false;  // plugin info/debug logs too
+  // Where log lines go ("[plugin] warning: ..."); default: nothing is printed.
+  std::function<void(const std::string&)> log;
+};
+
+struct PipelineCallbacks {
+  // Every IMU-rate state the IMU odometry produced, with its covariance, the raw angular rate
+  // of the sample that produced it (omega_B [rad/s], bias not removed), and the steady-clock
+  // arrival [ns] of the sample passed to push() (0 when the caller gave none).
+  std::function<void(const NavState&, const Matrix15d&, const Eigen::Vector3d& gyro_B,
+                     int64_t arrival_steady_ns)>
+      imu_state;
+  // Every keyframe as it leaves the window, in order.
+  std::function<void(const KeyframeRecord&, uint64_t index)> keyframe;
+  std::function<void(const HealthEvent&)> health;
+  std::function<void(const ProductRecord&)> product;
+  // Whether anybody consumes products of a name (asked by the plugins through the ABI).
+  std::function<bool(const std::string& name)> wants_product;
+};
+
+class Pipeline {
+ public:
+  // Loads and creates every enabled plugin of the deployment. Throws ConfigError or
+  // PluginHostError. The deployment's estimator.mode picks replay or realtime.
+  Pipeline(const Deployment& deployment, const PipelineOptions& options);
+  ~Pipeline();
+  Pipeline(const Pipeline&) = delete;
+  Pipeline& operator=(const Pipeline&) = delete;
+
+  const Deployment& deployment() const { return deployment_; }
+  bool realtime() const { return realtime_; }
+  // Every sensor some enabled plugin lists as an input.
+  std::vector<std::string> inputSensors() const;
+  // Throws ConfigError naming the first input sensor missing from `delivered`.
+  void requireSensors(const std::vector<std::string>& delivered) const;
+
+  void setCallbacks(PipelineCallbacks callbacks);  // before start()
+  void start();                                    // starts the plugins
+  // One measurement on the host clock. Replay: time-ordered input expected.
+  void push(Measurement m, int64_t arrival_steady_ns = 0);
+  // End of input: deliver pending, commit, solve, flush the window, stop the plugins.
+  void finish();
+  // Drops the window and the plugins' state and starts over (new estimator, new plugin
+  // instances, started). The reset is recorded as a health event of module "pipeline".
+  void reset(const std::string& reason);
+
+  // Valid until the next reset(); push() must not run concurrently with these.
+  Estimator& estimator() { return *estimator_; }
+  const Estimator& estimator() const { return *estimator_; }
+  const std::vector<PluginProvenance>& provenance() const { return provenance_; }
+  uint64_t measurements() const { return measurements_; }
+  uint64_t imuSamples() const { return imu_count_; }
+  sod_time_ns firstTime() const { return first_t_; }
+  sod_time_ns lastTime() const { return last_t_; }
+  uint64_t resets() const { return resets_; }
+  // Health events of earlier segments (before the last reset), kept for the report.
+  const std::vector<HealthEvent>& earlierEvents() const { return earlier_events_; }
+
+  struct Services;  // the host services each plugin instance sees (pipeline.cpp)
+  class Worker;     // real-time mode: one thread per plugin instance
+
+ private:
+  struct Pending;
+  void build();     // estimator + plugins + routes (+ workers once started)
+  void teardown();  // workers closed, plugins stopped and destroyed
+  void deliver(const std::shared_ptr<const Measurement>& m);
+  void emitNewOutputs();
+  void releasePending(sod_time_ns up_to);
+  void startWorkers();
+  // Real time: the newest time the window may commit (just before the oldest measurement still
+  // pending or in a plugin's hands), but no further behind the IMU than kMaxCommitHoldNs.
+  sod_time_ns commitCap();
+  // Real time: how far behind the IMU each plugin's recent factors arrived.
+  void recordSubmissionLag(const std::string& plugin, sod_time_ns t1);
+  static constexpr sod_time_ns kMaxCommitHoldNs = 2'000'000'000;
+  static constexpr sod_time_ns kLagMarginNs = 50'000'000;
+  static constexpr size_t kLagMemory = 50;  // factors per plugin
+
+  Deployment deployment_;
+  PipelineOptions options_;
+  PipelineCallbacks callbacks_;
+  bool realtime_ = false;
+  std::mutex mu_;
+  std::unique_ptr<Services> services_;
+  std::unique_ptr<Estimator> estimator_;
+  std::vector<std::unique_ptr<PluginInstance>> plugins_;
+  std::vector<std::unique_ptr<Worker>> workers_;
+  std::map<std::string, std::vector<size_t>> routes_;  // sensor -> plugin indices
+  std::vector<PluginProvenance> provenance_;
+  std::vector<Pending> pending_;  // a min-heap on (release, sequence)
+  uint64_t sequence_ = 0, imu_count_ = 0, measurements_ = 0, resets_ = 0;
+  uint64_t keyframes_emitted_ = 0;
+  size_t events_emitted_ = 0;
+  std::vector<HealthEvent> earlier_events_;
+  sod_time_ns first_t_ = 0, last_t_ = 0;
+  int64_t last_solve_steady_ns_ = 0;
+  bool started_ = false, finished_ = false;
+  std::mutex in_flight_mu_;
+  std::multiset<sod_time_ns> in_flight_;  // stamps handed to workers, not yet processed
+  std::map<std::string, std::deque<sod_time_ns>> submission_lags_;
+  bool holding_too_long_ = false;
+};
+
+}  // namespace superodom

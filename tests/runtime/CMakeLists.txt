@@ -1,0 +1,4 @@
+superodom_add_test(test_runtime_api SOURCES test_runtime_api.cpp
+  LIBS superodom::runtime superodom_io superodom_config LABELS integration TIMEOUT 600)
+add_dependencies(test_runtime_api superodom superodom_plugin_lidar superodom_plugin_visual)
+superodom_add_test(test_map_accumulator SOURCES test_map_accumulator.cpp LIBS superodom_pipeline)
