@@ -8,4 +8,7 @@ if(SUPERODOM_ROS1_NODE)
 endif()
 target_include_directories(superodom PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(superodom PRIVATE SUPERODOM_VERSION="${PROJECT_VERSION}")
+# The live node links the runtime library (installed in <prefix>/lib): found relative to the
+# installed CLI, wherever the prefix is.
+set_target_properties(superodom PROPERTIES INSTALL_RPATH "$ORIGIN/../lib")
 install(TARGETS superodom RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
