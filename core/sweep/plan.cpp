@@ -356,9 +356,15 @@ int runTask(const std::string& out_dir, size_t index, std::ostream& err) {
         }
         const int st = step("simulate", argv, "");
         if (st != 0 || g_stop_signal) {
+          // The simulator's own temporary files too (<name>.tmp.<pid>, left when it was
+          // stopped by a signal): every file whose name starts with a temporary name.
           std::error_code ec;
-          fs::remove(bag_tmp, ec);
-          fs::remove(gt_tmp, ec);
+          for (const std::string& tmp : {bag_tmp, gt_tmp}) {
+            const fs::path t(tmp);
+            const std::string stem = t.filename().string();
+            for (const auto& e : fs::directory_iterator(t.parent_path(), ec))
+              if (e.path().filename().string().rfind(stem, 0) == 0) fs::remove(e.path(), ec);
+          }
           if (g_stop_signal) return interrupted();
           return fail("simulate", st, lastLine((dir / "simulate.log").string()));
         }
