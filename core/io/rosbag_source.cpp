@@ -472,16 +472,10 @@ std::vector<StampedPose> readGroundTruth(const std::string& bag, const std::stri
 std::vector<StampedGnssFix> readNavSatFixes(const std::string& bag, const std::string& topic) {
   std::vector<StampedGnssFix> out;
   forEachMessage<sensor_msgs::NavSatFix>(bag, topic, kFix, [&](const sensor_msgs::NavSatFix& msg) {
-    StampedGnssFix f;
-    f.t = stampNs(msg.header.stamp);
-    f.fix.status = msg.status.status;
-    f.fix.latitude_deg = msg.latitude;
-    f.fix.longitude_deg = msg.longitude;
-    f.fix.altitude_m = msg.altitude;
-    std::copy(msg.position_covariance.begin(), msg.position_covariance.end(),
-              f.fix.position_covariance);
-    f.fix.covariance_type = msg.position_covariance_type;
-    out.push_back(f);
+    Measurement m;
+    std::string why;
+    rosmsg::fromNavSatFix(msg, m, why);  // the source's own conversion; it cannot fail
+    out.push_back({m.t, m.gnss});
   });
   return out;
 }

@@ -284,14 +284,24 @@ void Pipeline::teardown() {
     in_flight_.clear();
     submission_lags_.clear();
   }
+  stopPlugins();
+  plugins_.clear();
+}
+
+void Pipeline::stopPlugins() {
   for (auto& p : plugins_) {
     try {
       p->stop();
     } catch (const std::exception& e) {
-      if (estimator_) estimator_->addEvent(last_t_, p->name(), "failed", e.what());
+      estimator_->addEvent(last_t_, p->name(), "failed", e.what());
     }
   }
-  plugins_.clear();
+}
+
+void Pipeline::startPlugins() {
+  for (auto& p : plugins_) p->start();
+  startWorkers();
+  last_solve_steady_ns_ = steadyNowNs();
 }
 
 std::vector<std::string> Pipeline::inputSensors() const {
@@ -319,10 +329,8 @@ void Pipeline::setCallbacks(PipelineCallbacks callbacks) {
 void Pipeline::start() {
   std::lock_guard<std::mutex> lk(mu_);
   if (started_) return;
-  for (auto& p : plugins_) p->start();
-  startWorkers();
+  startPlugins();
   started_ = true;
-  last_solve_steady_ns_ = steadyNowNs();
 }
 
 void Pipeline::startWorkers() {
@@ -475,13 +483,7 @@ void Pipeline::finish() {
   releasePending(INT64_MAX);
   for (auto& w : workers_) w->close();
   estimator_->update();
-  for (auto& p : plugins_) {
-    try {
-      p->stop();
-    } catch (const std::exception& e) {
-      estimator_->addEvent(last_t_, p->name(), "failed", e.what());
-    }
-  }
+  stopPlugins();
   estimator_->finish();
   emitNewOutputs();
   services_->flushLogSummary();
@@ -500,12 +502,7 @@ void Pipeline::reset(const std::string& reason) {
   keyframes_emitted_ = 0;
   first_t_ = last_t_ = 0;
   build();
-  if (started_) {
-    started_ = false;
-    for (auto& p : plugins_) p->start();
-    startWorkers();
-    started_ = true;
-  }
+  if (started_) startPlugins();
   finished_ = false;
 }
 

@@ -101,7 +101,9 @@ class Pipeline {
  private:
   struct Pending;
   void build();     // estimator + plugins + routes (+ workers once started)
-  void teardown();  // workers closed, plugins stopped and destroyed
+  void teardown();      // workers closed, plugins stopped and destroyed
+  void stopPlugins();   // each plugin's stop(); a failure becomes a health event
+  void startPlugins();  // each plugin's start(), then the real-time workers
   void deliver(const std::shared_ptr<const Measurement>& m);
   void emitNewOutputs();
   void releasePending(sod_time_ns up_to);

@@ -46,7 +46,8 @@ class LidarPlugin : public Plugin {
     if (sensor_.empty()) {
       if (!params_.sensor.empty() && sensor != params_.sensor) return;  // another LiDAR
       sensor_ = sensor;
-      odometry_ = std::make_unique<LidarOdometry>(params_, toPose(host_.extrinsic(sensor)));
+      T_B_L_ = toPose(host_.extrinsic(sensor));
+      odometry_ = std::make_unique<LidarOdometry>(params_, T_B_L_);
       host_.info("lidar: using sensor '" + sensor + "'");
     } else if (sensor != sensor_) {
       if (warned_other_.insert(sensor).second)
@@ -131,10 +132,9 @@ class LidarPlugin : public Plugin {
   // fused estimate as the LiDAR odometry does).
   void publishProducts(sod_time_ns t, const ScanOutput& o) {
     if (!o.scan_L.empty()) {
-      const Pose T_B_L = toPose(host_.extrinsic(sensor_));
       std::vector<float> xyz(3 * o.scan_L.size());
       for (size_t i = 0; i < o.scan_L.size(); ++i) {
-        const Vec3 p_B = T_B_L * o.scan_L[i];
+        const Vec3 p_B = T_B_L_ * o.scan_L[i];
         for (int a = 0; a < 3; ++a) xyz[3 * i + a] = static_cast<float>(p_B[a]);
       }
       host_.publishPointCloud("registered_scan", "B", t, xyz.data(),
@@ -183,6 +183,7 @@ class LidarPlugin : public Plugin {
   Host host_;
   LidarParams params_;
   std::string sensor_;
+  Pose T_B_L_;  // the sensor's extrinsic, read once with the first sweep
   std::unique_ptr<LidarOdometry> odometry_;
   bool warned_no_time_ = false;
   std::set<std::string> warned_other_;

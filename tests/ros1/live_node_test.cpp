@@ -122,6 +122,21 @@ class LiveNodeTest : public ::testing::Test {
     node->kill(SIGINT);
     return node->wait(timeout_s);
   }
+  // `superodom run` of the same bag and deployment, and `eval --json` of the live keyframes
+  // (dir()/live) against its keyframes, without alignment.
+  void replayAndCompare(const std::string& config, const fs::path& bag, json* eval) {
+    writeJson(dir() / "replay.json", replayDeployment(config, bag));
+    const auto [rc, out] = superodom(
+        "run " + q(dir() / "replay.json") + " --quiet --out " + q(dir() / "replay"), "replay");
+    ASSERT_EQ(rc, 0) << out;
+    const auto [erc, ev] = superodom("eval --est " + q(dir() / "live/keyframes.tum") + " --gt " +
+                                         q(dir() / "replay/keyframes.tum") +
+                                         " --align none --max-time-diff 0.001 --json",
+                                     "eval");
+    ASSERT_EQ(erc, 0) << ev;
+    *eval = json::parse(ev);
+  }
+
   std::pair<int, std::string> superodom(const std::string& args, const std::string& tag) {
     return world_->run("SUPERODOM_DATA=" + q(dataDir()) + " " + kBin + " " + args, tag);
   }
@@ -232,16 +247,8 @@ TEST_F(LiveNodeTest, HuskyLiveKeyframesMatchReplayAndOdometryRunsAtImuRate) {
   rec->kill(SIGINT);
   ASSERT_EQ(rec->wait(30), 0) << rec->output();
 
-  writeJson(dir() / "replay.json", replayDeployment("husky", bag));
-  const auto [rc, out] = superodom(
-      "run " + q(dir() / "replay.json") + " --quiet --out " + q(dir() / "replay"), "replay");
-  ASSERT_EQ(rc, 0) << out;
-  const auto [erc, ev] = superodom("eval --est " + q(dir() / "live/keyframes.tum") + " --gt " +
-                                       q(dir() / "replay/keyframes.tum") +
-                                       " --align none --max-time-diff 0.001 --json",
-                                   "eval");
-  ASSERT_EQ(erc, 0) << ev;
-  const json e = json::parse(ev);
+  json e;
+  ASSERT_NO_FATAL_FAILURE(replayAndCompare("husky", bag, &e));
   const double ate = e["ate"]["translation_m"]["rmse"].get<double>();
   const size_t replay_kf = countLines(dir() / "replay/keyframes.tum");
   std::cout << "husky " << (seconds > 0 ? seconds : 395.0) << " s at " << rate
@@ -302,16 +309,8 @@ TEST_F(LiveNodeTest, SimulatedLidarCameraBagAtImuRateWithProducts) {
   rec->kill(SIGINT);
   ASSERT_EQ(rec->wait(30), 0) << rec->output();
 
-  writeJson(dir() / "replay.json", replayDeployment("sim_full", bag));
-  const auto [rc, out] = superodom(
-      "run " + q(dir() / "replay.json") + " --quiet --out " + q(dir() / "replay"), "replay");
-  ASSERT_EQ(rc, 0) << out;
-  const auto [erc, ev] = superodom("eval --est " + q(dir() / "live/keyframes.tum") + " --gt " +
-                                       q(dir() / "replay/keyframes.tum") +
-                                       " --align none --max-time-diff 0.001 --json",
-                                   "eval");
-  ASSERT_EQ(erc, 0) << ev;
-  const json e = json::parse(ev);
+  json e;
+  ASSERT_NO_FATAL_FAILURE(replayAndCompare("sim_full", bag, &e));
   const OdomLog odom = readOdometry(dir() / "rec/odometry.csv");
   const json live = readJson(dir() / "live/report.json")["live"];
   const size_t live_states = countLines(dir() / "live/trajectory.tum");
