@@ -14,3 +14,12 @@ add_test(NAME sweep_slurm_single_node
           ${CMAKE_BINARY_DIR}/bin/superodom ${PROJECT_SOURCE_DIR})
 set_tests_properties(sweep_slurm_single_node PROPERTIES
   LABELS "long;sweep" TIMEOUT 600 RUN_SERIAL TRUE)
+
+# The sweep files the project's own tables come from (tools/*.json) stay valid sweep files: each
+# expands to its grid with --dry-run (deployments found, inputs valid, no job run).
+foreach(sweep_file table2 lidar_peer sweep_scaling)
+  add_test(NAME sweep_file_${sweep_file}
+    COMMAND ${CMAKE_BINARY_DIR}/bin/superodom sweep ${PROJECT_SOURCE_DIR}/tools/${sweep_file}.json
+            --out ${CMAKE_CURRENT_BINARY_DIR}/dry_${sweep_file} --dry-run)
+  set_tests_properties(sweep_file_${sweep_file} PROPERTIES LABELS "sweep;docs" TIMEOUT 60)
+endforeach()
