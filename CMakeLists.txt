@@ -26,6 +26,7 @@ set(SUPERODOM_PLUGIN_OUTPUT_DIR ${CMAKE_BINARY_DIR}/${SUPERODOM_PLUGIN_SUBDIR})
 option(SUPERODOM_BUILD_TESTS "Build the test suite" ON)
 option(SUPERODOM_BUILD_BENCHMARKS "Build superodom_bench" ON)
 option(SUPERODOM_BUILD_ROS1 "Build the live ROS 1 node (superodom ros; needs roscpp)" ON)
+option(SUPERODOM_BUILD_DDS "Build ROS 2 on the wire through Cyclone DDS (core/dds; needs cyclonedds-dev, idlc)" ON)
 
 add_compile_options(-Wall -Wextra)
 
@@ -46,6 +47,9 @@ if(SUPERODOM_BUILD_ROS1 AND NOT EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/core/runtime/
 endif()
 if(SUPERODOM_ROS1_NODE)
   find_package(Roscpp REQUIRED)
+endif()
+if(SUPERODOM_BUILD_DDS)
+  find_package(CycloneDDS 0.10 REQUIRED CONFIG)
 endif()
 
 include(SuperodomHelpers)

@@ -10,6 +10,7 @@ PACKAGES=(
   librosbag-storage-dev librcpputils-dev librcutils-dev libsensor-msgs-dev libnav-msgs-dev
   libgeometry-msgs-dev python3-rosbag
   slurm-wlm munge
+  cyclonedds-dev cyclonedds-tools libsqlite3-dev
   libroscpp-dev libtf2-ros-dev libtopic-tools-dev libdiagnostic-msgs-dev libtf2-msgs-dev
   libros-rosgraph-msgs-dev python3-rosmaster python3-rostopic python3-rospy python3-sensor-msgs
   python3-nav-msgs python3-geometry-msgs python3-diagnostic-msgs python3-tf2-msgs
