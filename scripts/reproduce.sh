@@ -8,7 +8,8 @@
 # SEEDS (Table II seeds, default "1 2 3 4 5"), SUPERODOM_DATA (default ../shared/data),
 # PAGE (default docs/results.md), BIN_DIR (default build/bin). Builds the Release tree first if
 # build/bin is missing.
-# Only the sections named are rewritten on the page; the others stay as they are.
+# Only the sections named are rewritten on the page; the others stay as they are. An interrupted
+# Table II sweep resumes where it stopped when the script is run again with the same OUT.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 repo=$PWD
@@ -44,14 +45,18 @@ step() {  # progress line: [section k/total] what (elapsed since the start)
   echo "[$n/$total $1 +$(( $(date +%s) - t_all ))s] $2"
 }
 provenance() {  # OUT/<section>/provenance.json: what the page says about where a table came from
-  printf '{"commit": "%s", "machine": "%s", "wall_s": %s}\n' "$commit" "$machine" "$2" \
-    > "$out/$1/provenance.json"
+  local command="scripts/reproduce.sh $1"
+  if [ "$1" = table2 ] && [ "$seeds" != "1 2 3 4 5" ]; then command="SEEDS='$seeds' $command"; fi
+  printf '{"commit": "%s", "machine": "%s", "wall_s": %s, "command": "%s"}\n' "$commit" \
+    "$machine" "$2" "$command" > "$out/$1/provenance.json"
 }
 
 for s in "${sections[@]}"; do
   n=$((n + 1))
   d=$out/$s
-  rm -rf "$d"
+  # The sweep resumes an interrupted Table II run in place (it redoes only missing jobs); every
+  # other section starts clean. Remove OUT to measure everything afresh (e.g. at a new commit).
+  if [ "$s" != table2 ]; then rm -rf "$d"; fi
   mkdir -p "$d"
   t0=$(date +%s)
   case $s in

@@ -65,7 +65,7 @@ def seeds_text(seeds):
 def provenance(out, section):
     p = load_json(os.path.join(out, section, "provenance.json"))
     return (f"Measured at commit `{p['commit']}` on {p['machine']}; "
-            f"`scripts/reproduce.sh {section}` ({p['wall_s']:.0f} s wall).")
+            f"`{p.get('command', 'scripts/reproduce.sh ' + section)}` ({p['wall_s']:.0f} s wall).")
 
 
 # --- Table II ----------------------------------------------------------------------------------
@@ -75,7 +75,7 @@ def section_table2(out):
         rows = list(csv.DictReader(open(path, newline="")))
     except OSError as e:
         raise Missing(f"{path}: {e}")
-    ate, rtf, failed = {}, {}, []
+    ate, rtf, failed, job_wall = {}, {}, [], 0.0
     for r in rows:
         dep = os.path.splitext(os.path.basename(r["deployment"]))[0]
         if r["status"] != "ok":
@@ -84,6 +84,7 @@ def section_table2(out):
         key = (r["input"], dep)
         ate.setdefault(key, {})[int(r["seed"])] = 1000.0 * float(r["ate_trans_rmse_m"])
         rtf.setdefault(dep, []).append(float(r["real_time_factor"]))
+        job_wall += float(r["wall_time_s"])
     if not ate:
         raise Missing(f"{path}: no successful job")
     deps = [d for d in DEPLOYMENTS if any(k[1] == d for k in ate)]
@@ -91,7 +92,9 @@ def section_table2(out):
     seeds = sorted({n for d in ate.values() for n in d})
     lines = [
         "ATE translation rmse [mm] of `trajectory.tum` (the IMU-rate output) against the simulator's",
-        f"ground truth after SE(3) alignment; median (min-max) over seeds {seeds_text(seeds)}, 20 s",
+        ("ground truth after SE(3) alignment; "
+         + (f"median (min-max) over seeds {seeds_text(seeds)}" if len(seeds) > 1 else f"seed {seeds[0]}")
+         + ", 20 s"),
         "per run, LiDAR, camera and IMU in the bags (no GNSS, no wheel); `tools/table2.json` run by",
         "`superodom sweep`. The last column compares sim_full with the better of sim_lio and sim_vio",
         "per scenario (medians over the same seeds).",
@@ -103,7 +106,12 @@ def section_table2(out):
         cells = []
         for d in deps:
             x = list(ate.get((s, d), {}).values())
-            cells.append(f"{fmt(st.median(x))} ({fmt(min(x))}-{fmt(max(x))})" if x else "–")
+            if not x:
+                cells.append("–")
+            elif len(x) == 1:
+                cells.append(fmt(x[0]))
+            else:
+                cells.append(f"{fmt(st.median(x))} ({fmt(min(x))}-{fmt(max(x))})")
         change = "–"
         parts = [ate.get((s, d), {}) for d in ("sim_lio", "sim_vio", "sim_full")]
         common = sorted(set(parts[0]) & set(parts[1]) & set(parts[2]))
@@ -116,7 +124,8 @@ def section_table2(out):
               "", "| deployment | jobs | real-time factor |", "|---|---|---|"]
     for d in deps:
         lines.append(f"| {d} | {len(rtf[d])} | {st.median(rtf[d]):.1f} |")
-    lines += ["", f"Jobs that failed: {', '.join(failed) if failed else 'none'}.", "",
+    lines += ["", f"Jobs that failed: {', '.join(failed) if failed else 'none'}. The {len(rows)} jobs took "
+              f"{job_wall:.0f} s of wall time together (simulation included; timing).", "",
               provenance(out, "table2")]
     return lines
 
