@@ -47,8 +47,8 @@ step() {  # progress line: [section k/total] what (elapsed since the start)
 provenance() {  # OUT/<section>/provenance.json: what the page says about where a table came from
   local command="scripts/reproduce.sh $1"
   if [ "$1" = table2 ] && [ "$seeds" != "1 2 3 4 5" ]; then command="SEEDS='$seeds' $command"; fi
-  printf '{"commit": "%s", "machine": "%s", "wall_s": %s, "command": "%s"}\n' "$commit" \
-    "$machine" "$2" "$command" > "$out/$1/provenance.json"
+  printf '{"commit": "%s", "machine": "%s", "wall_s": %s, "command": "%s", "load": "%s"}\n' \
+    "$commit" "$machine" "$2" "$command" "$3" > "$out/$1/provenance.json"
 }
 
 for s in "${sections[@]}"; do
@@ -59,6 +59,7 @@ for s in "${sections[@]}"; do
   if [ "$s" != table2 ]; then rm -rf "$d"; fi
   mkdir -p "$d"
   t0=$(date +%s)
+  load0=$(cut -d' ' -f1 /proc/loadavg)
   case $s in
     table2)
       step table2 "superodom sweep tools/table2.json --seeds $seeds -j $jobs (its own progress below)"
@@ -100,7 +101,7 @@ for s in "${sections[@]}"; do
         --benchmark_out_format=json > "$d/bench.log" 2>&1
       ;;
   esac
-  provenance "$s" $(( $(date +%s) - t0 ))
+  provenance "$s" $(( $(date +%s) - t0 )) "$load0 at the start, $(cut -d' ' -f1 /proc/loadavg) at the end"
   python3 tools/results_page.py "$out" "$page" "$s"
   step "$s" "done in $(( $(date +%s) - t0 )) s; $page updated"
 done

@@ -64,7 +64,8 @@ def seeds_text(seeds):
 
 def provenance(out, section):
     p = load_json(os.path.join(out, section, "provenance.json"))
-    return (f"Measured at commit `{p['commit']}` on {p['machine']}; "
+    load = f" (load average {p['load']})" if p.get("load") else ""
+    return (f"Measured at commit `{p['commit']}` on {p['machine']}{load}; "
             f"`{p.get('command', 'scripts/reproduce.sh ' + section)}` ({p['wall_s']:.0f} s wall).")
 
 
