@@ -1,5 +1,6 @@
 // LiDAR odometry benchmarks (plugins/lidar):
-//   BM_LioScan    one simulated VLP-16 sweep (core/sim ray caster, ~20-28k points with per-point
+//   BM_LioScan    one simulated sweep (VLP-16, or the dense hdl64 / os128 models of core/sim;
+//                 core/sim ray caster, ~20-28k points for the VLP-16, with per-point
 //                 firing times) through the whole pipeline, deskew to factor: range filter, IMU
 //                 deskew, downsampling, PCA features, multi-metric ICP with the IMU prior,
 //                 degeneracy-aware covariance, map insert and far-voxel removal. The map is grown
@@ -22,10 +23,10 @@ namespace sim = superodom::sim;
 
 namespace {
 
-void BM_LioScan(benchmark::State& state, const char* scenario) {
+void BM_LioScan(benchmark::State& state, const char* scenario, const char* model) {
   const sim::Scenario s = sim::makeScenario(scenario);
   const sim::Trajectory traj = sim::makeScenarioTrajectory(s, s.default_motion, 20.0);
-  sim::LidarModel lidar(s.rig.lidar, 1);
+  sim::LidarModel lidar(sim::lidarModel(model, s.rig.lidar), 1);
   const sl::Pose T_B_L = sb::toPose(s.rig.lidar.T_B_L);
   const sl::PosePredictor predict = [&traj](sod_time_ns t, sl::PredictedPose* out) {
     return sb::predictFromTruth(traj, t, out);
@@ -58,8 +59,12 @@ void BM_LioScan(benchmark::State& state, const char* scenario) {
   state.counters["map_points"] = static_cast<double>(warm.map().numPoints());
   state.counters["correspondences"] = static_cast<double>(corr);
 }
-BENCHMARK_CAPTURE(BM_LioScan, courtyard, "courtyard")->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_LioScan, corridor, "corridor")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_LioScan, courtyard, "courtyard", "vlp16")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_LioScan, corridor, "corridor", "vlp16")->Unit(benchmark::kMillisecond);
+// The dense models of `simulate --lidar` (~130k and ~260k points per sweep indoors).
+BENCHMARK_CAPTURE(BM_LioScan, corridor_hdl64, "corridor", "hdl64")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_LioScan, corridor_os128, "corridor", "os128")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_LioScan, courtyard_os128, "courtyard", "os128")->Unit(benchmark::kMillisecond);
 
 void BM_OctreeKnn(benchmark::State& state) {
   std::mt19937 rng(1);

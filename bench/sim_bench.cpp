@@ -7,10 +7,10 @@
 
 using namespace superodom::sim;
 
-static void BM_SimLidarSweep(benchmark::State& state, const char* name) {
+static void BM_SimLidarSweep(benchmark::State& state, const char* name, const char* model) {
   const Scenario s = makeScenario(name);
   const Trajectory traj = makeScenarioTrajectory(s, s.default_motion, 30.0);
-  LidarModel lidar(s.rig.lidar, 1);
+  LidarModel lidar(lidarModel(model, s.rig.lidar), 1);
   double t = 5.0;
   size_t points = 0;
   for (auto _ : state) {
@@ -21,9 +21,13 @@ static void BM_SimLidarSweep(benchmark::State& state, const char* name) {
   }
   state.counters["points/sweep"] = static_cast<double>(points) / state.iterations();
 }
-BENCHMARK_CAPTURE(BM_SimLidarSweep, courtyard, "courtyard")->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_SimLidarSweep, corridor, "corridor")->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_SimLidarSweep, stairwell, "stairwell")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_SimLidarSweep, courtyard, "courtyard", "vlp16")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_SimLidarSweep, corridor, "corridor", "vlp16")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_SimLidarSweep, stairwell, "stairwell", "vlp16")->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_SimLidarSweep, corridor_hdl64, "corridor", "hdl64")
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_SimLidarSweep, corridor_os128, "corridor", "os128")
+    ->Unit(benchmark::kMillisecond);
 
 static void BM_SimCameraFrame(benchmark::State& state, const char* name) {
   const Scenario s = makeScenario(name);

@@ -2,10 +2,10 @@
 
 #include "core/config/deployment.h"
 #include "core/config/deployment_io.h"
-#include "core/runtime/run.h"
 #include "core/eval/eval_command.h"
 #include "core/host/plugin_check.h"
 #include "core/host/plugin_host.h"
+#include "core/runtime/run.h"
 #include "core/sim/simulator.h"
 #include "core/sweep/sweep_command.h"
 
@@ -183,6 +183,9 @@ void registerSimulate(CLI::App& app) {
   cmd->add_option("--gt", opt.gt_tum, "Ground truth as TUM");
   cmd->add_option("--camera-model", opt.camera_model, "pinhole | fisheye");
   cmd->add_option("--camera-size", opt.camera_width, "Image width (height scales 5:4)");
+  cmd->add_option("--lidar", opt.lidar_model,
+                  "LiDAR model: vlp16 (default) | hdl64 (64 beams, ~130k points per sweep) | "
+                  "os128 (128 beams, ~260k points per sweep, ouster_ros point layout)");
   cmd->add_flag("--no-lidar", no_lidar, "Leave the LiDAR out");
   cmd->add_flag("--no-camera", no_camera, "Leave the camera out");
   cmd->add_flag("--no-wheel", no_wheel, "Leave the wheel encoders out");

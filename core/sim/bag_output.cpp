@@ -9,6 +9,7 @@
 #include <sensor_msgs/PointCloud2.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <stdexcept>
@@ -46,7 +47,14 @@ struct BagSink::Impl {
   rosbag::Bag bag;
   bool open = false;
   uint32_t seq[6] = {0, 0, 0, 0, 0, 0};
+  std::string lidar_frame = "velodyne";
+  bool ouster_layout = false;
 };
+
+void BagSink::onStart(const SimulationInfo& info) {
+  impl_->lidar_frame = info.rig.lidar.frame_id;
+  impl_->ouster_layout = info.rig.lidar.cloud_layout == "ouster";
+}
 
 BagSink::BagSink(const std::string& path) : impl_(std::make_unique<Impl>()) {
   impl_->path = path;
@@ -87,31 +95,60 @@ void BagSink::onMeasurement(const Measurement& m, sod_time_ns arrival) {
       break;
     }
     case SOD_MEAS_POINT_CLOUD: {
-      // The velodyne_pointcloud PointXYZIRT layout: x, y, z float32 (0/4/8, padded to 16),
-      // intensity float32 (16), ring uint16 (20), time float32 [s since the stamp] (24); 32 bytes.
       sensor_msgs::PointCloud2 msg;
-      msg.header = header(m.t, "velodyne", impl_->seq[1]++);
+      msg.header = header(m.t, impl_->lidar_frame, impl_->seq[1]++);
       const uint32_t n = static_cast<uint32_t>(m.cloud.size());
       msg.height = 1;
       msg.width = n;
-      msg.fields = {field("x", 0, sensor_msgs::PointField::FLOAT32),
-                    field("y", 4, sensor_msgs::PointField::FLOAT32),
-                    field("z", 8, sensor_msgs::PointField::FLOAT32),
-                    field("intensity", 16, sensor_msgs::PointField::FLOAT32),
-                    field("ring", 20, sensor_msgs::PointField::UINT16),
-                    field("time", 24, sensor_msgs::PointField::FLOAT32)};
       msg.is_bigendian = false;
-      msg.point_step = 32;
-      msg.row_step = msg.point_step * n;
       msg.is_dense = true;
+      if (!impl_->ouster_layout) {
+        // The velodyne_pointcloud PointXYZIRT layout: x, y, z float32 (0/4/8, padded to 16),
+        // intensity float32 (16), ring uint16 (20), time float32 [s since the stamp] (24); 32 B.
+        msg.fields = {field("x", 0, sensor_msgs::PointField::FLOAT32),
+                      field("y", 4, sensor_msgs::PointField::FLOAT32),
+                      field("z", 8, sensor_msgs::PointField::FLOAT32),
+                      field("intensity", 16, sensor_msgs::PointField::FLOAT32),
+                      field("ring", 20, sensor_msgs::PointField::UINT16),
+                      field("time", 24, sensor_msgs::PointField::FLOAT32)};
+        msg.point_step = 32;
+      } else {
+        // ouster_ros's point layout: x, y, z float32 (0/4/8, padded to 16), intensity float32
+        // (16), t uint32 [ns since the stamp] (20), reflectivity uint16 (24), ring uint16 (26),
+        // ambient uint16 (28), range uint32 [mm] (32); 48 bytes.
+        msg.fields = {field("x", 0, sensor_msgs::PointField::FLOAT32),
+                      field("y", 4, sensor_msgs::PointField::FLOAT32),
+                      field("z", 8, sensor_msgs::PointField::FLOAT32),
+                      field("intensity", 16, sensor_msgs::PointField::FLOAT32),
+                      field("t", 20, sensor_msgs::PointField::UINT32),
+                      field("reflectivity", 24, sensor_msgs::PointField::UINT16),
+                      field("ring", 26, sensor_msgs::PointField::UINT16),
+                      field("ambient", 28, sensor_msgs::PointField::UINT16),
+                      field("range", 32, sensor_msgs::PointField::UINT32)};
+        msg.point_step = 48;
+      }
+      msg.row_step = msg.point_step * n;
       msg.data.assign(static_cast<size_t>(msg.row_step), 0);
       for (uint32_t i = 0; i < n; ++i) {
         uint8_t* p = msg.data.data() + static_cast<size_t>(i) * msg.point_step;
         std::memcpy(p, &m.cloud.xyz[3 * i], 12);
         std::memcpy(p + 16, &m.cloud.intensity[i], 4);
-        std::memcpy(p + 20, &m.cloud.ring[i], 2);
-        const float t = static_cast<float>(m.cloud.time_offset[i] * 1e-9);
-        std::memcpy(p + 24, &t, 4);
+        if (!impl_->ouster_layout) {
+          std::memcpy(p + 20, &m.cloud.ring[i], 2);
+          const float t = static_cast<float>(m.cloud.time_offset[i] * 1e-9);
+          std::memcpy(p + 24, &t, 4);
+        } else {
+          const uint32_t t = static_cast<uint32_t>(m.cloud.time_offset[i]);
+          const uint16_t reflectivity = static_cast<uint16_t>(m.cloud.intensity[i]);
+          const float* xyz = &m.cloud.xyz[3 * i];
+          const uint32_t range_mm = static_cast<uint32_t>(
+              std::lround(1000.0 * std::sqrt(double(xyz[0]) * xyz[0] + double(xyz[1]) * xyz[1] +
+                                             double(xyz[2]) * xyz[2])));
+          std::memcpy(p + 20, &t, 4);
+          std::memcpy(p + 24, &reflectivity, 2);
+          std::memcpy(p + 26, &m.cloud.ring[i], 2);
+          std::memcpy(p + 32, &range_mm, 4);
+        }
       }
       bag.write(topicFor("lidar"), rec, msg);
       break;

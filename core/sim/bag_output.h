@@ -18,6 +18,7 @@ class BagSink : public SimSink {
   BagSink& operator=(const BagSink&) = delete;
   void onMeasurement(const Measurement& m, sod_time_ns arrival) override;
   void onGroundTruth(const GroundTruthSample& g) override;
+  void onStart(const SimulationInfo& info) override;  // the LiDAR's frame and cloud layout
   void close();  // finishes the bag and renames it onto the path
 
  private:

@@ -93,17 +93,92 @@ Measurement ImuModel::sample(const Trajectory& traj, int64_t k, ImuTruth* truth)
   return m;
 }
 
-LidarModel::LidarModel(const LidarParams& p, uint64_t seed) : p_(p), rng_(seed, "lidar") {
-  if (p.rings < 1 || p.columns < 1 || !(p.rate_hz > 0.0)) {
-    throw std::invalid_argument("LidarModel: rings, columns and rate_hz must be positive");
+const std::vector<std::string>& lidarModelNames() {
+  static const std::vector<std::string> names = {"vlp16", "hdl64", "os128"};
+  return names;
+}
+
+LidarParams lidarModel(const std::string& name, const LidarParams& base) {
+  LidarParams p = base;
+  const LidarParams vlp16;
+  auto optics = [&](const LidarParams& m) {
+    p.model = m.model;
+    p.frame_id = m.frame_id;
+    p.rate_hz = m.rate_hz;
+    p.columns = m.columns;
+    p.min_elevation_deg = m.min_elevation_deg;
+    p.max_elevation_deg = m.max_elevation_deg;
+    p.rings = m.rings;
+    p.elevations_deg = m.elevations_deg;
+    p.laser_firing_dt_s = m.laser_firing_dt_s;
+    p.lasers_per_firing = m.lasers_per_firing;
+    p.range_noise_sigma = m.range_noise_sigma;
+    p.min_range = m.min_range;
+    p.max_range = m.max_range;
+    p.cloud_layout = m.cloud_layout;
+  };
+  if (name == "vlp16") {
+    optics(vlp16);
+  } else if (name == "hdl64") {
+    LidarParams m;
+    m.model = "hdl64";
+    m.frame_id = "velodyne";
+    m.rings = 64;
+    // Lower block: 32 lasers from -24.9 to -8.83 deg (~0.52 deg apart); upper block: 32 from
+    // -8.33 to +2.0 deg (~0.33 deg apart), as the HDL-64E S2's two laser blocks.
+    for (int i = 0; i < 32; ++i) m.elevations_deg.push_back(-24.9 + (24.9 - 8.83) * i / 31.0);
+    for (int i = 0; i < 32; ++i) m.elevations_deg.push_back(-8.33 + (8.33 + 2.0) * i / 31.0);
+    m.min_elevation_deg = -24.9;
+    m.max_elevation_deg = 2.0;
+    m.columns = 2083;  // 0.1728 deg at 10 Hz
+    m.laser_firing_dt_s = 1.44e-6;
+    m.lasers_per_firing = 2;  // one upper and one lower laser at a time
+    m.range_noise_sigma = 0.02;
+    m.min_range = 0.9;
+    m.max_range = 120.0;
+    optics(m);
+  } else if (name == "os128") {
+    LidarParams m;
+    m.model = "os128";
+    m.frame_id = "os_lidar";
+    m.rings = 128;
+    m.min_elevation_deg = -22.5;
+    m.max_elevation_deg = 22.5;
+    m.columns = 2048;
+    m.laser_firing_dt_s = 0.0;
+    m.lasers_per_firing = 128;  // a column's beams fire at once
+    m.range_noise_sigma = 0.025;
+    m.min_range = 0.5;
+    m.max_range = 120.0;
+    m.cloud_layout = "ouster";
+    optics(m);
+  } else {
+    std::string known;
+    for (const auto& n : lidarModelNames()) known += (known.empty() ? "" : ", ") + n;
+    throw std::invalid_argument("unknown LiDAR model '" + name + "' (valid: " + known + ")");
   }
-  // VLP-16 firing order interleaves low and high lasers (-15, 1, -13, 3, ...); as rings sorted
-  // by elevation that is 0, 8, 1, 9, ... for 16 lasers.
+  return p;
+}
+
+LidarModel::LidarModel(const LidarParams& p, uint64_t seed) : p_(p), rng_(seed, "lidar") {
+  if (p.rings < 1 || p.columns < 1 || !(p.rate_hz > 0.0) || p.lasers_per_firing < 1) {
+    throw std::invalid_argument(
+        "LidarModel: rings, columns, lasers_per_firing and rate_hz must be positive");
+  }
+  if (!p.elevations_deg.empty() && static_cast<int>(p.elevations_deg.size()) != p.rings) {
+    throw std::invalid_argument("LidarModel: elevations_deg must list one angle per ring");
+  }
+  if (p.cloud_layout != "velodyne" && p.cloud_layout != "ouster") {
+    throw std::invalid_argument("LidarModel: cloud_layout must be velodyne or ouster");
+  }
+  // The firing order interleaves low and high lasers (VLP-16: -15, 1, -13, 3, ...; as rings
+  // sorted by elevation 0, 8, 1, 9, ...; HDL-64E: lower laser k with upper laser k).
   const int half = (p.rings + 1) / 2;
   for (int i = 0; i < p.rings; ++i) firing_order_.push_back((i % 2 == 0) ? i / 2 : half + i / 2);
 }
 
 double LidarModel::elevationRad(int ring) const {
+  if (!p_.elevations_deg.empty()) return p_.elevations_deg[ring] * kDeg;
   if (p_.rings == 1) return p_.min_elevation_deg * kDeg;
   return (p_.min_elevation_deg +
           (p_.max_elevation_deg - p_.min_elevation_deg) * ring / (p_.rings - 1)) *
@@ -125,6 +200,8 @@ Measurement LidarModel::sweep(const Trajectory& traj, const World& world, double
   auto& cl = m.cloud;
   cl.xyz.reserve(3 * p_.columns * p_.rings);
   RayHit hit;
+  Eigen::Matrix3d R_W_L;
+  Eigen::Vector3d o_W;
   for (int c = 0; c < p_.columns; ++c) {
     const double t_col = t_start + c * col_dt;
     const TrajectoryState s = traj.evaluate(t_col);
@@ -133,17 +210,24 @@ Measurement LidarModel::sweep(const Trajectory& traj, const World& world, double
     const double ca = std::cos(az), sa = std::sin(az);
     for (int i = 0; i < p_.rings; ++i) {
       const int ring = firing_order_[i];
-      const double dt_fire = i * p_.laser_firing_dt_s;
-      // Within 35 us the first-order propagation of the column pose is exact to ~1e-9 m.
-      const Eigen::Matrix3d R_W_B =
-          s.R_W_B * Eigen::AngleAxisd(s.omega_B.norm() * dt_fire, s.omega_B.norm() > 0
-                                                                      ? s.omega_B.normalized()
-                                                                      : Eigen::Vector3d::UnitZ())
-                        .toRotationMatrix();
-      const Eigen::Vector3d p_W_B = s.p_W + s.v_W * dt_fire;
+      const int group = i / p_.lasers_per_firing;
+      const double dt_fire = group * p_.laser_firing_dt_s;
+      if (i % p_.lasers_per_firing == 0) {
+        // The pose of this firing group. Within 35 us the first-order propagation of the
+        // column pose is exact to ~1e-9 m.
+        const Eigen::Matrix3d R_W_B =
+            dt_fire == 0.0
+                ? s.R_W_B
+                : Eigen::Matrix3d(s.R_W_B * Eigen::AngleAxisd(s.omega_B.norm() * dt_fire,
+                                                              s.omega_B.norm() > 0
+                                                                  ? s.omega_B.normalized()
+                                                                  : Eigen::Vector3d::UnitZ())
+                                                .toRotationMatrix());
+        const Eigen::Vector3d p_W_B = s.p_W + s.v_W * dt_fire;
+        R_W_L = R_W_B * R_B_L;
+        o_W = p_W_B + R_W_B * p_.T_B_L.translation;
+      }
       const Eigen::Vector3d d_L(cos_el[ring] * ca, cos_el[ring] * sa, sin_el[ring]);
-      const Eigen::Matrix3d R_W_L = R_W_B * R_B_L;
-      const Eigen::Vector3d o_W = p_W_B + R_W_B * p_.T_B_L.translation;
       const Eigen::Vector3d d_W = R_W_L * d_L;
       double range = std::numeric_limits<double>::infinity();
       double intensity = 0.0;

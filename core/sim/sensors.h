@@ -65,16 +65,24 @@ class ImuModel {
   Eigen::Vector3d b_a_, b_g_;
 };
 
-// Velodyne VLP-16: 16 lasers at -15..+15 deg in 2 deg steps, spinning at 10 Hz with 0.2 deg
-// azimuth resolution (1800 firing columns of 55.56 us; lasers fire 2.304 us apart inside a
-// column), 100 m range, +-3 cm accuracy (here Gaussian sigma 2 cm).
+// A spinning LiDAR. The defaults are a Velodyne VLP-16: 16 lasers at -15..+15 deg in 2 deg
+// steps, spinning at 10 Hz with 0.2 deg azimuth resolution (1800 firing columns of 55.56 us;
+// lasers fire 2.304 us apart inside a column), 100 m range, +-3 cm accuracy (here Gaussian
+// sigma 2 cm). lidarModel() gives the other models (`superodom simulate --lidar`).
 struct LidarParams {
+  std::string model = "vlp16";
   std::string frame_id = "velodyne";
   double rate_hz = 10.0;
   int columns = 1800;  // 360 / 0.2 deg
   double min_elevation_deg = -15.0, max_elevation_deg = 15.0;
   int rings = 16;
+  // Laser elevations [deg], ascending (ring 0 = lowest); empty: `rings` evenly spaced between
+  // min_elevation_deg and max_elevation_deg.
+  std::vector<double> elevations_deg;
   double laser_firing_dt_s = 2.304e-6;
+  // Lasers that fire at the same instant (a firing group); groups follow each other by
+  // laser_firing_dt_s inside a column.
+  int lasers_per_firing = 1;
   double range_noise_sigma = 0.02;  // [m]
   double min_range = 0.4, max_range = 100.0;
   double dropout_probability = 0.003;  // random missing returns
@@ -82,9 +90,25 @@ struct LidarParams {
   // Airborne obscurants (dust scenario): spurious near returns in [dust_min, dust_max] [m].
   double dust_return_probability = 0.0;
   double dust_min_range = 0.5, dust_max_range = 2.0;
+  // PointCloud2 layout in the bag: "velodyne" (velodyne_pointcloud's x y z intensity ring time,
+  // time float32 [s]) or "ouster" (ouster_ros's x y z intensity t reflectivity ring ambient
+  // range, t uint32 [ns]).
+  std::string cloud_layout = "velodyne";
   Extrinsic T_B_L;
   double time_offset_s = 0.0;
 };
+
+// The LiDAR models the simulator knows: "vlp16" (Velodyne VLP-16, the default), "hdl64"
+// (Velodyne HDL-64E S2-like: 64 lasers from +2 to -24.9 deg, upper block of 32 at ~1/3 deg
+// and lower block at ~1/2 deg spacing, 2083 columns at 10 Hz (0.173 deg), an upper and a lower
+// laser firing together every 1.44 us, 120 m, sigma 2 cm: ~130k returns per sweep indoors),
+// "os128" (Ouster OS1-128-like: 128 beams evenly over 45 deg, 2048 columns at 10 Hz, all beams
+// of a column at once, 0.5-120 m, sigma 2.5 cm, ouster_ros layout: ~260k returns indoors).
+// Returns `base` with the model's optics, scan pattern and layout; the mounting (T_B_L, time
+// offset) and the scenario's obscurants are kept. Throws std::invalid_argument on an unknown
+// name, listing the known ones.
+LidarParams lidarModel(const std::string& name, const LidarParams& base);
+const std::vector<std::string>& lidarModelNames();
 
 // One sweep: rays cast from the pose at each firing time (motion distortion), points expressed
 // in L at their own firing time, per-point time offset (ns since the sweep stamp) and ring

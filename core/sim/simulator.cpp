@@ -60,6 +60,7 @@ class TeeSink : public SimSink {
   void onMeasurement(const Measurement& m, sod_time_ns arrival) override {
     bag_.onMeasurement(m, arrival);
   }
+  void onStart(const SimulationInfo& info) override { bag_.onStart(info); }
   void onGroundTruth(const GroundTruthSample& g) override {
     bag_.onGroundTruth(g);
     if (keep_gt_) {
@@ -157,6 +158,7 @@ static void applyOptions(const SimulateOptions& o, Scenario& s, SimulationInfo& 
   if (info.duration_s > 3600.0) throw std::invalid_argument("duration must be <= 3600 s");
   info.seed = o.seed;
   SensorRig& rig = s.rig;
+  if (!o.lidar_model.empty()) rig.lidar = lidarModel(o.lidar_model, rig.lidar);
   CameraParams& cam = rig.camera;
   if (o.camera_model == "fisheye") {
     cam.model = CameraParams::Model::kFisheyeEquidistant;
@@ -276,6 +278,7 @@ SimulationInfo simulate(const SimulateOptions& o, SimSink& sink) {
   const bool enabled[kNumStreams] = {true, info.has_lidar, info.has_camera, info.has_wheel,
                                      info.has_gnss};
   Eigen::Vector3d prev_p = traj.evaluate(0.0).p_W;
+  sink.onStart(info);
   while (true) {
     int best = -1;
     double best_t = std::numeric_limits<double>::infinity();

@@ -32,6 +32,7 @@ struct SimulateOptions {
   // Wheel slip stretches that replace the ones drawn from the seed (slip tests); unset = drawn,
   // empty = none. Every other output stays the same for the seed. See parseWheelSlip.
   std::optional<std::vector<SlipInterval>> wheel_slips;
+  std::string lidar_model;  // "" = the scenario's (VLP-16) | a name of lidarModelNames()
 };
 
 // One `--wheel-slip` value, START:END[:FACTOR[:YAW_RATE]]: over [START, END) s of trajectory time
@@ -72,6 +73,8 @@ class SimSink {
   // `arrival`: when the data is complete (a sweep's end), the order the sink receives them in.
   virtual void onMeasurement(const Measurement& m, sod_time_ns arrival) = 0;
   virtual void onGroundTruth(const GroundTruthSample& g) = 0;
+  // Called once before the first measurement, with the resolved rig (e.g. the LiDAR's layout).
+  virtual void onStart(const SimulationInfo& /*info*/) {}
 };
 
 // Resolves defaults and validates (throws std::invalid_argument with the reason).

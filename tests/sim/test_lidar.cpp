@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
+#include <cmath>
+#include <set>
 
 #include "core/sim/scenario.h"
 #include "core/sim/sensors.h"
@@ -186,4 +188,69 @@ TEST(Lidar, DustAddsNearSpuriousReturns) {
   const double fc = nearFraction(clean.sweep(traj, s.world, 8.0));
   EXPECT_GT(fd - fc, 0.04);  // ~6% of rays return from the dust
   EXPECT_LT(fd - fc, 0.08);
+}
+
+// The dense models (`simulate --lidar hdl64|os128`): beam pattern, point counts indoors, the
+// firing groups' times, and the wall still exact when each point is placed at its own time.
+TEST(Lidar, DenseModelsScanPatternAndCounts) {
+  const Scenario s = makeScenario("corridor");
+  const Trajectory traj = makeScenarioTrajectory(s, "walk", 10.0);
+  struct Expect {
+    const char* name;
+    int rings;
+    int columns;
+    double lo_deg, hi_deg;
+    size_t min_points, max_points;
+  };
+  for (const Expect& e : {Expect{"hdl64", 64, 2083, -24.9, 2.0, 100000, 133312},
+                          Expect{"os128", 128, 2048, -22.5, 22.5, 230000, 262144}}) {
+    SCOPED_TRACE(e.name);
+    const LidarParams p = lidarModel(e.name, s.rig.lidar);
+    EXPECT_EQ(p.rings, e.rings);
+    EXPECT_EQ(p.columns, e.columns);
+    // The mounting is the scenario's, only the optics change.
+    EXPECT_TRUE(p.T_B_L.translation.isApprox(s.rig.lidar.T_B_L.translation));
+    LidarModel lidar(p, 3);
+    EXPECT_NEAR(lidar.elevationRad(0) * 180.0 / M_PI, e.lo_deg, 1e-9);
+    EXPECT_NEAR(lidar.elevationRad(e.rings - 1) * 180.0 / M_PI, e.hi_deg, 1e-9);
+    for (int r = 1; r < e.rings; ++r) ASSERT_GT(lidar.elevationRad(r), lidar.elevationRad(r - 1));
+    const auto m = lidar.sweep(traj, s.world, 4.0);
+    // Indoors almost every ray returns (dropouts, grazing walls and min_range excepted).
+    EXPECT_GE(m.cloud.size(), e.min_points);
+    EXPECT_LE(m.cloud.size(), e.max_points);
+    std::vector<int> per_ring(e.rings, 0);
+    int64_t tmax = 0;
+    for (size_t i = 0; i < m.cloud.size(); ++i) {
+      ASSERT_LT(m.cloud.ring[i], e.rings);
+      ++per_ring[m.cloud.ring[i]];
+      tmax = std::max(tmax, m.cloud.time_offset[i]);
+    }
+    for (int r = 0; r < e.rings; ++r) EXPECT_GT(per_ring[r], e.columns / 2) << "ring " << r;
+    EXPECT_LT(tmax, 100'000'000);
+    EXPECT_GT(tmax, 99'000'000);
+  }
+  // Ouster: all beams of a column fire at once, so a column's points share one time.
+  const LidarParams os = lidarModel("os128", s.rig.lidar);
+  EXPECT_EQ(os.cloud_layout, "ouster");
+  LidarModel lidar(os, 3);
+  const auto m = lidar.sweep(traj, s.world, 4.0);
+  std::set<int64_t> times(m.cloud.time_offset.begin(), m.cloud.time_offset.end());
+  EXPECT_LE(times.size(), 2048u);
+  EXPECT_GT(times.size(), 2000u);
+  EXPECT_THROW(lidarModel("hdl32", s.rig.lidar), std::invalid_argument);
+  try {
+    lidarModel("hdl32", s.rig.lidar);
+  } catch (const std::invalid_argument& ex) {
+    EXPECT_NE(std::string(ex.what()).find("vlp16, hdl64, os128"), std::string::npos) << ex.what();
+  }
+}
+
+// The VLP-16 default is the model "vlp16": naming it changes nothing.
+TEST(Lidar, Vlp16ModelIsTheDefault) {
+  const Scenario s = makeScenario("courtyard");
+  const Trajectory traj = makeScenarioTrajectory(s, "walk", 10.0);
+  LidarModel a(s.rig.lidar, 1), b(lidarModel("vlp16", s.rig.lidar), 1);
+  const auto ma = a.sweep(traj, s.world, 5.0), mb = b.sweep(traj, s.world, 5.0);
+  EXPECT_EQ(ma.cloud.xyz, mb.cloud.xyz);
+  EXPECT_EQ(ma.cloud.time_offset, mb.cloud.time_offset);
 }

@@ -14,6 +14,7 @@
 #include <map>
 #include <sstream>
 
+#include "core/io/ros_message_convert.h"
 #include "core/sim/random.h"
 #include "core/sim/simulator.h"
 
@@ -254,4 +255,45 @@ TEST(Run, DescribeScenarioListsSensorsAndExtrinsics) {
     EXPECT_NE(d.find("time offset"), std::string::npos) << name;
   }
   EXPECT_NE(describeScenario("courtyard").find("/fix"), std::string::npos);
+}
+
+// `--lidar os128` writes ouster_ros's point layout (t in ns, ring at 26, 48-byte points); the
+// bag's clouds decode through the ROS conversion layer to exactly the simulated sweeps.
+TEST(Run, OusterLayoutDecodesToTheSimulatedSweeps) {
+  SimulateOptions o = shortRun("corridor", 4, 0.35);
+  o.enable_camera = o.enable_wheel = o.enable_gnss = false;
+  o.lidar_model = "os128";
+  const SimulatedRun run = simulateInMemory(o);
+  std::vector<const superodom::Measurement*> sweeps;
+  for (const auto& m : run.measurements)
+    if (m.kind == SOD_MEAS_POINT_CLOUD) sweeps.push_back(&m);
+  ASSERT_EQ(sweeps.size(), 3u);
+
+  o.out_bag = tmpPath("os128.bag");
+  std::ostringstream log, err;
+  ASSERT_EQ(runSimulate(o, log, err), 0) << err.str();
+  rosbag::Bag bag(o.out_bag, rosbag::bagmode::Read);
+  size_t k = 0;
+  for (const rosbag::MessageInstance& mi : rosbag::View(bag)) {
+    auto pc = mi.instantiate<sensor_msgs::PointCloud2>();
+    if (!pc) continue;
+    ASSERT_LT(k, sweeps.size());
+    EXPECT_EQ(pc->header.frame_id, "os_lidar");
+    EXPECT_EQ(pc->point_step, 48u);
+    ASSERT_EQ(pc->fields.size(), 9u);
+    EXPECT_EQ(pc->fields[4].name, "t");
+    EXPECT_EQ(pc->fields[6].name, "ring");
+    superodom::Measurement decoded;
+    std::string why;
+    ASSERT_TRUE(superodom::rosmsg::fromPointCloud2(*pc, decoded, why)) << why;
+    const auto& truth = sweeps[k]->cloud;
+    EXPECT_GT(truth.size(), 200000u);  // indoors nearly every one of the 262,144 rays returns
+    EXPECT_EQ(decoded.cloud.xyz, truth.xyz);
+    EXPECT_EQ(decoded.cloud.time_offset, truth.time_offset);
+    EXPECT_EQ(decoded.cloud.ring, truth.ring);
+    ++k;
+  }
+  EXPECT_EQ(k, 3u);
+  bag.close();
+  std::remove(o.out_bag.c_str());
 }
