@@ -1,12 +1,15 @@
 // superodom: the command-line front end. Every subcommand prints one clear line on error and
 // exits non-zero.
 #include "core/app/commands.h"
+#include "core/host/plugin_guard.h"
 
 #include <CLI/CLI.hpp>
 
 #include <iostream>
 
 int main(int argc, char** argv) {
+  // A plugin that crashes or calls exit() is named before the process ends.
+  superodom::installPluginCrashReport("superodom");
   CLI::App app{"superodom " SUPERODOM_VERSION
                " - IMU-centric multi-sensor odometry (Super Odometry) with run-time plugins"};
   app.set_version_flag("--version", std::string("superodom ") + SUPERODOM_VERSION +

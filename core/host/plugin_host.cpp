@@ -1,5 +1,7 @@
 #include "core/host/plugin_host.h"
 
+#include "core/host/plugin_guard.h"
+
 #define BOOST_DLL_USE_STD_FS
 #include <boost/dll/runtime_symbol_info.hpp>
 #include <boost/dll/shared_library.hpp>
@@ -234,6 +236,12 @@ std::shared_ptr<PluginLibrary> PluginLibrary::load(const fs::path& path) {
   std::shared_ptr<PluginLibrary> lib(new PluginLibrary());
   lib->impl_ = std::make_unique<Impl>();
   lib->path_ = fs::absolute(path, ec);
+  // Static constructors and the entry function run inside the library: name it if they crash.
+  const std::string lib_path = lib->path_.string();
+  PluginCall loading;
+  loading.library = lib_path.c_str();
+  loading.call = "library load";
+  PluginCallScope scope(&loading);
   try {
     // RTLD_LOCAL (the default) keeps each plugin's symbols private to it.
     lib->impl_->library.load(path, boost::dll::load_mode::default_mode);
@@ -249,6 +257,8 @@ std::shared_ptr<PluginLibrary> PluginLibrary::load(const fs::path& path) {
   } catch (const std::exception& e) {
     throw PluginHostError("'" + where + "': cannot resolve the entry symbol: " + e.what());
   }
+  registerPluginLibraryCode(lib_path);
+  loading.call = SOD_PLUGIN_ENTRY_SYMBOL;
   const sod_plugin_descriptor* d = entry();
   if (!d) throw PluginHostError("'" + where + "': the entry symbol returned no descriptor");
   // The handshake reads only the leading fields that every ABI major shares.
@@ -459,6 +469,30 @@ int32_t hostPublishProduct(void* ctx, const sod_product* product) {
   return c->services->publishProduct(c->name, p);
 }
 
+}  // namespace
+
+sod_time_ns measurementTime(const sod_measurement& m) {
+  if (!m.payload) return 0;
+  switch (m.kind) {
+    case SOD_MEAS_IMU:
+      return static_cast<const sod_imu_sample*>(m.payload)->t;
+    case SOD_MEAS_POINT_CLOUD:
+      return static_cast<const sod_point_cloud*>(m.payload)->t;
+    case SOD_MEAS_IMAGE:
+      return static_cast<const sod_image_frame*>(m.payload)->t;
+    case SOD_MEAS_WHEEL:
+      return static_cast<const sod_wheel_odometry*>(m.payload)->t;
+    case SOD_MEAS_GNSS:
+      return static_cast<const sod_gnss_fix*>(m.payload)->t;
+    case SOD_MEAS_GENERIC:
+      return static_cast<const sod_generic_payload*>(m.payload)->t;
+    default:
+      return 0;
+  }
+}
+
+namespace {
+
 // The plugin's err buffer, read within its capacity: a plugin that breaks the ABI's rule (a
 // NUL-terminated message of at most err_cap bytes) must not make the host read past the buffer.
 std::string messageOf(const char* buf, size_t cap) {
@@ -488,7 +522,10 @@ PluginInstance::PluginInstance(std::shared_ptr<PluginLibrary> library, std::stri
   api_.report_health = &hostReportHealth;
   api_.get_extrinsic = &hostGetExtrinsic;
   api_.publish_product = &hostPublishProduct;
+  library_path_ = library_->path().string();
   char err[kErrorCapacity] = {0};
+  const PluginCall call = callInfo("create");
+  PluginCallScope scope(&call);
   const int32_t st = descriptor().create(&api_, params_json.c_str(), &instance_, err, sizeof(err));
   if (st != SOD_OK || !instance_) {
     instance_ = nullptr;
@@ -506,14 +543,26 @@ PluginInstance::~PluginInstance() {
       // Destruction must proceed; the error was the plugin's and stop() already reported it.
     }
   }
+  const PluginCall call = callInfo("destroy");
+  PluginCallScope scope(&call);
   descriptor().destroy(instance_);
   instance_ = nullptr;
+}
+
+PluginCall PluginInstance::callInfo(const char* what) const {
+  PluginCall c;
+  c.instance = name_.c_str();
+  c.library = library_path_.c_str();
+  c.call = what;
+  return c;
 }
 
 void PluginInstance::start() {
   if (started_) return;
   if (descriptor().start) {
     char err[kErrorCapacity] = {0};
+    const PluginCall call = callInfo("start");
+    PluginCallScope scope(&call);
     if (descriptor().start(instance_, err, sizeof(err)) != SOD_OK)
       throw PluginHostError("plugin '" + name_ + "': start failed: " + messageOf(err, sizeof(err)));
   }
@@ -522,6 +571,10 @@ void PluginInstance::start() {
 
 sod_status PluginInstance::process(const sod_measurement& m, std::string* error) {
   char err[kErrorCapacity] = {0};
+  PluginCall call = callInfo("on_measurement");
+  call.sensor = m.sensor;
+  call.t = measurementTime(m);
+  PluginCallScope scope(&call);
   const int32_t st = descriptor().on_measurement(instance_, &m, err, sizeof(err));
   if (st != SOD_OK && error) *error = messageOf(err, sizeof(err));
   return static_cast<sod_status>(st);
@@ -532,6 +585,8 @@ void PluginInstance::stop() {
   started_ = false;
   if (descriptor().stop) {
     char err[kErrorCapacity] = {0};
+    const PluginCall call = callInfo("stop");
+    PluginCallScope scope(&call);
     if (descriptor().stop(instance_, err, sizeof(err)) != SOD_OK)
       throw PluginHostError("plugin '" + name_ + "': stop failed: " + messageOf(err, sizeof(err)));
   }

@@ -5,6 +5,8 @@
 // until every instance created from it has been destroyed.
 #pragma once
 
+#include "core/host/plugin_guard.h"
+
 #include <superodom/plugin_abi.h>
 
 #include <filesystem>
@@ -123,13 +125,18 @@ class PluginInstance {
   struct Context;  // what sod_host_api::ctx points to (defined in plugin_host.cpp)
 
  private:
+  PluginCall callInfo(const char* what) const;
   std::shared_ptr<PluginLibrary> library_;
   std::string name_;
+  std::string library_path_;
   std::unique_ptr<Context> context_;
   sod_host_api api_{};
   void* instance_ = nullptr;
   bool started_ = false;
 };
+
+// The stamp of a measurement's payload [ns] (0 without one).
+sod_time_ns measurementTime(const sod_measurement& m);
 
 // Human-readable names of the bits in a consumes/emits mask ("imu,point_cloud").
 std::string measurementKindNames(uint32_t mask);

@@ -10,3 +10,7 @@ superodom_add_test(test_hardening SOURCES test_hardening.cpp
 add_dependencies(test_hardening superodom superodom_plugin_zupt
   superodom_plugin_unterminated_text superodom_plugin_extreme_factor superodom_plugin_lidar
   superodom_plugin_wheel superodom_plugin_visual)
+
+superodom_add_test(test_containment SOURCES test_containment.cpp
+  LIBS nlohmann_json::nlohmann_json LABELS integration)
+add_dependencies(test_containment superodom superodom_plugin_zupt superodom_plugin_misbehaving)

@@ -18,3 +18,4 @@ add_dependencies(test_plugin_host superodom_plugin_wrong_abi superodom_plugin_th
   superodom_not_a_plugin)
 target_compile_definitions(test_plugin_host PRIVATE
   SUPERODOM_TEST_PLUGIN_DIR="${CMAKE_BINARY_DIR}/lib/superodom/test_plugins")
+superodom_add_plugin(misbehaving TEST_ONLY SOURCES plugins/misbehaving_plugin.c)
