@@ -7,6 +7,7 @@
 #include <Eigen/Eigenvalues>
 
 #include <cmath>
+#include <sstream>
 
 namespace superodom {
 namespace lidar {
@@ -171,6 +172,19 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
     T_init = T_M_L_prev_ * (T_M_L_prev2_.inverse() * T_M_L_prev_);
   } else {
     T_init = T_M_L_prev_;
+  }
+
+  if (ds.empty()) {
+    // Nothing to register (an empty sweep, every return inside min_range or beyond max_range,
+    // non-finite coordinates): as for a failed registration, the prediction carries the pose.
+    std::ostringstream why;
+    why << "no usable point: " << out.points_in << " in, " << out.points_filtered << " within ["
+        << params_.min_range << ", " << params_.max_range
+        << "] m and finite; pose carried by the prediction";
+    out.problem = why.str();
+    out.T_M_B = T_init * T_L_B_;
+    remember(T_init);
+    return out;
   }
 
   // 4. PCA features and multi-metric ICP against the map. The registration uses at most

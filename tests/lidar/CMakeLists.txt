@@ -17,3 +17,6 @@ superodom_add_test(test_lidar_memory SOURCES test_lidar_memory.cpp
 # The PLY/PCD reader of superodom-lidar-align against garbage, lying and truncated files.
 superodom_add_test(test_lidar_point_cloud_io SOURCES test_point_cloud_io.cpp LIBS superodom_lidar_core)
 add_dependencies(test_lidar_point_cloud_io superodom-lidar-align)
+# Zero, too-near, NaN, 2-million-point and reversed-time sweeps amid good ones (core/sim sweeps).
+superodom_add_test(test_lidar_bad_sweeps SOURCES test_lidar_bad_sweeps.cpp
+  LIBS superodom_lidar_core superodom_sim)
