@@ -103,7 +103,7 @@ void BM_EvalPipeline(benchmark::State& state) {
     }
     const auto aligned = applyAlignment(alignUmeyama(pe, pg, false), e);
     benchmark::DoNotOptimize(computeAte(aligned, g).translation.rmse);
-    benchmark::DoNotOptimize(computeRpe(aligned, g, 1.0, RpeUnit::kMeters).translation.rmse);
+    benchmark::DoNotOptimize(computeRpe(aligned, g, RpeOptions{}).translation.rmse);
   }
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(n));
 }

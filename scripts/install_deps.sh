@@ -8,7 +8,7 @@ PACKAGES=(
   nlohmann-json3-dev libspdlog-dev libcli11-dev libgeographiclib-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   librosbag-storage-dev librcpputils-dev librcutils-dev libsensor-msgs-dev libnav-msgs-dev
-  libgeometry-msgs-dev python3-rosbag
+  libgeometry-msgs-dev python3-rosbag python3-numpy python3-scipy
   slurm-wlm munge
   cyclonedds-dev cyclonedds-tools libsqlite3-dev
   libroscpp-dev libtf2-ros-dev libtopic-tools-dev libdiagnostic-msgs-dev libtf2-msgs-dev

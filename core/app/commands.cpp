@@ -140,14 +140,28 @@ void registerEval(CLI::App& app) {
   auto* cmd = app.add_subcommand(
       "eval", "Evaluate an estimated trajectory against ground truth (ATE, RPE)");
   static EvalOptions opt;
-  cmd->add_option("--est", opt.est, "Estimated trajectory")->required();
-  cmd->add_option("--gt", opt.gt, "Ground-truth trajectory")->required();
-  cmd->add_option("--format", opt.format, "tum | kitti | euroc")
+  cmd->add_option("--est", opt.est,
+                  "Estimated trajectory: a file, BAG:TOPIC (PoseStamped, "
+                  "PoseWithCovarianceStamped, Odometry) or BAG:/tf:PARENT.CHILD")
+      ->required();
+  cmd->add_option("--gt", opt.gt, "Ground-truth trajectory (as --est)")->required();
+  cmd->add_option("--format", opt.format, "Trajectory files: tum | kitti | euroc")
       ->check(CLI::IsMember({"tum", "kitti", "euroc"}));
   cmd->add_option("--align", opt.align, "se3 | sim3 | posyaw | none")
       ->check(CLI::IsMember({"se3", "sim3", "posyaw", "none"}));
-  cmd->add_option("--rpe-delta", opt.rpe_delta, "RPE step")->check(CLI::PositiveNumber);
-  cmd->add_option("--rpe-unit", opt.rpe_unit, "m | frames")->check(CLI::IsMember({"m", "frames"}));
+  cmd->add_option("--rpe-delta", opt.rpe_delta, "RPE step (evo_rpe -d)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--rpe-unit", opt.rpe_unit, "m (path length) | f (frames) (evo_rpe -u)")
+      ->check(CLI::IsMember({"m", "f", "frames"}));
+  cmd->add_flag("--all-pairs", opt.rpe_all_pairs,
+                "RPE over every pair at the step, not consecutive pairs (evo_rpe --all_pairs)");
+  cmd->add_flag("--pairs-from-reference", opt.rpe_pairs_from_reference,
+                "Path lengths of the ground truth, not of the aligned estimate "
+                "(evo_rpe --pairs_from_reference)");
+  cmd->add_option("--rpe-delta-tol", opt.rpe_delta_tol,
+                  "All pairs in metres: accepted |path - step| as a fraction of the step "
+                  "(evo_rpe -t)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--max-time-diff", opt.max_time_diff, "Association tolerance [s]");
   cmd->add_option("--gt-times", opt.gt_times, "KITTI times file");
   cmd->add_flag("--json", opt.json, "JSON output");

@@ -1,5 +1,5 @@
 # superodom_eval: trajectory evaluation (association, alignment, ATE, RPE, plots) and the
-# `eval` / `gnss-track` commands.
+# `eval` / `gnss-track` commands; trajectories from files or bag topics.
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 # Debian ships GeographicLib without a CMake config; its FindGeographicLib.cmake lives in
 # /usr/share/cmake/geographiclib.
@@ -13,6 +13,7 @@ add_library(superodom_eval STATIC
   plot_canvas.cpp
   trajectory_plot.cpp
   eval_command.cpp
+  bag_trajectory.cpp
   gnss_track.cpp)
 target_include_directories(superodom_eval PUBLIC ${PROJECT_SOURCE_DIR})
 target_include_directories(superodom_eval SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIR})

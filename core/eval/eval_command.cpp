@@ -8,6 +8,7 @@
 #include <exception>
 #include <nlohmann/json.hpp>
 
+#include "core/eval/bag_trajectory.h"
 #include "core/eval/trajectory_eval.h"
 #include "core/eval/trajectory_plot.h"
 #include "core/io/trajectory_io.h"
@@ -38,6 +39,35 @@ std::vector<StampedPose> readFor(const std::string& path, const std::string& for
   throw std::invalid_argument("unknown --format '" + format + "' (expected tum, kitti or euroc)");
 }
 
+// A trajectory as read: the poses and, for a KITTI file, its rotation matrices as written (evo
+// evaluates those, not their projection onto SO(3)).
+struct Loaded {
+  std::vector<StampedPose> poses;
+  std::vector<Eigen::Matrix3d> raw_rotations;
+  bool kitti_file = false;
+};
+
+Loaded load(const std::string& text, const std::string& format, bool is_gt,
+            const std::string& times) {
+  Loaded l;
+  if (const auto spec = parseBagTrajectorySpec(text)) {
+    l.poses = readBagTrajectory(*spec);
+  } else if (format == "kitti") {
+    l.poses = readKittiTrajectory(text, times, &l.raw_rotations);
+    l.kitti_file = true;
+  } else {
+    l.poses = readFor(text, format, is_gt, times);
+  }
+  return l;
+}
+
+PoseMatrix matrixOf(const Loaded& l, size_t i) {
+  PoseMatrix m;
+  m.R = l.raw_rotations.empty() ? l.poses[i].q.toRotationMatrix() : l.raw_rotations[i];
+  m.p = l.poses[i].p;
+  return m;
+}
+
 nlohmann::json statsJson(const ErrorStats& s) {
   return {{"count", s.count}, {"rmse", s.rmse}, {"mean", s.mean}, {"median", s.median},
           {"std", s.std},     {"min", s.min},   {"max", s.max}};
@@ -58,35 +88,48 @@ int runEval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
       throw std::invalid_argument("both --est and --gt are required");
     }
     const AlignmentMode mode = parseAlignmentMode(o.align);
-    RpeUnit unit;
+    RpeOptions rpe_opt;
     if (o.rpe_unit == "m") {
-      unit = RpeUnit::kMeters;
-    } else if (o.rpe_unit == "frames") {
-      unit = RpeUnit::kFrames;
+      rpe_opt.unit = RpeUnit::kMeters;
+    } else if (o.rpe_unit == "f" || o.rpe_unit == "frames") {
+      rpe_opt.unit = RpeUnit::kFrames;
     } else {
-      throw std::invalid_argument("unknown --rpe-unit '" + o.rpe_unit + "' (expected m or frames)");
+      throw std::invalid_argument("unknown --rpe-unit '" + o.rpe_unit + "' (expected m or f)");
     }
     if (!(o.rpe_delta > 0.0)) throw std::invalid_argument("--rpe-delta must be > 0");
+    if (rpe_opt.unit == RpeUnit::kFrames && o.rpe_delta != std::floor(o.rpe_delta)) {
+      throw std::invalid_argument("--rpe-delta in frames must be a whole number");
+    }
+    if (!(o.rpe_delta_tol >= 0.0)) throw std::invalid_argument("--rpe-delta-tol must be >= 0");
+    rpe_opt.delta = o.rpe_delta;
+    rpe_opt.all_pairs = o.rpe_all_pairs;
+    rpe_opt.pairs_from_reference = o.rpe_pairs_from_reference;
+    rpe_opt.delta_tol = o.rpe_delta_tol;
     if (!(o.max_time_diff >= 0.0)) throw std::invalid_argument("max time difference must be >= 0");
 
-    const auto est_all = readFor(o.est, o.format, false, o.gt_times);
-    const auto gt_all = readFor(o.gt, o.format, true, o.gt_times);
+    const Loaded est_in = load(o.est, o.format, false, o.gt_times);
+    const Loaded gt_in = load(o.gt, o.format, true, o.gt_times);
+    const auto& est_all = est_in.poses;
+    const auto& gt_all = gt_in.poses;
 
     std::vector<StampedPose> est, gt;
-    if (o.format == "kitti") {
+    std::vector<PoseMatrix> est_m, gt_m;  // the same poses as matrices, for the RPE
+    auto keep = [&](size_t ie, size_t ig) {
+      est.push_back(est_all[ie]);
+      gt.push_back(gt_all[ig]);
+      est_m.push_back(matrixOf(est_in, ie));
+      gt_m.push_back(matrixOf(gt_in, ig));
+    };
+    if (est_in.kitti_file && gt_in.kitti_file) {
       // KITTI poses carry no stamps of their own: pose i of one file is pose i of the other.
       if (est_all.size() != gt_all.size()) {
         throw std::invalid_argument("kitti files must have the same number of poses (" + o.est +
                                     ": " + std::to_string(est_all.size()) + ", " + o.gt + ": " +
                                     std::to_string(gt_all.size()) + ")");
       }
-      est = est_all;
-      gt = gt_all;
+      for (size_t i = 0; i < est_all.size(); ++i) keep(i, i);
     } else {
-      for (const auto& [ie, ig] : associateByTime(est_all, gt_all, o.max_time_diff)) {
-        est.push_back(est_all[ie]);
-        gt.push_back(gt_all[ig]);
-      }
+      for (const auto& [ie, ig] : associateByTime(est_all, gt_all, o.max_time_diff)) keep(ie, ig);
     }
     const size_t need = mode == AlignmentMode::kPosYaw ? 2 : mode == AlignmentMode::kNone ? 1 : 3;
     if (est.size() < need) {
@@ -98,6 +141,8 @@ int runEval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
     if (o.horizontal) {
       for (auto& p : est) p.p.z() = 0.0;
       for (auto& p : gt) p.p.z() = 0.0;
+      for (auto& p : est_m) p.p.z() = 0.0;
+      for (auto& p : gt_m) p.p.z() = 0.0;
     }
     std::vector<Eigen::Vector3d> pe, pg;
     for (size_t i = 0; i < est.size(); ++i) {
@@ -107,7 +152,7 @@ int runEval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
     const Alignment a = computeAlignment(pe, pg, mode);
     const auto est_aligned = applyAlignment(a, est);
     const AteResult ate = computeAte(est_aligned, gt);
-    const RpeResult rpe = computeRpe(est_aligned, gt, o.rpe_delta, unit);
+    const RpeResult rpe = computeRpe(applyAlignment(a, est_m), gt_m, rpe_opt);
     const double gt_len = pathLength(gt);
 
     if (!o.plot.empty()) {
@@ -144,6 +189,10 @@ int runEval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
                    gt_has_orientation ? statsJson(ate.rotation_deg) : nlohmann::json(nullptr)}};
       j["rpe"] = {{"delta", o.rpe_delta},
                   {"unit", o.rpe_unit},
+                  {"pairs", rpe.pairs.size()},
+                  {"all_pairs", o.rpe_all_pairs},
+                  {"pairs_from", o.rpe_pairs_from_reference ? "ground_truth" : "estimate"},
+                  {"delta_tol", o.rpe_delta_tol},
                   {"translation_m", statsJson(rpe.translation)},
                   {"rotation_deg",
                    gt_has_orientation ? statsJson(rpe.rotation_deg) : nlohmann::json(nullptr)}};
@@ -168,7 +217,13 @@ int runEval(const EvalOptions& o, std::ostream& out, std::ostream& err) {
       if (gt_has_orientation) out << statsRow(b, rpe.rotation_deg);
       if (!gt_has_orientation)
         out << "(the ground truth has no orientation: rotation errors are not reported)\n";
-      out << "(RPE over " << rpe.pairs.size() << " segments)\n";
+      out << "(RPE over " << rpe.pairs.size()
+          << (o.rpe_all_pairs ? " pairs, all" : " consecutive pairs");
+      if (rpe_opt.unit == RpeUnit::kMeters) {
+        out << ", path lengths of the "
+            << (o.rpe_pairs_from_reference ? "ground truth" : "aligned estimate");
+      }
+      out << ")\n";
       if (!o.plot.empty()) out << "plot written to " << o.plot << "\n";
     }
     return 0;

@@ -8,16 +8,23 @@
 namespace superodom {
 
 struct EvalOptions {
-  std::string est;             // estimate file
-  std::string gt;              // ground-truth file
-  std::string format = "tum";  // tum | kitti | euroc (euroc: gt is an ASL csv, est TUM)
+  // Each trajectory is a file, or a bag topic (core/eval/bag_trajectory.h): BAG:TOPIC for
+  // PoseStamped / PoseWithCovarianceStamped / Odometry, BAG:/tf:PARENT.CHILD for a TF chain.
+  std::string est;             // estimate
+  std::string gt;              // ground truth
+  std::string format = "tum";  // files: tum | kitti | euroc (euroc: gt is an ASL csv, est TUM)
   std::string align = "se3";   // se3 | sim3 | posyaw | none
   std::string plot;            // optional FILE.png or FILE.svg
+  // RPE pairs as evo_rpe chooses them (trajectory_eval.h RpeOptions): -d, -u, --all_pairs,
+  // --pairs_from_reference, -t.
   double rpe_delta = 1.0;
-  std::string rpe_unit = "m";   // m (ground-truth path length) | frames
-  bool json = false;            // JSON on `out` instead of the table
-  double max_time_diff = 0.01;  // association tolerance [s]
-  std::string gt_times;         // kitti: times file for both trajectories (optional)
+  std::string rpe_unit = "m";  // m (path length) | f (frames; "frames" is accepted too)
+  bool rpe_all_pairs = false;
+  bool rpe_pairs_from_reference = false;  // path lengths of the ground truth, not the estimate
+  double rpe_delta_tol = 0.1;             // all pairs in metres: relative tolerance on delta
+  bool json = false;                      // JSON on `out` instead of the table
+  double max_time_diff = 0.01;            // association tolerance [s]
+  std::string gt_times;                   // kitti: times file for both trajectories (optional)
   // Errors in the x-y plane only: z of both trajectories is set to 0 after association, before
   // alignment. For references whose vertical is not usable, e.g. a single-frequency GNSS track
   // (the Husky bag's altitude wanders by 35 m over a loop that ends where it began).

@@ -215,43 +215,186 @@ AteResult computeAte(const std::vector<StampedPose>& est, const std::vector<Stam
   return r;
 }
 
-RpeResult computeRpe(const std::vector<StampedPose>& est, const std::vector<StampedPose>& gt,
-                     double delta, RpeUnit unit) {
-  checkSameSize("computeRpe", est.size(), gt.size());
-  if (!(delta > 0.0)) throw std::invalid_argument("computeRpe: delta must be > 0");
-  RpeResult r;
-  const size_t n = est.size();
-  if (unit == RpeUnit::kFrames) {
-    if (delta != std::floor(delta)) {
-      throw std::invalid_argument("computeRpe: delta in frames must be a whole number");
-    }
-    const auto step = static_cast<size_t>(delta);
-    for (size_t i = 0; i + step < n; i += step) r.pairs.emplace_back(i, i + step);
+std::vector<PoseMatrix> toPoseMatrices(const std::vector<StampedPose>& poses) {
+  std::vector<PoseMatrix> out(poses.size());
+  for (size_t i = 0; i < poses.size(); ++i) {
+    out[i].R = poses[i].q.normalized().toRotationMatrix();
+    out[i].p = poses[i].p;
+  }
+  return out;
+}
+
+std::vector<PoseMatrix> applyAlignment(const Alignment& a, const std::vector<PoseMatrix>& poses) {
+  std::vector<PoseMatrix> out(poses.size());
+  for (size_t i = 0; i < poses.size(); ++i) {
+    out[i].R = a.R * poses[i].R;
+    out[i].p = a.apply(poses[i].p);
+  }
+  return out;
+}
+
+std::vector<IndexPair> rpePairsByFrames(size_t n, size_t delta, bool all_pairs) {
+  std::vector<IndexPair> pairs;
+  if (delta == 0) return pairs;
+  if (all_pairs) {
+    for (size_t i = 0; i + delta < n; ++i) pairs.emplace_back(i, i + delta);
   } else {
-    size_t i = 0;
+    for (size_t i = 0; i + delta < n; i += delta) pairs.emplace_back(i, i + delta);
+  }
+  return pairs;
+}
+
+namespace {
+
+// |a - b| with the squares summed in x, y, z order (as numpy's row-wise norm does), so that the
+// path lengths and hence the pair choice at an exact threshold are evo's.
+double stepLength(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  const double dx = a.x() - b.x(), dy = a.y() - b.y(), dz = a.z() - b.z();
+  return std::sqrt(dx * dx + dy * dy + dz * dz);
+}
+
+}  // namespace
+
+std::vector<IndexPair> rpePairsByPath(const std::vector<Eigen::Vector3d>& positions, double delta,
+                                      double tol_m, bool all_pairs) {
+  std::vector<IndexPair> pairs;
+  const size_t n = positions.size();
+  if (n < 2) return pairs;
+  if (!all_pairs) {
+    std::vector<size_t> kept;
     double path = 0.0;
-    for (size_t j = 1; j < n; ++j) {
-      path += (gt[j].p - gt[j - 1].p).norm();
+    for (size_t k = 1; k < n; ++k) {
+      path += stepLength(positions[k], positions[k - 1]);
       if (path >= delta) {
-        r.pairs.emplace_back(i, j);
-        i = j;
+        kept.push_back(k);
         path = 0.0;
       }
     }
+    for (size_t m = 1; m < kept.size(); ++m) pairs.emplace_back(kept[m - 1], kept[m]);
+    return pairs;
   }
+  // D_k: accumulated path length from index 0 (a running sum, like numpy's cumsum).
+  std::vector<double> D(n, 0.0);
+  for (size_t k = 1; k < n; ++k) D[k] = D[k - 1] + stepLength(positions[k - 1], positions[k]);
+  for (size_t i = 0; i + 1 < n; ++i) {
+    // d_j = D_j - D_i is non-decreasing in j, so |d_j - delta| is smallest either at the first
+    // j with d_j >= delta or at the first j of the run of equal d just below it; on a tie the
+    // earlier index wins (the first minimum, as numpy's argmin).
+    auto ahead = [&](size_t j) { return D[j] - D[i]; };
+    size_t lo = i + 1, hi = n;  // first j in [i+1, n) with ahead(j) >= delta, n if none
+    while (lo < hi) {
+      const size_t mid = lo + (hi - lo) / 2;
+      if (ahead(mid) >= delta)
+        hi = mid;
+      else
+        lo = mid + 1;
+    }
+    size_t best = n;
+    double best_err = 0.0;
+    if (lo > i + 1) {
+      size_t below = lo - 1;
+      const double v = ahead(below);
+      while (below > i + 1 && ahead(below - 1) == v) --below;
+      best = below;
+      best_err = std::abs(v - delta);
+    }
+    if (lo < n) {
+      const double err = std::abs(ahead(lo) - delta);
+      if (best == n || err < best_err) {
+        best = lo;
+        best_err = err;
+      }
+    }
+    if (best != n && best_err <= tol_m) pairs.emplace_back(i, best);
+  }
+  return pairs;
+}
+
+namespace {
+
+// [R^T, -R^T p]: the inverse of a rigid motion, used as evo uses it even when R is not exactly
+// orthonormal.
+PoseMatrix inverse(const PoseMatrix& T) {
+  PoseMatrix inv;
+  inv.R = T.R.transpose();
+  inv.p = -(inv.R * T.p);
+  return inv;
+}
+
+PoseMatrix compose(const PoseMatrix& A, const PoseMatrix& B) {
+  PoseMatrix c;
+  c.R = A.R * B.R;
+  c.p = A.R * B.p + A.p;
+  return c;
+}
+
+// Rotation angle of a (nearly) orthonormal matrix through its quaternion, built from the largest
+// of the diagonal and the trace and then normalised (the construction of scipy's
+// Rotation.from_matrix, which evo's so3_log_angle uses); the angle is 2 atan2(|v|, |w|) [deg].
+double matrixAngleDeg(const Eigen::Matrix3d& m) {
+  const double tr = m.trace();
+  double q[4];  // x, y, z, w
+  int choice = 3;
+  double best = tr;
+  for (int d = 0; d < 3; ++d) {
+    if (m(d, d) > best) {
+      best = m(d, d);
+      choice = d;
+    }
+  }
+  if (choice == 3) {
+    q[0] = m(2, 1) - m(1, 2);
+    q[1] = m(0, 2) - m(2, 0);
+    q[2] = m(1, 0) - m(0, 1);
+    q[3] = 1.0 + tr;
+  } else {
+    const int i = choice, j = (i + 1) % 3, k = (j + 1) % 3;
+    q[i] = 1.0 - tr + 2.0 * m(i, i);
+    q[j] = m(j, i) + m(i, j);
+    q[k] = m(k, i) + m(i, k);
+    q[3] = m(k, j) - m(j, k);
+  }
+  const double norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+  const double v = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2]) / norm;
+  return 2.0 * std::atan2(v, std::abs(q[3]) / norm) * kRadToDeg;
+}
+
+}  // namespace
+
+RpeResult computeRpe(const std::vector<PoseMatrix>& est, const std::vector<PoseMatrix>& gt,
+                     const RpeOptions& o) {
+  checkSameSize("computeRpe", est.size(), gt.size());
+  if (!(o.delta > 0.0)) throw std::invalid_argument("computeRpe: delta must be > 0");
+  if (!(o.delta_tol >= 0.0)) throw std::invalid_argument("computeRpe: delta_tol must be >= 0");
+  RpeResult r;
+  const auto& base = o.pairs_from_reference ? gt : est;
+  if (o.unit == RpeUnit::kFrames) {
+    if (o.delta != std::floor(o.delta)) {
+      throw std::invalid_argument("computeRpe: delta in frames must be a whole number");
+    }
+    r.pairs = rpePairsByFrames(base.size(), static_cast<size_t>(o.delta), o.all_pairs);
+  } else {
+    std::vector<Eigen::Vector3d> p(base.size());
+    for (size_t k = 0; k < base.size(); ++k) p[k] = base[k].p;
+    r.pairs = rpePairsByPath(p, o.delta, o.delta * o.delta_tol, o.all_pairs);
+  }
+  r.translation_errors.reserve(r.pairs.size());
+  r.rotation_errors_deg.reserve(r.pairs.size());
   for (const auto& [i, j] : r.pairs) {
-    // Relative motions in the frame of pose i; E = dQ^-1 dP.
-    const Eigen::Quaterniond dq_gt = gt[i].q.conjugate() * gt[j].q;
-    const Eigen::Vector3d dp_gt = gt[i].q.conjugate() * (gt[j].p - gt[i].p);
-    const Eigen::Quaterniond dq_est = est[i].q.conjugate() * est[j].q;
-    const Eigen::Vector3d dp_est = est[i].q.conjugate() * (est[j].p - est[i].p);
-    const Eigen::Vector3d e_t = dq_gt.conjugate() * (dp_est - dp_gt);
-    r.translation_errors.push_back(e_t.norm());
-    r.rotation_errors_deg.push_back(rotationAngleDeg(dq_gt.conjugate() * dq_est));
+    const PoseMatrix q_rel = compose(inverse(gt[i]), gt[j]);
+    const PoseMatrix p_rel = compose(inverse(est[i]), est[j]);
+    const PoseMatrix e = compose(inverse(q_rel), p_rel);
+    r.translation_errors.push_back(e.p.norm());
+    r.rotation_errors_deg.push_back(matrixAngleDeg(e.R));
   }
   r.translation = computeErrorStats(r.translation_errors);
   r.rotation_deg = computeErrorStats(r.rotation_errors_deg);
   return r;
+}
+
+RpeResult computeRpe(const std::vector<StampedPose>& est, const std::vector<StampedPose>& gt,
+                     const RpeOptions& o) {
+  return computeRpe(toPoseMatrices(est), toPoseMatrices(gt), o);
 }
 
 double pathLength(const std::vector<StampedPose>& poses) {

@@ -66,21 +66,64 @@ struct AteResult {
 // and est is already aligned. Throws std::invalid_argument on a size mismatch or empty input.
 AteResult computeAte(const std::vector<StampedPose>& est, const std::vector<StampedPose>& gt);
 
+// A pose as a rotation matrix and a position. R is used as given and may be slightly
+// non-orthonormal: KITTI files carry 7-digit rotations, and evo (github.com/MichaelGrupp/evo)
+// evaluates them as they are (inverse [R^T, -R^T p]); re-orthonormalising them moves the RPE of
+// KITTI 00 ORB over 10 m by 2e-7 relative (rmse) and 2e-6 (median).
+struct PoseMatrix {
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();  // [m]
+};
+std::vector<PoseMatrix> toPoseMatrices(const std::vector<StampedPose>& poses);
+// R' = R_a R, p' = s R_a p + t (the same map as applyAlignment on StampedPose).
+std::vector<PoseMatrix> applyAlignment(const Alignment& a, const std::vector<PoseMatrix>& poses);
+
+using IndexPair = std::pair<size_t, size_t>;
+
 enum class RpeUnit { kMeters, kFrames };
+// The pose pairs of the RPE, as evo's RPE metric (evo/core/metrics.py, evo/core/filters.py)
+// chooses them; evo_rpe's flag for each field in brackets.
+struct RpeOptions {
+  double delta = 1.0;               // [m] or [frames] (-d)
+  RpeUnit unit = RpeUnit::kMeters;  // (-u m | -u f)
+  bool all_pairs = false;           // every pair at delta instead of consecutive ones (--all_pairs)
+  // The path lengths (unit kMeters) are those of the reference instead of the (aligned)
+  // estimate (--pairs_from_reference; evo's default is the estimate).
+  bool pairs_from_reference = false;
+  double delta_tol = 0.1;  // all pairs in metres: |path - delta| <= delta_tol * delta (-t)
+};
+
+// Pairs by index distance. Consecutive: (0, d), (d, 2d), ... while the end is < n.
+// All pairs: (i, i + d) for every i with i + d < n.
+std::vector<IndexPair> rpePairsByFrames(size_t n, size_t delta, bool all_pairs);
+// Pairs by path length along `positions` [m].
+// Consecutive: walking from index 0, the step lengths |p_k - p_{k-1}| are summed; the first
+// index where the sum reaches delta (>=) is kept and the sum restarts from 0 there; the kept
+// indices are then paired consecutively. The first pair therefore starts where delta metres
+// were first reached, not at index 0.
+// All pairs: with D_k the path length from index 0 to k, each i is paired with the first j > i
+// minimising |D_j - D_i - delta|, if that is <= tol_m.
+std::vector<IndexPair> rpePairsByPath(const std::vector<Eigen::Vector3d>& positions, double delta,
+                                      double tol_m, bool all_pairs);
+
 struct RpeResult {
-  std::vector<std::pair<size_t, size_t>> pairs;  // (i, j) index pairs evaluated
-  std::vector<double> translation_errors;        // [m]
-  std::vector<double> rotation_errors_deg;       // [deg]
+  std::vector<IndexPair> pairs;             // (i, j) index pairs evaluated
+  std::vector<double> translation_errors;   // [m]
+  std::vector<double> rotation_errors_deg;  // [deg]
   ErrorStats translation;
   ErrorStats rotation_deg;
 };
-// Relative pose error E_ij = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j) over consecutive, non-overlapping
-// segments (evo's default): kFrames pairs (i, i + delta); kMeters pairs each i with the first j
-// whose ground-truth path length from i reaches delta metres, then continues from j.
-// Associated inputs as for computeAte. Throws std::invalid_argument if delta <= 0 (or is not a
-// whole number of frames); an empty pair list (trajectory shorter than delta) gives count 0.
+// Relative pose error E_ij = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j) for the reference Q (gt) and the
+// estimate P over the pairs of `options`; the translation error is |t(E_ij)| (evo's
+// translation part), the rotation error the angle of R(E_ij), taken from the quaternion of
+// R(E_ij) as scipy's Rotation.from_matrix builds it (evo's rotation angle).
+// Associated inputs as for computeAte. Throws std::invalid_argument if delta <= 0, delta_tol < 0
+// or delta is not a whole number of frames; no pair (a trajectory shorter than delta) gives
+// count 0.
+RpeResult computeRpe(const std::vector<PoseMatrix>& est, const std::vector<PoseMatrix>& gt,
+                     const RpeOptions& options);
 RpeResult computeRpe(const std::vector<StampedPose>& est, const std::vector<StampedPose>& gt,
-                     double delta, RpeUnit unit);
+                     const RpeOptions& options);
 
 // Sum of |p_{k+1} - p_k| [m].
 double pathLength(const std::vector<StampedPose>& poses);

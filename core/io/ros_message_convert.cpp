@@ -36,6 +36,31 @@ void setTwist(const geometry_msgs::Twist& tw, Measurement& out) {
   out.wheel.angular[2] = tw.angular.z;
 }
 
+// Position and orientation of a pose or transform; false with the reason when not usable.
+bool toPose(double x, double y, double z, const geometry_msgs::Quaternion& o, Eigen::Vector3d& p,
+            Eigen::Quaterniond& q, std::string& why) {
+  if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) {
+    why = "non-finite position";
+    return false;
+  }
+  const Eigen::Quaterniond raw(o.w, o.x, o.y, o.z);
+  const double n = raw.norm();
+  if (!std::isfinite(n) || n < 1e-9) {
+    why = "orientation quaternion of norm " + std::to_string(n) + " (zero or non-finite)";
+    return false;
+  }
+  p = {x, y, z};
+  q = Eigen::Quaterniond(raw.coeffs() / n);
+  return true;
+}
+
+bool poseOf(const std_msgs::Header& h, const geometry_msgs::Pose& pose, StampedPose& out,
+            std::string& why) {
+  out.t = stampNs(h.stamp);
+  return toPose(pose.position.x, pose.position.y, pose.position.z, pose.orientation, out.p, out.q,
+                why);
+}
+
 }  // namespace
 
 bool fromImu(const sensor_msgs::Imu& msg, Measurement& out, std::string& why) {
@@ -121,6 +146,43 @@ bool fromTwistStamped(const geometry_msgs::TwistStamped& msg, Measurement& out, 
   out.t = stampNs(msg.header.stamp);
   setTwist(msg.twist, out);
   std::fill(std::begin(out.wheel.covariance), std::end(out.wheel.covariance), 0.0);
+  return true;
+}
+
+bool fromPoseStamped(const geometry_msgs::PoseStamped& msg, StampedPose& out, std::string& why) {
+  return poseOf(msg.header, msg.pose, out, why);
+}
+
+bool fromPoseWithCovarianceStamped(const geometry_msgs::PoseWithCovarianceStamped& msg,
+                                   StampedPose& out, std::string& why) {
+  return poseOf(msg.header, msg.pose.pose, out, why);
+}
+
+bool fromOdometryPose(const nav_msgs::Odometry& msg, StampedPose& out, std::string& why) {
+  return poseOf(msg.header, msg.pose.pose, out, why);
+}
+
+bool fromTfMessage(const tf2_msgs::TFMessage& msg, std::vector<StampedTransform>& out,
+                   std::string& why) {
+  std::vector<StampedTransform> got;
+  got.reserve(msg.transforms.size());
+  for (const auto& tf : msg.transforms) {
+    StampedTransform st;
+    st.t = stampNs(tf.header.stamp);
+    st.parent = tf.header.frame_id;
+    st.child = tf.child_frame_id;
+    if (st.parent.empty() || st.child.empty()) {
+      why = "a transform with an empty frame id ('" + st.parent + "' -> '" + st.child + "')";
+      return false;
+    }
+    const auto& v = tf.transform.translation;
+    if (!toPose(v.x, v.y, v.z, tf.transform.rotation, st.p, st.q, why)) {
+      why = st.parent + " -> " + st.child + ": " + why;
+      return false;
+    }
+    got.push_back(std::move(st));
+  }
+  out.insert(out.end(), got.begin(), got.end());
   return true;
 }
 

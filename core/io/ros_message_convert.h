@@ -7,19 +7,26 @@
 //   sensor_msgs/NavSatFix         -> GNSS fix
 //   nav_msgs/Odometry             -> wheel body twist (twist in child_frame_id), its covariance
 //   geometry_msgs/TwistStamped    -> wheel body twist without covariance (all zero: unknown)
+// and, for trajectories (superodom eval), the pose of
+//   geometry_msgs/PoseStamped, geometry_msgs/PoseWithCovarianceStamped, nav_msgs/Odometry
+//   tf2_msgs/TFMessage            -> its transforms (T_parent_child)
 // Time is header.stamp [ns] on the sensor's clock (the caller applies the time offset).
 #pragma once
 
+#include <geometry_msgs/PoseStamped.h>
+#include <geometry_msgs/PoseWithCovarianceStamped.h>
 #include <geometry_msgs/TwistStamped.h>
 #include <nav_msgs/Odometry.h>
 #include <sensor_msgs/Image.h>
 #include <sensor_msgs/Imu.h>
 #include <sensor_msgs/NavSatFix.h>
 #include <sensor_msgs/PointCloud2.h>
+#include <tf2_msgs/TFMessage.h>
 
 #include <string>
 
 #include "core/io/measurement.h"
+#include "core/io/trajectory_io.h"
 
 namespace superodom::rosmsg {
 
@@ -33,5 +40,16 @@ bool fromImage(const sensor_msgs::Image& msg, Measurement& out, std::string& why
 bool fromNavSatFix(const sensor_msgs::NavSatFix& msg, Measurement& out, std::string& why);
 bool fromOdometry(const nav_msgs::Odometry& msg, Measurement& out, std::string& why);
 bool fromTwistStamped(const geometry_msgs::TwistStamped& msg, Measurement& out, std::string& why);
+
+// Poses: header.stamp and the pose (for Odometry pose.pose, in header.frame_id), the quaternion
+// normalised. False with the reason for a non-finite value or a quaternion of norm < 1e-9.
+bool fromPoseStamped(const geometry_msgs::PoseStamped& msg, StampedPose& out, std::string& why);
+bool fromPoseWithCovarianceStamped(const geometry_msgs::PoseWithCovarianceStamped& msg,
+                                   StampedPose& out, std::string& why);
+bool fromOdometryPose(const nav_msgs::Odometry& msg, StampedPose& out, std::string& why);
+// Appends every transform of `msg` to `out`; false (nothing appended) with the reason when one is
+// unusable as fromPoseStamped would refuse it, or has an empty frame id.
+bool fromTfMessage(const tf2_msgs::TFMessage& msg, std::vector<StampedTransform>& out,
+                   std::string& why);
 
 }  // namespace superodom::rosmsg

@@ -26,6 +26,9 @@ const std::string kFix = "sensor_msgs/NavSatFix";
 const std::string kOdom = "nav_msgs/Odometry";
 const std::string kTwist = "geometry_msgs/TwistStamped";
 const std::string kPose = "geometry_msgs/PoseStamped";
+const std::string kPoseCov = "geometry_msgs/PoseWithCovarianceStamped";
+const std::string kTf = "tf2_msgs/TFMessage";
+const std::string kTfOld = "tf/tfMessage";  // tf's message: same layout and MD5 as tf2's
 
 // ------------------------------------------------------------------ structure validation
 class BagWalker {
@@ -466,6 +469,72 @@ std::vector<StampedPose> readGroundTruth(const std::string& bag, const std::stri
           sp.q = Eigen::Quaterniond::Identity();
         out.push_back(sp);
       });
+  return out;
+}
+
+namespace {
+
+// The datatype of `topic`; throws with the bag's topic list when it is absent.
+std::string topicType(const std::string& path, const std::string& topic) {
+  const auto topics = listBagTopics(path);
+  for (const auto& t : topics) {
+    if (t.topic == topic) return t.datatype;
+  }
+  requireTopic(path, topics, topic, nullptr);  // throws
+  return {};
+}
+
+}  // namespace
+
+std::vector<StampedPose> readPoseTrajectory(const std::string& path, const std::string& topic) {
+  const std::string type = topicType(path, topic);
+  std::vector<StampedPose> out;
+  uint64_t index = 0;
+  auto add = [&](bool ok, const StampedPose& sp, const std::string& why) {
+    if (!ok) {
+      throw SourceError(path + ": message " + std::to_string(index) + " on " + topic +
+                        " is not a usable pose: " + why);
+    }
+    out.push_back(sp);
+    ++index;
+  };
+  StampedPose sp;
+  std::string why;
+  if (type == kPose) {
+    forEachMessage<geometry_msgs::PoseStamped>(path, topic, type, [&](const auto& m) {
+      add(rosmsg::fromPoseStamped(m, sp, why), sp, why);
+    });
+  } else if (type == kPoseCov) {
+    forEachMessage<geometry_msgs::PoseWithCovarianceStamped>(path, topic, type, [&](const auto& m) {
+      add(rosmsg::fromPoseWithCovarianceStamped(m, sp, why), sp, why);
+    });
+  } else if (type == kOdom) {
+    forEachMessage<nav_msgs::Odometry>(path, topic, type, [&](const auto& m) {
+      add(rosmsg::fromOdometryPose(m, sp, why), sp, why);
+    });
+  } else {
+    throw SourceError(path + ": topic " + topic + " has type " + type + "; a trajectory needs " +
+                      kPose + ", " + kPoseCov + " or " + kOdom +
+                      " (or a TF chain, TOPIC:PARENT.CHILD)");
+  }
+  return out;
+}
+
+std::vector<StampedTransform> readTransforms(const std::string& path, const std::string& topic) {
+  const std::string type = topicType(path, topic);
+  if (type != kTf && type != kTfOld) {
+    throw SourceError(path + ": topic " + topic + " has type " + type + ", expected " + kTf);
+  }
+  std::vector<StampedTransform> out;
+  uint64_t index = 0;
+  std::string why;
+  forEachMessage<tf2_msgs::TFMessage>(path, topic, type, [&](const tf2_msgs::TFMessage& m) {
+    if (!rosmsg::fromTfMessage(m, out, why)) {
+      throw SourceError(path + ": message " + std::to_string(index) + " on " + topic +
+                        " is not usable: " + why);
+    }
+    ++index;
+  });
   return out;
 }
 

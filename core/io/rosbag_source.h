@@ -44,6 +44,14 @@ void validateBagStructure(const std::string& bag);
 // SourceError (missing topic, wrong type, corrupt bag).
 std::vector<StampedPose> readGroundTruth(const std::string& bag, const std::string& topic);
 
+// The poses of a geometry_msgs/PoseStamped, geometry_msgs/PoseWithCovarianceStamped or
+// nav_msgs/Odometry topic as a trajectory (header.stamp, pose), in bag order. Throws SourceError
+// (missing topic, another type, a message with a non-finite or zero-norm pose, corrupt bag).
+std::vector<StampedPose> readPoseTrajectory(const std::string& bag, const std::string& topic);
+// Every transform of the tf2_msgs/TFMessage (or tf/tfMessage) messages of `topic`, in bag
+// order. Throws SourceError as readPoseTrajectory.
+std::vector<StampedTransform> readTransforms(const std::string& bag, const std::string& topic);
+
 struct StampedGnssFix {
   sod_time_ns t = 0;  // header.stamp [ns]
   GnssData fix;

@@ -116,8 +116,9 @@ std::vector<StampedPose> readTumTrajectory(const std::string& path) {
   return out;
 }
 
-std::vector<StampedPose> readKittiTrajectory(const std::string& path,
-                                             const std::string& times_path) {
+std::vector<StampedPose> readKittiTrajectory(const std::string& path, const std::string& times_path,
+                                             std::vector<Eigen::Matrix3d>* raw_rotations) {
+  if (raw_rotations) raw_rotations->clear();
   std::ifstream in = openOrThrow(path);
   std::vector<StampedPose> out;
   std::string line;
@@ -144,6 +145,7 @@ std::vector<StampedPose> readKittiTrajectory(const std::string& path,
     sp.p = t;
     sp.q = Eigen::Quaterniond(Rp).normalized();
     out.push_back(sp);
+    if (raw_rotations) raw_rotations->push_back(R);
   }
   if (out.empty()) throw TrajectoryFormatError(path + ": no poses in KITTI file");
   if (!times_path.empty()) {

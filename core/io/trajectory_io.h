@@ -19,6 +19,15 @@ struct StampedPose {
   Eigen::Quaterniond q = Eigen::Quaterniond::Identity();  // q_W_B, unit norm
 };
 
+// One transform of a TF tree, T_parent_child: p_parent = q * p_child + p (geometry_msgs/
+// TransformStamped: header.frame_id is the parent, child_frame_id the child).
+struct StampedTransform {
+  sod_time_ns t = 0;  // header.stamp [ns]
+  std::string parent, child;
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();            // [m]
+  Eigen::Quaterniond q = Eigen::Quaterniond::Identity();  // unit norm
+};
+
 // Thrown for unreadable or malformed trajectory files; what() is "<file>:<line>: <problem>".
 class TrajectoryFormatError : public std::runtime_error {
  public:
@@ -35,9 +44,11 @@ std::string formatNsAsSeconds(sod_time_ns t);
 // blank lines are ignored. Quaternions are normalised; a zero quaternion is an error.
 std::vector<StampedPose> readTumTrajectory(const std::string& path);
 // KITTI odometry: 12 numbers per line, the row-major 3x4 [R|t]. Stamps come from `times_path`
-// (one time in seconds per line, same count) or, when empty, index * 0.1 s.
+// (one time in seconds per line, same count) or, when empty, index * 0.1 s. The quaternions are
+// of R projected onto SO(3); `raw_rotations`, when given, receives each R as the file has it.
 std::vector<StampedPose> readKittiTrajectory(const std::string& path,
-                                             const std::string& times_path = "");
+                                             const std::string& times_path = "",
+                                             std::vector<Eigen::Matrix3d>* raw_rotations = nullptr);
 // EuRoC ASL ground truth (state_groundtruth_estimate0/data.csv) and the OpenVINS layout:
 // "timestamp[ns], px, py, pz, qw, qx, qy, qz[, more columns]"; '#' lines are headers.
 std::vector<StampedPose> readEurocGroundTruth(const std::string& path);

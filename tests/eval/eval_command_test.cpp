@@ -75,6 +75,82 @@ TEST(EvalEvoReference, Kitti00OrbSe3MatchesEvo) {
   EXPECT_NEAR(t["max"].get<double>(), 3.58795, 5e-6);
 }
 
+void expectRelNear(double got, double want, double rel, const char* what) {
+  EXPECT_NEAR(got, want, rel * std::abs(want)) << what;
+}
+
+// evo's own saved result of `evo_rpe kitti KITTI_00_gt.txt KITTI_00_ORB.txt -d 10 -u m` (RPE w.r.t.
+// translation part, delta 10 m, consecutive pairs, not aligned): evo repository, commit
+// 26d0953d4da0f0cb56f90ba6269a15e72f69d3ad, test/data/res_files/orb_rpe.zip, stats.json.
+// superodom must agree to 1e-6 relative; with its default SE(3) alignment too (a rigid motion
+// of the estimate changes neither its relative poses nor its path lengths).
+TEST(EvalEvoReference, Kitti00OrbRpe10mMatchesEvoSavedResult) {
+  for (const std::string align : {"none", "se3"}) {
+    EvalOptions o;
+    o.format = "kitti";
+    o.gt = dataDir() + "/evo_test_data/KITTI_00_gt.txt";
+    o.est = dataDir() + "/evo_test_data/KITTI_00_ORB.txt";
+    o.align = align;
+    o.rpe_delta = 10;
+    o.rpe_unit = "m";
+    const auto j = evalJson(o);
+    const auto& t = j["rpe"]["translation_m"];
+    std::cout << "[ reference ] KITTI 00 ORB RPE 10 m align " << align << ": pairs "
+              << j["rpe"]["pairs"] << ", rmse " << t["rmse"] << " (evo 0.22626134329310163)\n";
+    EXPECT_EQ(j["rpe"]["pairs"].get<int>(), 353);
+    expectRelNear(t["rmse"].get<double>(), 0.22626134329310163, 1e-6, "rmse");
+    expectRelNear(t["mean"].get<double>(), 0.16901737200653275, 1e-6, "mean");
+    expectRelNear(t["median"].get<double>(), 0.13848432516645606, 1e-6, "median");
+    expectRelNear(t["std"].get<double>(), 0.1504238127053164, 1e-6, "std");
+    expectRelNear(t["min"].get<double>(), 0.025322719660754993, 1e-6, "min");
+    expectRelNear(t["max"].get<double>(), 1.2722090778658726, 1e-6, "max");
+  }
+}
+
+// The other pairings of evo_rpe on the same files. No saved evo result exists for these; the
+// numbers come from tools/evo_rpe_reference.py (an independent numpy/scipy reimplementation of
+// evo's RPE, which reproduces the saved result above to 4e-15), e.g.
+//   tools/evo_rpe_reference.py --format kitti KITTI_00_gt.txt KITTI_00_ORB.txt --delta 10 --unit m
+//       --all-pairs
+// tests/eval/evo_parity.py compares the full statistics live.
+TEST(EvalEvoReference, Kitti00OrbRpeOtherPairingsMatchTheReimplementation) {
+  struct Case {
+    double delta;
+    const char* unit;
+    bool all_pairs, from_ref;
+    int pairs;
+    double trans_rmse, rot_rmse_deg;
+  };
+  const Case cases[] = {
+      {10, "m", false, false, 353, 0.22626134329310083, 0.649944247404255},
+      {10, "m", false, true, 356, 0.21814124995364584, 0},
+      {10, "m", true, false, 4533, 0.23076404868596073, 0},
+      {100, "f", false, false, 45, 1.053256076685168, 0},
+      {100, "f", true, false, 4441, 1.1491921364990125, 0.882229040676254},
+  };
+  for (const Case& c : cases) {
+    EvalOptions o;
+    o.format = "kitti";
+    o.gt = dataDir() + "/evo_test_data/KITTI_00_gt.txt";
+    o.est = dataDir() + "/evo_test_data/KITTI_00_ORB.txt";
+    o.align = "none";
+    o.rpe_delta = c.delta;
+    o.rpe_unit = c.unit;
+    o.rpe_all_pairs = c.all_pairs;
+    o.rpe_pairs_from_reference = c.from_ref;
+    const auto j = evalJson(o);
+    const std::string what = std::to_string(c.delta) + c.unit + (c.all_pairs ? " all" : "") +
+                             (c.from_ref ? " from reference" : "");
+    EXPECT_EQ(j["rpe"]["pairs"].get<int>(), c.pairs) << what;
+    expectRelNear(j["rpe"]["translation_m"]["rmse"].get<double>(), c.trans_rmse, 1e-6,
+                  what.c_str());
+    if (c.rot_rmse_deg > 0) {
+      expectRelNear(j["rpe"]["rotation_deg"]["rmse"].get<double>(), c.rot_rmse_deg, 1e-6,
+                    what.c_str());
+    }
+  }
+}
+
 // OpenVINS eval-error.dox reports, for an OpenVINS run on V1_01_easy with posyaw alignment,
 // rmse_pos 0.055 m and rmse_ori 0.677 deg. evo's V101_openvins.txt is a comparable run.
 TEST(EvalEvoReference, V101OpenVinsPosYawIsInThePublishedRange) {

@@ -10,6 +10,13 @@ using IdxPair = std::pair<size_t, size_t>;
 
 namespace {
 
+RpeOptions rpeOpts(double delta, RpeUnit unit) {
+  RpeOptions o;
+  o.delta = delta;
+  o.unit = unit;
+  return o;
+}
+
 // A smooth 3-D test trajectory (a tilted figure-of-eight with varying heading), 10 Hz.
 std::vector<StampedPose> makeTrajectory(size_t n) {
   std::vector<StampedPose> out;
@@ -183,25 +190,87 @@ TEST(Rpe, ConstantPerStepDriftIsMeasuredExactly) {
     yg += 0.02;
     ye += 0.03;
   }
-  const RpeResult r = computeRpe(est, gt, 1, RpeUnit::kFrames);
+  const RpeResult r = computeRpe(est, gt, rpeOpts(1, RpeUnit::kFrames));
   ASSERT_EQ(r.pairs.size(), 49u);
   EXPECT_NEAR(r.translation.max, 0.1, 1e-12);
   EXPECT_NEAR(r.translation.min, 0.1, 1e-12);
   EXPECT_NEAR(r.rotation_deg.rmse, 0.01 * 180 / M_PI, 1e-9);
-  // 4.5 m of ground-truth path is first reached after 5 frames; non-overlapping: 9 segments.
-  const RpeResult m = computeRpe(est, gt, 4.5, RpeUnit::kMeters);
-  ASSERT_EQ(m.pairs.size(), 9u);
-  EXPECT_EQ(m.pairs[0], IdxPair(0, 5));
-  EXPECT_EQ(m.pairs[1], IdxPair(5, 10));
-  EXPECT_NEAR(m.rotation_deg.max, 0.05 * 180 / M_PI, 1e-9);
+  // 4.5 m of path is first reached at index 5 (est: 5.5 m; gt: 5 m), then again 5 frames on
+  // each time; the first pair starts there, not at 0: (5, 10) ... (40, 45).
+  for (const bool from_ref : {false, true}) {
+    RpeOptions o = rpeOpts(4.5, RpeUnit::kMeters);
+    o.pairs_from_reference = from_ref;
+    const RpeResult m = computeRpe(est, gt, o);
+    ASSERT_EQ(m.pairs.size(), 8u);
+    EXPECT_EQ(m.pairs[0], IdxPair(5, 10));
+    EXPECT_EQ(m.pairs[7], IdxPair(40, 45));
+    EXPECT_NEAR(m.rotation_deg.max, 0.05 * 180 / M_PI, 1e-9);
+  }
   // RPE does not depend on the global frame of the estimate.
   const RpeResult moved =
-      computeRpe(transformed(est, knownSimilarity(1.0)), gt, 1, RpeUnit::kFrames);
+      computeRpe(transformed(est, knownSimilarity(1.0)), gt, rpeOpts(1, RpeUnit::kFrames));
   EXPECT_NEAR(moved.translation.rmse, r.translation.rmse, 1e-9);
   EXPECT_NEAR(moved.rotation_deg.rmse, r.rotation_deg.rmse, 1e-9);
-  EXPECT_THROW(computeRpe(est, gt, 0.5, RpeUnit::kFrames), std::invalid_argument);
-  EXPECT_THROW(computeRpe(est, gt, 0.0, RpeUnit::kMeters), std::invalid_argument);
-  EXPECT_EQ(computeRpe(est, gt, 1000.0, RpeUnit::kMeters).translation.count, 0u);
+  EXPECT_THROW(computeRpe(est, gt, rpeOpts(0.5, RpeUnit::kFrames)), std::invalid_argument);
+  EXPECT_THROW(computeRpe(est, gt, rpeOpts(0.0, RpeUnit::kMeters)), std::invalid_argument);
+  EXPECT_EQ(computeRpe(est, gt, rpeOpts(1000.0, RpeUnit::kMeters)).translation.count, 0u);
+}
+
+// evo/core/filters.py filter_pairs_by_index: consecutive (0,d),(d,2d),... ; all pairs (i,i+d).
+TEST(RpePairs, ByFrames) {
+  EXPECT_EQ(rpePairsByFrames(10, 3, false), (std::vector<IdxPair>{{0, 3}, {3, 6}, {6, 9}}));
+  EXPECT_EQ(rpePairsByFrames(9, 3, false), (std::vector<IdxPair>{{0, 3}, {3, 6}}));
+  const auto all = rpePairsByFrames(10, 3, true);
+  ASSERT_EQ(all.size(), 7u);
+  EXPECT_EQ(all.front(), IdxPair(0, 3));
+  EXPECT_EQ(all.back(), IdxPair(6, 9));
+  EXPECT_TRUE(rpePairsByFrames(3, 3, false).empty());
+}
+
+// Consecutive pairs by path: the sum restarts at 0 at each kept index, and the kept indices are
+// paired with each other (the start index 0 is not one of them).
+TEST(RpePairs, ByPathConsecutive) {
+  // Steps of 1, 2, 1, 1, 3, 0.5, 0.5, 1 m along x.
+  const std::vector<double> steps{1, 2, 1, 1, 3, 0.5, 0.5, 1};
+  std::vector<Eigen::Vector3d> p{Eigen::Vector3d::Zero()};
+  for (double s : steps) p.push_back(p.back() + Eigen::Vector3d(s, 0, 0));
+  // delta 2: sums reach 2 at index 2 (1+2=3), then 4 (1+1), then 5 (3), then 8 (0.5+0.5+1).
+  EXPECT_EQ(rpePairsByPath(p, 2.0, 0.0, false), (std::vector<IdxPair>{{2, 4}, {4, 5}, {5, 8}}));
+  // Exactly reaching delta counts (>=): delta 3 is reached at 2 (1+2) and 5 (1+1+3); the
+  // last 2 m do not reach it again.
+  EXPECT_EQ(rpePairsByPath(p, 3.0, 0.0, false), (std::vector<IdxPair>{{2, 5}}));
+  EXPECT_TRUE(rpePairsByPath(p, 100.0, 0.0, false).empty());
+}
+
+// All pairs by path against a brute-force reading of evo's definition: for each i the first j > i
+// minimising |D_j - D_i - delta|, kept within the tolerance; with standing-still runs (equal D).
+TEST(RpePairs, ByPathAllPairsMatchesBruteForce) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> step(0.0, 1.0);
+  std::vector<Eigen::Vector3d> p{Eigen::Vector3d::Zero()};
+  for (int k = 0; k < 400; ++k) {
+    const double s = (k % 17 < 3) ? 0.0 : step(rng);  // some poses do not move
+    p.push_back(p.back() + Eigen::Vector3d(s, 0.3 * s, 0));
+  }
+  std::vector<double> D(p.size(), 0.0);
+  for (size_t k = 1; k < p.size(); ++k) {
+    const Eigen::Vector3d d = p[k - 1] - p[k];
+    D[k] = D[k - 1] + std::sqrt(d.x() * d.x() + d.y() * d.y() + d.z() * d.z());
+  }
+  for (const double delta : {0.5, 3.0, 10.0}) {
+    const double tol = 0.1 * delta;
+    std::vector<IdxPair> expect;
+    for (size_t i = 0; i + 1 < p.size(); ++i) {
+      size_t best = i + 1;
+      for (size_t j = i + 1; j < p.size(); ++j) {
+        if (std::abs(D[j] - D[i] - delta) < std::abs(D[best] - D[i] - delta)) best = j;
+      }
+      if (std::abs(D[best] - D[i] - delta) <= tol) expect.emplace_back(i, best);
+    }
+    const auto got = rpePairsByPath(p, delta, tol, true);
+    EXPECT_EQ(got, expect) << "delta " << delta;
+    EXPECT_GT(got.size(), 50u);
+  }
 }
 
 TEST(Ate, RotationErrorIsAngleOfRelativeRotation) {
