@@ -15,6 +15,11 @@ bool endsWith(const std::string& s, const std::string& tail) {
 
 bool isBagPath(const std::string& p) { return endsWith(p, ".bag"); }
 
+// tf2 drops a leading '/' of a frame id (ROS 1 tf used "/odom").
+std::string stripSlash(const std::string& frame) {
+  return !frame.empty() && frame[0] == '/' ? frame.substr(1) : frame;
+}
+
 const char* kSyntax = "BAG:TOPIC or BAG:/tf:PARENT.CHILD";
 
 // T_a_b * T_b_c.
@@ -96,7 +101,10 @@ std::optional<BagTrajectorySpec> parseBagTrajectorySpec(const std::string& text)
   return std::nullopt;
 }
 
-void TfTree::add(const StampedTransform& tf, bool is_static) {
+void TfTree::add(const StampedTransform& in, bool is_static) {
+  StampedTransform tf = in;
+  tf.parent = stripSlash(tf.parent);
+  tf.child = stripSlash(tf.child);
   auto [it, inserted] = edges_.try_emplace(tf.child);
   Edge& e = it->second;
   if (inserted) {
@@ -128,7 +136,9 @@ size_t TfTree::frameCount() const {
   return frames.size();
 }
 
-std::vector<StampedPose> TfTree::chain(const std::string& parent, const std::string& child) const {
+std::vector<StampedPose> TfTree::chain(const std::string& parent_in,
+                                       const std::string& child_in) const {
+  const std::string parent = stripSlash(parent_in), child = stripSlash(child_in);
   std::set<std::string> frames;
   for (const auto& [c, e] : edges_) {
     frames.insert(c);

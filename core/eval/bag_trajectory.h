@@ -38,7 +38,8 @@ std::vector<StampedPose> readBagTrajectory(const BagTrajectorySpec& spec);
 
 // A TF tree built from transforms (T_parent_child), the same way for ROS 1 and ROS 2 bags.
 // Dynamic transforms are kept per edge, sorted by stamp (a repeated stamp keeps the first,
-// as tf2 does); a static transform holds at every time (the last one given wins).
+// as tf2 does); a static transform holds at every time (the last one given wins). A leading '/'
+// of a frame id is dropped, as tf2 does.
 class TfTree {
  public:
   // Throws std::invalid_argument when a frame gets a second parent.

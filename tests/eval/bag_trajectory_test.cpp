@@ -158,6 +158,9 @@ TEST(TfTree, RefusesWhatIsNotATrajectory) {
                       "gps, laser, map, odom, world"),
             std::string::npos);
   EXPECT_NE(message("map", "gps").find("not connected"), std::string::npos);
+  EXPECT_EQ(tree.chain("/map", "laser").size(), 7u);  // tf2 drops a leading '/'
+  tree.add(tf(3 * kSec, "/odom", "/base", {0, 3, 0}, 0), false);
+  EXPECT_EQ(tree.chain("odom", "base").size(), 10u);
   EXPECT_NE(message("map", "map").find("both 'map'"), std::string::npos);
   TfTree statics;
   statics.add(tf(0, "base", "laser", {0, 0, 0}, 0), true);
