@@ -14,6 +14,7 @@ PACKAGES=(
   libroscpp-dev libtf2-ros-dev libtopic-tools-dev libdiagnostic-msgs-dev libtf2-msgs-dev
   libros-rosgraph-msgs-dev python3-rosmaster python3-rostopic python3-rospy python3-sensor-msgs
   python3-nav-msgs python3-geometry-msgs python3-diagnostic-msgs python3-tf2-msgs
+  libzstd-dev liblz4-dev libsqlite3-dev zlib1g-dev libyaml-cpp-dev
 )
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -243,7 +243,7 @@ void readRosSource(Reader& r, const KnownSensors& known, SourceConfig& src) {
 
 SourceConfig readSource(Reader r, const KnownSensors& known, const std::string& base_dir) {
   SourceConfig src;
-  src.type = r.oneOf("type", {"rosbag", "euroc", "ros"});
+  src.type = r.oneOf("type", {"rosbag", "rosbag2", "euroc", "ros"});
   if (src.type != "ros") src.path = resolvePath(requireNonEmpty(r, "path"), base_dir);
 
   src.topics = r.require<std::map<std::string, std::string>>("topics");
@@ -537,6 +537,13 @@ void checkSourceExists(const Deployment& d) {
   if (!fs::exists(st)) throw ConfigError(where + "no such file or directory: " + d.source.path);
   if (d.source.type == "rosbag" && !fs::is_regular_file(st)) {
     throw ConfigError(where + "expected a bag file, found a directory: " + d.source.path);
+  }
+  if (d.source.type == "rosbag2" && !fs::is_regular_file(st) &&
+      !fs::is_regular_file(fs::path(d.source.path) / "metadata.yaml", ec)) {
+    throw ConfigError(where +
+                      "expected a ROS 2 bag (.mcap or .db3 file, or a directory with "
+                      "metadata.yaml), found a directory without metadata.yaml: " +
+                      d.source.path);
   }
   if (d.source.type == "euroc" && !fs::is_directory(st)) {
     throw ConfigError(

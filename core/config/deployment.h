@@ -101,9 +101,11 @@ struct RosSourceConfig {
 };
 
 struct SourceConfig {
-  std::string type;  // "rosbag" | "euroc" | "ros"
-  std::string path;  // bag file or EuRoC folder (mav0 or its parent); empty for "ros"
-  // rosbag: topic -> sensor name. euroc: folder name (imu0, cam0, cam1) -> sensor name.
+  std::string type;  // "rosbag" (ROS 1) | "rosbag2" (ROS 2) | "euroc" | "ros"
+  // bag file (rosbag2: .mcap/.db3 file or bag directory) or EuRoC folder (mav0 or its parent);
+  // empty for "ros"
+  std::string path;
+  // rosbag, rosbag2: topic -> sensor name. euroc: folder name (imu0, cam0, cam1) -> sensor name.
   std::map<std::string, std::string> topics;
   // Stereo grouping for euroc (and bags): sensor name of the right camera merged into the left.
   std::map<std::string, std::string> stereo_pairs;  // left sensor -> right sensor
@@ -180,9 +182,10 @@ Deployment parseDeployment(const std::string& json_text, const std::string& orig
                            const std::string& base_dir);
 
 // Checks that the input named by source.path exists and has the right kind (a file for
-// "rosbag", a directory for "euroc"; nothing for "ros", a live input). Separate from parsing so
-// that a deployment can be validated on a machine without its data; the CLI calls it before opening
-// the source. Throws ConfigError "<file>: /source/path: ...".
+// "rosbag", a file or a directory with metadata.yaml for "rosbag2", a directory for "euroc";
+// nothing for "ros", a live input). Separate from parsing so that a deployment can be validated
+// on a machine without its data; the CLI calls it before opening the source. Throws ConfigError
+// "<file>: /source/path: ...".
 void checkSourceExists(const Deployment& deployment);
 
 // "none" | "huber" | "cauchy", the spelling used in the deployment file.

@@ -9,6 +9,7 @@ add_library(superodom_io STATIC
   source.cpp
   point_cloud_decode.cpp
   ros_message_convert.cpp
+  livox_convert.cpp
   rosbag_source.cpp
   rosbag_writer.cpp
   euroc_source.cpp)
@@ -16,3 +17,5 @@ target_include_directories(superodom_io PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(superodom_io
   PUBLIC superodom::sdk Eigen3::Eigen
   PRIVATE RosbagStorage::RosbagStorage ${OpenCV_LIBS})
+# makeSource() creates "rosbag2" sources from core/ros2 (which itself builds on this library).
+target_link_libraries(superodom_io PRIVATE superodom_ros2)

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "core/io/point_cloud_decode.h"
 
@@ -79,9 +81,13 @@ bool fromImu(const sensor_msgs::Imu& msg, Measurement& out, std::string& why) {
   return true;
 }
 
-bool fromPointCloud2(const sensor_msgs::PointCloud2& msg, Measurement& out, std::string& why) {
+bool fromPointCloud2(const PointCloud2View& v, Measurement& out, std::string& why) {
   out.kind = SOD_MEAS_POINT_CLOUD;
-  out.t = stampNs(msg.header.stamp);
+  out.t = v.stamp;
+  return decodePointCloud2(v, out.cloud, why);
+}
+
+bool fromPointCloud2(const sensor_msgs::PointCloud2& msg, Measurement& out, std::string& why) {
   PointCloud2View v;
   v.width = msg.width;
   v.height = msg.height;
@@ -90,14 +96,14 @@ bool fromPointCloud2(const sensor_msgs::PointCloud2& msg, Measurement& out, std:
   v.is_bigendian = msg.is_bigendian;
   v.data = msg.data.data();
   v.data_size = msg.data.size();
-  v.stamp = out.t;
+  v.stamp = stampNs(msg.header.stamp);
   for (const auto& f : msg.fields) v.fields.push_back({f.name, f.offset, f.datatype, f.count});
-  return decodePointCloud2(v, out.cloud, why);
+  return fromPointCloud2(v, out, why);
 }
 
-bool fromImage(const sensor_msgs::Image& msg, Measurement& out, std::string& why) {
+bool fromImage(const ImageView& msg, Measurement& out, std::string& why) {
   out.kind = SOD_MEAS_IMAGE;
-  out.t = stampNs(msg.header.stamp);
+  out.t = msg.stamp;
   ImageData img;
   uint32_t bpp = 1;
   if (!imageEncoding(msg.encoding, img.encoding, bpp)) {
@@ -108,17 +114,81 @@ bool fromImage(const sensor_msgs::Image& msg, Measurement& out, std::string& why
   img.height = msg.height;
   img.stride = msg.step;
   if (static_cast<uint64_t>(msg.step) < static_cast<uint64_t>(msg.width) * bpp ||
-      static_cast<uint64_t>(msg.step) * msg.height > msg.data.size()) {
-    why = "image data (" + std::to_string(msg.data.size()) + " bytes, step " +
-          std::to_string(msg.step) + ") too small for " + std::to_string(msg.width) + "x" +
-          std::to_string(msg.height);
+      static_cast<uint64_t>(msg.step) * msg.height > msg.size) {
+    why = "image data (" + std::to_string(msg.size) + " bytes, step " + std::to_string(msg.step) +
+          ") too small for " + std::to_string(msg.width) + "x" + std::to_string(msg.height);
     return false;
   }
-  img.data.assign(msg.data.begin(), msg.data.begin() + static_cast<size_t>(msg.step) * msg.height);
+  img.data.assign(msg.data, msg.data + static_cast<size_t>(msg.step) * msg.height);
   if (img.encoding == SOD_IMAGE_MONO16 && msg.is_bigendian) {
     for (size_t k = 0; k + 1 < img.data.size(); k += 2) std::swap(img.data[k], img.data[k + 1]);
   }
   out.images.push_back(std::move(img));
+  return true;
+}
+
+bool fromImage(const sensor_msgs::Image& msg, Measurement& out, std::string& why) {
+  ImageView v;
+  v.stamp = stampNs(msg.header.stamp);
+  v.height = msg.height;
+  v.width = msg.width;
+  v.step = msg.step;
+  v.encoding = msg.encoding;
+  v.is_bigendian = msg.is_bigendian != 0;
+  v.data = msg.data.data();
+  v.size = msg.data.size();
+  return fromImage(v, out, why);
+}
+
+bool fromCompressedImage(const sensor_msgs::CompressedImage& msg, Measurement& out,
+                         std::string& why) {
+  out.kind = SOD_MEAS_IMAGE;
+  out.t = stampNs(msg.header.stamp);
+  if (msg.data.empty()) {
+    why = "compressed image without data (format '" + msg.format + "')";
+    return false;
+  }
+  cv::Mat img;
+  try {
+    const cv::Mat buf(1, static_cast<int>(msg.data.size()), CV_8UC1,
+                      const_cast<uint8_t*>(msg.data.data()));
+    img = cv::imdecode(buf, cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& e) {
+    why = "compressed image (format '" + msg.format + "') cannot be decoded: " + e.what();
+    return false;
+  }
+  if (img.empty()) {
+    why = "compressed image (format '" + msg.format + "', " + std::to_string(msg.data.size()) +
+          " bytes) is no JPEG or PNG that OpenCV decodes";
+    return false;
+  }
+  ImageData out_img;
+  if (img.depth() == CV_8U && img.channels() == 1) {
+    out_img.encoding = SOD_IMAGE_MONO8;
+  } else if (img.depth() == CV_16U && img.channels() == 1) {
+    out_img.encoding = SOD_IMAGE_MONO16;
+  } else if (img.depth() == CV_8U && (img.channels() == 3 || img.channels() == 4)) {
+    if (img.channels() == 4) {
+      cv::Mat bgr(img.rows, img.cols, CV_8UC3);
+      const int from_to[] = {0, 0, 1, 1, 2, 2};
+      cv::mixChannels(&img, 1, &bgr, 1, from_to, 3);
+      img = bgr;
+    }
+    out_img.encoding = SOD_IMAGE_BGR8;  // OpenCV decodes colour as BGR
+  } else {
+    why = "compressed image decodes to " + std::to_string(img.channels()) + " channels of depth " +
+          std::to_string(img.depth()) + " (mono8, mono16 or bgr8 expected)";
+    return false;
+  }
+  out_img.width = static_cast<uint32_t>(img.cols);
+  out_img.height = static_cast<uint32_t>(img.rows);
+  out_img.stride = static_cast<uint32_t>(img.cols * img.elemSize());
+  out_img.data.resize(static_cast<size_t>(out_img.stride) * out_img.height);
+  for (int r = 0; r < img.rows; ++r) {
+    std::copy(img.ptr<uint8_t>(r), img.ptr<uint8_t>(r) + out_img.stride,
+              out_img.data.data() + static_cast<size_t>(r) * out_img.stride);
+  }
+  out.images.push_back(std::move(out_img));
   return true;
 }
 

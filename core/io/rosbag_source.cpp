@@ -4,6 +4,7 @@
 #include <nav_msgs/Odometry.h>
 #include <rosbag/bag.h>
 #include <rosbag/view.h>
+#include <sensor_msgs/CompressedImage.h>
 #include <sensor_msgs/Image.h>
 #include <sensor_msgs/Imu.h>
 #include <sensor_msgs/NavSatFix.h>
@@ -22,6 +23,7 @@ namespace {
 const std::string kImu = "sensor_msgs/Imu";
 const std::string kCloud = "sensor_msgs/PointCloud2";
 const std::string kImage = "sensor_msgs/Image";
+const std::string kCompressedImage = "sensor_msgs/CompressedImage";
 const std::string kFix = "sensor_msgs/NavSatFix";
 const std::string kOdom = "nav_msgs/Odometry";
 const std::string kTwist = "geometry_msgs/TwistStamped";
@@ -383,6 +385,9 @@ class RosbagSource : public OrderedSource {
       ok = rosmsg::fromPointCloud2(*decode<sensor_msgs::PointCloud2>(m, path_, index), out, why);
     } else if (type == kImage) {
       ok = rosmsg::fromImage(*decode<sensor_msgs::Image>(m, path_, index), out, why);
+    } else if (type == kCompressedImage) {
+      ok = rosmsg::fromCompressedImage(*decode<sensor_msgs::CompressedImage>(m, path_, index), out,
+                                       why);
     } else if (type == kFix) {
       ok = rosmsg::fromNavSatFix(*decode<sensor_msgs::NavSatFix>(m, path_, index), out, why);
     } else if (type == kOdom) {

@@ -3,6 +3,7 @@
 //   sensor_msgs/Imu          -> IMU (angular_velocity, linear_acceleration)
 //   sensor_msgs/PointCloud2  -> point cloud (see point_cloud_decode.h for the layouts)
 //   sensor_msgs/Image        -> image (mono8, bgr8, rgb8, mono16/16UC1, 8UC1; passed through)
+//   sensor_msgs/CompressedImage -> image decoded from JPEG/PNG (mono8, mono16 or bgr8)
 //   sensor_msgs/NavSatFix    -> GNSS fix
 //   nav_msgs/Odometry        -> wheel body twist (twist in child_frame_id) with its covariance
 //   geometry_msgs/TwistStamped -> wheel body twist, covariance unknown (zero)

@@ -7,6 +7,7 @@
 
 #include "core/io/euroc_source.h"
 #include "core/io/rosbag_source.h"
+#include "core/ros2/rosbag2_source.h"
 
 namespace superodom {
 namespace {
@@ -46,9 +47,10 @@ Source::~Source() = default;
 std::unique_ptr<Source> makeSource(const SourceConfig& cfg,
                                    const std::map<std::string, double>& time_offset_s_by_sensor) {
   if (cfg.type == "rosbag") return makeRosbagSource(cfg, time_offset_s_by_sensor);
+  if (cfg.type == "rosbag2") return makeRosbag2Source(cfg, time_offset_s_by_sensor);
   if (cfg.type == "euroc") return makeEurocSource(cfg, time_offset_s_by_sensor);
   throw ConfigError("source.type: unknown source type '" + cfg.type +
-                    "' (expected rosbag or euroc)");
+                    "' (expected rosbag, rosbag2 or euroc)");
 }
 
 OrderedSource::OrderedSource(const SourceConfig& cfg,

@@ -1,4 +1,5 @@
-// Data sources: a time-ordered stream of Measurements from a recording (ROS1 bag, EuRoC folder).
+// Data sources: a time-ordered stream of Measurements from a recording (ROS 1 bag, ROS 2 bag,
+// EuRoC folder).
 // Every source applies the per-sensor time offsets of the deployment (t_host = t_sensor +
 // offset), restores non-decreasing host time with a bounded reorder buffer, merges stereo pairs
 // and crops to [start_offset_s, start_offset_s + duration_s] after startTime() (no lower bound
@@ -83,9 +84,9 @@ class Source {
   SourceStats stats_;
 };
 
-// cfg.type "rosbag" or "euroc". time_offset_s_by_sensor: sensor name -> offset [s] (missing
-// names have 0). Throws SourceError (bad path, missing topic/folder, corrupt file) or
-// ConfigError (unknown type).
+// cfg.type "rosbag", "rosbag2" (core/ros2/rosbag2_source.h) or "euroc". time_offset_s_by_sensor:
+// sensor name -> offset [s] (missing names have 0). Throws SourceError (bad path, missing
+// topic/folder, corrupt file) or ConfigError (unknown type).
 std::unique_ptr<Source> makeSource(const SourceConfig& cfg,
                                    const std::map<std::string, double>& time_offset_s_by_sensor);
 

@@ -7,6 +7,7 @@
 #include "core/io/atomic_file.h"
 #include "core/io/measurement.h"
 #include "core/io/source.h"
+#include "core/ros2/rosbag2_reader.h"
 #include "core/runtime/map_accumulator.h"
 #include "core/runtime/pipeline.h"
 
@@ -35,7 +36,14 @@ double msSince(Clock::time_point t0) {
 int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
   const auto wall_start = Clock::now();
   Deployment d = loadDeployment(opt.config);
-  if (!opt.input.empty()) d.source.path = opt.input;
+  if (!opt.input.empty()) {
+    d.source.path = opt.input;
+    // A bag given on the command line may be of the other ROS than the deployment's: the bag
+    // decides (the same deployment replays a recording in either form).
+    if (d.source.type == "rosbag" || d.source.type == "rosbag2") {
+      d.source.type = ros2::isRos2Bag(opt.input) ? "rosbag2" : "rosbag";
+    }
+  }
   if (!opt.out_dir.empty()) d.output.directory = opt.out_dir;
   if (!opt.mode.empty()) d.estimator.mode = opt.mode;
   checkSourceExists(d);
