@@ -3,6 +3,8 @@ file(GLOB _bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 if(_bench_sources)
   add_executable(superodom_bench ${_bench_sources})
   target_link_libraries(superodom_bench PRIVATE superodom_core benchmark::benchmark_main)
+  # rosbag_storage: bm_rosbag2.cpp recompresses a ROS 1 bag for the side-by-side reading.
+  target_link_libraries(superodom_bench PRIVATE RosbagStorage::RosbagStorage)
   # Plugins' algorithm libraries (plugins/ is configured before bench/), for their benchmarks.
   foreach(_lib superodom_lidar_core superodom_visual_core)
     if(TARGET ${_lib})

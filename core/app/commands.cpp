@@ -184,7 +184,8 @@ void registerGnssTrack(CLI::App& app) {
 
 void registerSimulate(CLI::App& app) {
   auto* cmd = app.add_subcommand(
-      "simulate", "Simulate a scenario of the paper's degraded environments into a ROS1 bag");
+      "simulate",
+      "Simulate a scenario of the paper's degraded environments into a ROS 1 or ROS 2 bag");
   static sim::SimulateOptions opt;
   static bool list = false, no_lidar = false, no_camera = false, no_wheel = false, no_gnss = false;
   cmd->add_option("--scenario", opt.scenario,
@@ -193,7 +194,18 @@ void registerSimulate(CLI::App& app) {
   cmd->add_option("--duration", opt.duration_s, "Seconds (0 = the scenario's default)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--motion", opt.motion, "walk | uav (default: the scenario's)");
-  cmd->add_option("--out", opt.out_bag, "Output bag");
+  cmd->add_option("--out", opt.out_bag,
+                  "Output bag: FILE.bag (ROS 1), FILE.mcap or FILE.db3 (ROS 2), or a ROS 2 bag "
+                  "directory with --format mcap|db3");
+  cmd->add_option("--format", opt.format,
+                  "bag (ROS 1) | mcap | db3 (ROS 2); default: from the --out name")
+      ->check(CLI::IsMember({"bag", "mcap", "db3"}));
+  cmd->add_option("--compression", opt.compression,
+                  "MCAP chunk compression: none (default, as rosbag2 records) | zstd | lz4")
+      ->check(CLI::IsMember({"zstd", "lz4", "none"}));
+  cmd->add_option("--split-duration", opt.split_duration_s,
+                  "ROS 2 bag directory: start a new split file after this many seconds")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--gt", opt.gt_tum, "Ground truth as TUM");
   cmd->add_option("--camera-model", opt.camera_model, "pinhole | fisheye");
   cmd->add_option("--camera-size", opt.camera_width, "Image width (height scales 5:4)");

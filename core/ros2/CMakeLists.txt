@@ -22,6 +22,7 @@ add_library(superodom_ros2 STATIC
   ros2_messages.cpp
   rosbag2_reader.cpp
   rosbag2_source.cpp
+  rosbag2_writer.cpp
   rosbag2_topics.cpp)
 target_include_directories(superodom_ros2 PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(superodom_ros2

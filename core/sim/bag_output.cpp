@@ -14,6 +14,8 @@
 #include <cstring>
 #include <stdexcept>
 
+#include "core/ros2/rosbag2_writer.h"
+
 namespace superodom::sim {
 namespace {
 
@@ -40,15 +42,71 @@ sensor_msgs::PointField field(const std::string& name, uint32_t offset, uint8_t 
   return f;
 }
 
+bool endsWith(const std::string& s, const std::string& suffix) {
+  return s.size() >= suffix.size() &&
+         s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+}  // namespace
+
+BagFormat resolveBagFormat(const std::string& out, const std::string& format,
+                           const std::string& compression, double split_duration_s) {
+  BagFormat f;
+  const bool mcap_name = endsWith(out, ".mcap"), db3_name = endsWith(out, ".db3");
+  f.kind = !format.empty() ? format : mcap_name ? "mcap" : db3_name ? "db3" : "bag";
+  if (f.kind != "bag" && f.kind != "mcap" && f.kind != "db3") {
+    throw std::invalid_argument("--format '" + f.kind + "' is not bag, mcap or db3");
+  }
+  if ((f.kind == "bag" && (mcap_name || db3_name)) || (f.kind == "mcap" && db3_name) ||
+      (f.kind == "db3" && mcap_name)) {
+    throw std::invalid_argument("--format " + f.kind + " does not write '" + out + "'");
+  }
+  f.directory = (f.kind == "mcap" && !mcap_name) || (f.kind == "db3" && !db3_name);
+  f.compression = compression.empty() ? "none" : compression;
+  ros2::Compression c;
+  if (!ros2::parseCompression(f.compression, c)) {
+    throw std::invalid_argument("--compression '" + f.compression + "' is not zstd, lz4 or none");
+  }
+  if (f.kind != "mcap" && !compression.empty() && f.compression != "none") {
+    throw std::invalid_argument("--compression applies to --format mcap only");
+  }
+  if (!(split_duration_s >= 0.0)) throw std::invalid_argument("--split-duration must be >= 0");
+  if (split_duration_s > 0.0 && !f.directory) {
+    throw std::invalid_argument(
+        "--split-duration needs a bag directory (--out without .mcap or "
+        ".db3)");
+  }
+  f.split_duration_s = split_duration_s;
+  return f;
+}
+
+namespace {
+
+// One writer call for both bag kinds: ROS 1 keeps seq in the header, ROS 2 has none.
+struct Writer {
+  rosbag::Bag* ros1 = nullptr;
+  ros2::Rosbag2Writer* ros2 = nullptr;
+  template <typename Msg>
+  void write(const std::string& topic, const ros::Time& rec, const Msg& msg) {
+    if (ros1) {
+      ros1->write(topic, rec, msg);
+    } else {
+      ros2->write(topic, static_cast<int64_t>(rec.toNSec()), msg);
+    }
+  }
+};
+
 }  // namespace
 
 struct BagSink::Impl {
   std::string path, tmp;
   rosbag::Bag bag;
+  std::unique_ptr<ros2::Rosbag2Writer> bag2;
   bool open = false;
   uint32_t seq[6] = {0, 0, 0, 0, 0, 0};
   std::string lidar_frame = "velodyne";
   bool ouster_layout = false;
+  Writer writer() { return bag2 ? Writer{nullptr, bag2.get()} : Writer{&bag, nullptr}; }
 };
 
 void BagSink::onStart(const SimulationInfo& info) {
@@ -56,8 +114,23 @@ void BagSink::onStart(const SimulationInfo& info) {
   impl_->ouster_layout = info.rig.lidar.cloud_layout == "ouster";
 }
 
-BagSink::BagSink(const std::string& path) : impl_(std::make_unique<Impl>()) {
+BagSink::BagSink(const std::string& path, const BagFormat& format)
+    : impl_(std::make_unique<Impl>()) {
   impl_->path = path;
+  if (format.kind != "bag") {
+    ros2::Rosbag2WriteOptions o;
+    o.storage = format.kind == "mcap" ? "mcap" : "sqlite3";
+    ros2::parseCompression(format.compression, o.compression);
+    o.directory = format.directory;
+    o.split_duration_s = format.split_duration_s;
+    try {
+      impl_->bag2 = std::make_unique<ros2::Rosbag2Writer>(path, o);
+    } catch (const std::exception& e) {
+      throw std::runtime_error("cannot create bag '" + path + "': " + e.what());
+    }
+    impl_->open = true;
+    return;
+  }
   impl_->tmp = path + ".tmp." + std::to_string(::getpid());
   try {
     impl_->bag.open(impl_->tmp, rosbag::bagmode::Write);
@@ -68,17 +141,18 @@ BagSink::BagSink(const std::string& path) : impl_(std::make_unique<Impl>()) {
 }
 
 BagSink::~BagSink() {
-  if (impl_ && impl_->open) {
+  if (impl_ && impl_->open && !impl_->bag2) {
     try {
       impl_->bag.close();
     } catch (...) {
     }
     std::remove(impl_->tmp.c_str());
   }
+  // A ROS 2 writer destroyed without close() removes its own temporaries.
 }
 
 void BagSink::onMeasurement(const Measurement& m, sod_time_ns arrival) {
-  rosbag::Bag& bag = impl_->bag;
+  Writer bag = impl_->writer();
   const ros::Time rec = rosTime(arrival);
   switch (m.kind) {
     case SOD_MEAS_IMU: {
@@ -210,11 +284,20 @@ void BagSink::onGroundTruth(const GroundTruthSample& g) {
   msg.pose.orientation.y = g.q_W_B.y();
   msg.pose.orientation.z = g.q_W_B.z();
   msg.pose.orientation.w = g.q_W_B.w();
-  impl_->bag.write(topicFor("ground_truth"), rosTime(g.t), msg);
+  impl_->writer().write(topicFor("ground_truth"), rosTime(g.t), msg);
 }
 
 void BagSink::close() {
   if (!impl_->open) return;
+  if (impl_->bag2) {
+    impl_->open = false;
+    try {
+      impl_->bag2->close();
+    } catch (const std::exception& e) {
+      throw std::runtime_error(e.what());
+    }
+    return;
+  }
   impl_->bag.close();
   impl_->open = false;
   if (std::rename(impl_->tmp.c_str(), impl_->path.c_str()) != 0) {

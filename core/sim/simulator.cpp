@@ -333,8 +333,10 @@ SimulatedRun simulateInMemory(const SimulateOptions& options) {
 int runSimulate(const SimulateOptions& o, std::ostream& log, std::ostream& err) {
   try {
     if (o.out_bag.empty()) throw std::invalid_argument("--out FILE.bag is required");
+    const BagFormat format =
+        resolveBagFormat(o.out_bag, o.format, o.compression, o.split_duration_s);
     prepareSimulation(o);  // validate everything before creating files
-    BagSink bag(o.out_bag);
+    BagSink bag(o.out_bag, format);
     TeeSink tee(bag, !o.gt_tum.empty());
     const SimulationInfo info = simulate(o, tee);
     bag.close();

@@ -1,6 +1,6 @@
 // The deterministic multi-sensor simulator: scenario + motion + seed -> time-ordered
 // measurements (IMU, VLP-16 sweeps, camera frames, wheel twist, GNSS fixes) and exact ground
-// truth, streamed to a sink (a ROS1 bag, or memory for tests). The same options give
+// truth, streamed to a sink (a ROS 1 or ROS 2 bag, or memory for tests). The same options give
 // byte-identical output; see core/sim/README.md for scenarios, parameters and topics.
 #pragma once
 
@@ -23,6 +23,10 @@ struct SimulateOptions {
   uint64_t seed = 1;
   double duration_s = 0;  // 0 = scenario default
   std::string out_bag, gt_tum;
+  // Bag kind of out_bag (bag_output.h): "" = from its name (.mcap, .db3, else ROS 1) | "bag" |
+  // "mcap" | "db3"; MCAP chunk compression ("" = none); ROS 2 bag directory splits [s].
+  std::string format, compression;
+  double split_duration_s = 0.0;
   std::string motion;  // "" = scenario default, "walk" | "uav"
   // Extensions (defaults: every sensor of the scenario, 640x512 pinhole).
   bool enable_lidar = true, enable_camera = true, enable_wheel = true, enable_gnss = true;
