@@ -18,5 +18,5 @@ add_library(superodom_eval STATIC
 target_include_directories(superodom_eval PUBLIC ${PROJECT_SOURCE_DIR})
 target_include_directories(superodom_eval SYSTEM PRIVATE ${GeographicLib_INCLUDE_DIR})
 target_link_libraries(superodom_eval
-  PUBLIC superodom_io Eigen3::Eigen
+  PUBLIC superodom_io superodom_ros2 Eigen3::Eigen
   PRIVATE ${OpenCV_LIBS} ${GeographicLib_LIBRARY} nlohmann_json::nlohmann_json)

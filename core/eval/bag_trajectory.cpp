@@ -1,10 +1,14 @@
 #include "core/eval/bag_trajectory.h"
 
 #include <algorithm>
+#include <cmath>
+#include <filesystem>
 #include <set>
 #include <stdexcept>
 
 #include "core/io/rosbag_source.h"
+#include "core/ros2/rosbag2_reader.h"
+#include "core/ros2/rosbag2_topics.h"
 
 namespace superodom {
 namespace {
@@ -13,7 +17,94 @@ bool endsWith(const std::string& s, const std::string& tail) {
   return s.size() >= tail.size() && s.compare(s.size() - tail.size(), tail.size(), tail) == 0;
 }
 
-bool isBagPath(const std::string& p) { return endsWith(p, ".bag"); }
+bool isRos1Bag(const std::string& p) { return endsWith(p, ".bag"); }
+
+// A ROS 1 .bag, a ROS 2 .mcap / .db3 file, or a ROS 2 bag directory (with metadata.yaml). Files
+// are recognised by name, so that a missing one is reported by its reader.
+bool isBagPath(const std::string& p) {
+  if (isRos1Bag(p) || endsWith(p, ".mcap") || endsWith(p, ".db3")) return true;
+  std::error_code ec;
+  return std::filesystem::is_directory(p, ec) && ros2::isRos2Bag(p);
+}
+
+// The pose checks of core/io's ROS 1 conversions (ros_message_convert), for the ROS 2 reader's
+// plain poses: finite position, quaternion of norm >= 1e-9, normalised.
+bool usablePose(const Eigen::Vector3d& p, const Eigen::Quaterniond& q_in, Eigen::Quaterniond& q,
+                std::string& why) {
+  if (!p.allFinite()) {
+    why = "non-finite position";
+    return false;
+  }
+  const double n = q_in.norm();
+  if (!std::isfinite(n) || n < 1e-9) {
+    why = "orientation quaternion of norm " + std::to_string(n) + " (zero or non-finite)";
+    return false;
+  }
+  q = Eigen::Quaterniond(q_in.coeffs() / n);
+  return true;
+}
+
+const std::string kRos2PoseTypes[] = {"geometry_msgs/msg/PoseStamped",
+                                      "geometry_msgs/msg/PoseWithCovarianceStamped",
+                                      "nav_msgs/msg/Odometry"};
+
+// The type of `topic` in a ROS 2 bag; throws with the bag's topics when it is absent.
+std::string ros2TopicType(const std::vector<ros2::BagTopicSummary>& topics, const std::string& bag,
+                          const std::string& topic) {
+  std::string list;
+  for (const auto& t : topics) {
+    if (t.topic == topic) return t.type;
+    list += (list.empty() ? "" : ", ") + t.topic + " (" + t.type + ")";
+  }
+  throw SourceError(bag + ": topic " + topic +
+                    " is not in the bag; it has: " + (list.empty() ? "none" : list));
+}
+
+std::vector<StampedPose> readRos2PoseTopic(const std::string& bag, const std::string& topic) {
+  const std::string type = ros2TopicType(ros2::listRos2Topics(bag), bag, topic);
+  if (std::find(std::begin(kRos2PoseTypes), std::end(kRos2PoseTypes), type) ==
+      std::end(kRos2PoseTypes)) {
+    throw SourceError(bag + ": topic " + topic + " has type " + type + "; a trajectory needs " +
+                      kRos2PoseTypes[0] + ", " + kRos2PoseTypes[1] + " or " + kRos2PoseTypes[2] +
+                      " (or a TF chain, TOPIC:PARENT.CHILD)");
+  }
+  std::vector<StampedPose> out;
+  for (const auto& bp : ros2::readRos2Poses(bag, topic)) {
+    StampedPose sp;
+    sp.t = bp.stamp;
+    sp.p = bp.p;
+    std::string why;
+    if (!usablePose(bp.p, bp.q, sp.q, why)) {
+      throw SourceError(bag + ": message " + std::to_string(out.size()) + " on " + topic +
+                        " is not a usable pose: " + why);
+    }
+    out.push_back(sp);
+  }
+  return out;
+}
+
+// Fills `tree` from the TF topics of a ROS 2 bag (static_topic may be empty).
+void addRos2Transforms(const std::string& bag, const std::string& topic,
+                       const std::string& static_topic, TfTree& tree) {
+  std::vector<std::string> topics{topic};
+  if (!static_topic.empty()) topics.push_back(static_topic);
+  for (const auto& bt : ros2::readRos2Transforms(bag, topics)) {
+    StampedTransform st;
+    st.t = bt.stamp;
+    st.parent = bt.parent;
+    st.child = bt.child;
+    st.p = bt.translation;
+    std::string why;
+    if (st.parent.empty() || st.child.empty()) {
+      why = "a transform with an empty frame id ('" + st.parent + "' -> '" + st.child + "')";
+    } else if (!usablePose(bt.translation, bt.rotation, st.q, why)) {
+      why = st.parent + " -> " + st.child + ": " + why;
+    }
+    if (!why.empty())
+      throw SourceError(bag + ": a transform on " + bt.topic + " is not usable: " + why);
+    tree.add(st, bt.topic == static_topic);
+  }
+}
 
 // tf2 drops a leading '/' of a frame id (ROS 1 tf used "/odom").
 std::string stripSlash(const std::string& frame) {
@@ -252,22 +343,35 @@ std::vector<StampedPose> TfTree::chain(const std::string& parent_in,
 }
 
 std::vector<StampedPose> readBagTrajectory(const BagTrajectorySpec& spec) {
+  const bool ros1 = isRos1Bag(spec.bag);
   if (!spec.tf) {
-    auto poses = readPoseTrajectory(spec.bag, spec.topic);
+    auto poses =
+        ros1 ? readPoseTrajectory(spec.bag, spec.topic) : readRos2PoseTopic(spec.bag, spec.topic);
     if (poses.empty()) throw SourceError(spec.bag + ": topic " + spec.topic + " has no messages");
     return poses;
   }
-  TfTree tree;
+  // The TF topic must be in the bag; the static one too when named, else /tf_static if present.
   std::string static_topic = spec.static_topic;
-  if (static_topic.empty()) {
-    for (const auto& t : listBagTopics(spec.bag)) {
-      if (t.topic == "/tf_static") static_topic = t.topic;
-    }
+  bool has_static = false;
+  if (ros1) {
+    const auto topics = listBagTopics(spec.bag);
+    for (const auto& t : topics) has_static |= t.topic == "/tf_static";
+  } else {
+    const auto topics = ros2::listRos2Topics(spec.bag);
+    ros2TopicType(topics, spec.bag, spec.topic);  // throws when absent
+    if (!static_topic.empty()) ros2TopicType(topics, spec.bag, static_topic);
+    for (const auto& t : topics) has_static |= t.topic == "/tf_static";
   }
+  if (static_topic.empty() && has_static) static_topic = "/tf_static";
+  TfTree tree;
   try {
-    for (const auto& tf : readTransforms(spec.bag, spec.topic)) tree.add(tf, false);
-    if (!static_topic.empty()) {
-      for (const auto& tf : readTransforms(spec.bag, static_topic)) tree.add(tf, true);
+    if (ros1) {
+      for (const auto& tf : readTransforms(spec.bag, spec.topic)) tree.add(tf, false);
+      if (!static_topic.empty()) {
+        for (const auto& tf : readTransforms(spec.bag, static_topic)) tree.add(tf, true);
+      }
+    } else {
+      addRos2Transforms(spec.bag, spec.topic, static_topic, tree);
     }
     return tree.chain(spec.parent, spec.child);
   } catch (const std::invalid_argument& e) {

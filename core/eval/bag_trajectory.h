@@ -5,7 +5,8 @@
 //   BAG:TF_TOPIC:PARENT.CHILD[:STATIC] the transform T_PARENT_CHILD composed along the TF tree of
 //                                     TF_TOPIC (e.g. /tf) and STATIC (default /tf_static, used
 //                                     when the bag has it)
-// BAG is a ROS 1 bag (.bag).
+// BAG is a ROS 1 bag (.bag) or a ROS 2 bag: an .mcap or .db3 file, or a rosbag2 directory with
+// metadata.yaml (ROS 2 type names: geometry_msgs/msg/PoseStamped, ..., tf2_msgs/msg/TFMessage).
 #pragma once
 
 #include <map>
@@ -25,10 +26,11 @@ struct BagTrajectorySpec {
   std::string static_topic;   // "" = "/tf_static" when the bag has it
 };
 
-// Recognises a bag trajectory: the text before one of its ':' is a path ending in .bag; the
-// rest is TOPIC, or TF_TOPIC:PARENT.CHILD[:STATIC] (the frames split at the first '.').
-// nullopt for anything else (a trajectory file). Throws std::invalid_argument for a bag path
-// followed by a malformed rest (empty topic, missing parent or child frame).
+// Recognises a bag trajectory: the text before one of its ':' is a path ending in .bag, .mcap or
+// .db3, or an existing rosbag2 directory (with metadata.yaml); the rest is TOPIC, or
+// TF_TOPIC:PARENT.CHILD[:STATIC] (the frames split at the first '.'). nullopt for anything else (a
+// trajectory file). Throws std::invalid_argument for a bag path followed by a malformed rest (empty
+// topic, missing parent or child frame).
 std::optional<BagTrajectorySpec> parseBagTrajectorySpec(const std::string& text);
 
 // The trajectory of `spec`. Throws (SourceError, std::invalid_argument) with a message naming

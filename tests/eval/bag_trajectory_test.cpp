@@ -375,3 +375,91 @@ TEST(BagTrajectory, EvalAcceptsBagTopics) {
             std::string::npos)
       << err3.str();
 }
+
+TEST(BagTrajectorySpec, RecognisesRos2Bags) {
+  auto s = parseBagTrajectorySpec("run.mcap:/odom");
+  ASSERT_TRUE(s.has_value());
+  EXPECT_EQ(s->bag, "run.mcap");
+  EXPECT_EQ(s->topic, "/odom");
+  s = parseBagTrajectorySpec("run_0.db3:/tf:map.base_link");
+  ASSERT_TRUE(s.has_value());
+  EXPECT_EQ(s->bag, "run_0.db3");
+  EXPECT_TRUE(s->tf);
+  // A rosbag2 directory is recognised by its metadata.yaml.
+  const std::string dir = dataDir() + "/ros_bags_evo/tf_example";
+  s = parseBagTrajectorySpec(dir + ":/tf:odom.base_footprint");
+  ASSERT_TRUE(s.has_value());
+  EXPECT_EQ(s->bag, dir);
+  EXPECT_FALSE(parseBagTrajectorySpec(dataDir() + "/ros_bags_evo:/odom").has_value());
+}
+
+// The must-show of the ROS 2 bag reader for evaluation: the same recording as a ROS 1 bag
+// (tf_example.bag) and as a ROS 2 sqlite3 bag (tf_example/, and its .db3 alone) gives the same
+// odom -> base_footprint trajectory to the last bit.
+TEST(BagTrajectory, TfChainIsIdenticalFromTheRos1AndTheRos2Bag) {
+  const std::string evo = dataDir() + "/ros_bags_evo";
+  const auto ros1 =
+      readBagTrajectory(*parseBagTrajectorySpec(evo + "/tf_example.bag:/tf:odom.base_footprint"));
+  for (const std::string& ros2 : {evo + "/tf_example", evo + "/tf_example/tf_example.db3"}) {
+    const auto t2 = readBagTrajectory(*parseBagTrajectorySpec(ros2 + ":/tf:odom.base_footprint"));
+    ASSERT_EQ(t2.size(), ros1.size()) << ros2;
+    ASSERT_EQ(t2.size(), 517u);
+    for (size_t i = 0; i < t2.size(); ++i) {
+      ASSERT_EQ(t2[i].t, ros1[i].t) << i;
+      ASSERT_EQ(t2[i].p, ros1[i].p) << i;
+      ASSERT_EQ(t2[i].q.coeffs(), ros1[i].q.coeffs()) << i;
+    }
+    // Through /tf_static (base_footprint -> base_link) as well.
+    const auto l1 =
+        readBagTrajectory(*parseBagTrajectorySpec(evo + "/tf_example.bag:/tf:odom.base_link"));
+    const auto l2 = readBagTrajectory(*parseBagTrajectorySpec(ros2 + ":/tf:odom.base_link"));
+    ASSERT_EQ(l1.size(), l2.size());
+    for (size_t i = 0; i < l1.size(); ++i) ASSERT_EQ(l1[i].p, l2[i].p) << i;
+  }
+}
+
+// nav2_turtlebot.mcap (MCAP, zstd chunk, README): /odom's 2639 nav_msgs/msg/Odometry messages are
+// a trajectory for `superodom eval`; /tf's odom -> base_footprint carries the same poses.
+TEST(BagTrajectory, Nav2TurtlebotMcapOdomIsATrajectoryForEval) {
+  const std::string mcap = dataDir() + "/ros_bags_evo/nav2_turtlebot.mcap";
+  const auto odom = readBagTrajectory(*parseBagTrajectorySpec(mcap + ":/odom"));
+  ASSERT_EQ(odom.size(), 2639u);
+  // header.stamp is the simulation's clock (928.8 s ...), the log times wall-clock time (README).
+  EXPECT_EQ(odom.front().t, 928800000000LL);
+  EXPECT_EQ(odom.back().t, 1025496000000LL);
+  for (size_t i = 1; i < odom.size(); ++i) ASSERT_GT(odom[i].t, odom[i - 1].t) << i;
+  const auto amcl = readBagTrajectory(*parseBagTrajectorySpec(mcap + ":/amcl_pose"));
+  EXPECT_EQ(amcl.size(), 135u);
+  EvalOptions o;
+  o.gt = mcap + ":/odom";
+  o.est = mcap + ":/tf:odom.base_footprint";
+  o.json = true;
+  std::ostringstream out, err;
+  ASSERT_EQ(runEval(o, out, err), 0) << err.str();
+  const auto j = nlohmann::json::parse(out.str());
+  EXPECT_EQ(j["poses_gt"].get<int>(), 2639);
+  EXPECT_EQ(j["poses_est"].get<int>(), 2639);
+  EXPECT_EQ(j["matched"].get<int>(), 2639);
+  EXPECT_LT(j["ate"]["translation_m"]["max"].get<double>(), 1e-9);
+  EXPECT_GT(j["path_length_gt_m"].get<double>(), 30.0);
+  // evo's smoke test pair on this bag: odom -> base_link against map -> base_link.
+  o.gt = mcap + ":/tf:map.base_link";
+  o.est = mcap + ":/tf:odom.base_link";
+  std::ostringstream out2;
+  ASSERT_EQ(runEval(o, out2, err), 0) << err.str();
+  EXPECT_GT(nlohmann::json::parse(out2.str())["matched"].get<int>(), 2500);
+  // Bad input names the bag and the problem.
+  EXPECT_NE(errorOf(mcap + ":/tf")
+                .find("topic /tf has type tf2_msgs/msg/TFMessage; a trajectory "
+                      "needs geometry_msgs/msg/PoseStamped"),
+            std::string::npos)
+      << errorOf(mcap + ":/tf");
+  EXPECT_NE(errorOf(mcap + ":/nope").find(mcap + ": topic /nope is not in the bag; it has: "),
+            std::string::npos)
+      << errorOf(mcap + ":/nope");
+  EXPECT_NE(errorOf(mcap + ":/odom:odom.base_link").find("not tf2_msgs/msg/TFMessage"),
+            std::string::npos)
+      << errorOf(mcap + ":/odom:odom.base_link");
+  EXPECT_NE(errorOf(dataDir() + "/ros_bags_evo/missing.mcap:/odom").find("missing.mcap"),
+            std::string::npos);
+}
