@@ -1,5 +1,7 @@
 add_executable(superodom main.cpp commands.cpp)
 target_link_libraries(superodom PRIVATE superodom_core superodom_sweep CLI11::CLI11)
+# Out-of-process plugins (plugin-check, "isolation": "process") run in this helper.
+add_dependencies(superodom superodom_plugin_process)
 if(SUPERODOM_ROS1_NODE)
   # `superodom ros` (core/ros1): the live node.
   target_sources(superodom PRIVATE ros_command.cpp)

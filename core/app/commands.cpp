@@ -110,6 +110,17 @@ void registerPluginCheck(CLI::App& app) {
       ->default_val(4.0)
       ->check(CLI::Range(0.5, 600.0));
   cmd->add_option("--plugin-path", opt.plugin_paths, "Extra plugin directories");
+  cmd->add_flag("--in-process", opt.in_process,
+                "Run the plugin in this process (default: a child process, so that a crash or a "
+                "hang is reported)");
+  cmd->add_option("--call-timeout", opt.call_timeout_s,
+                  "A plugin call that has not returned after this many seconds is a hang")
+      ->default_val(5.0)
+      ->check(CLI::Range(0.01, 3600.0));
+  cmd->add_option("--time-limit", opt.time_limit_s,
+                  "Wall seconds per run before the plugin is too slow (0: max(60, 10 x duration))")
+      ->default_val(0.0)
+      ->check(CLI::NonNegativeNumber);
   cmd->callback([] {
     guarded("plugin-check", [] {
       opt.params = readParamsArgument(params);

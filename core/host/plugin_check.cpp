@@ -1,11 +1,14 @@
 #include "core/host/plugin_check.h"
 
 #include "core/host/plugin_host.h"
+#include "core/host/plugin_process.h"
 #include "core/io/measurement.h"
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <functional>
 #include <cstring>
 #include <map>
 #include <mutex>
@@ -204,7 +207,10 @@ class CheckHost : public HostServices {
  public:
   void log(const std::string&, sod_log_level level, const std::string& message) override {
     std::lock_guard<std::mutex> lk(mu_);
-    if (level >= SOD_LOG_WARN) warnings_.push_back(message);
+    ++log_lines_;
+    log_bytes_ += message.size();
+    // Kept for the product check; a flood is counted, not stored.
+    if (level >= SOD_LOG_WARN && warnings_.size() < 10000) warnings_.push_back(message);
   }
   sod_status predictState(const std::string&, sod_time_ns t, sod_imu_state* out) override {
     const double s = seconds(t);
@@ -311,6 +317,7 @@ class CheckHost : public HostServices {
   std::vector<std::string> rejected_, warnings_, bad_products_;
   std::map<std::string, std::pair<size_t, size_t>> products_;  // name in frame -> count, points
   size_t health_reports_ = 0;
+  size_t log_lines_ = 0, log_bytes_ = 0;
 
  private:
   std::mutex mu_;
@@ -319,7 +326,8 @@ class CheckHost : public HostServices {
 
 struct RunOutcome {
   bool created = false;
-  std::string error;  // create/start/stop failure
+  std::string error;      // create/start/stop failure
+  std::string contained;  // the plugin's process died or hung (a crash, exit(), a hang)
   size_t measurement_errors = 0;
   std::string first_measurement_error;
   std::vector<sod_factor> factors;
@@ -327,36 +335,105 @@ struct RunOutcome {
   size_t health_reports = 0;
   std::map<std::string, std::pair<size_t, size_t>> products;
   std::vector<std::string> bad_products;  // unknown frames, and products the host refused
+  size_t fed = 0, measurements = 0;       // measurements handed to the plugin / to hand
+  bool too_slow = false;                  // the time limit stopped the feeding
+  double wall_s = 0;
+  std::map<uint32_t, std::vector<double>> call_ms;  // wall time per call, by measurement kind
+  size_t log_lines = 0, log_bytes = 0;
 };
 
-RunOutcome runOnce(const std::shared_ptr<PluginLibrary>& lib, const std::string& params,
-                   const std::vector<Measurement>& input) {
+// Makes one instance of the plugin under test (in this process or in a child process).
+using PluginFactory =
+    std::function<std::unique_ptr<PluginHandle>(const std::string& params, HostServices* host)>;
+
+RunOutcome runOnce(const PluginFactory& make, const std::string& params,
+                   const std::vector<Measurement>& input, double time_limit_s) {
+  using Clock = std::chrono::steady_clock;
   RunOutcome r;
   CheckHost host;
+  auto t_start = Clock::now();
   try {
-    PluginInstance inst(lib, "check", params, &host);
+    std::unique_ptr<PluginHandle> inst = make(params, &host);
     r.created = true;
-    inst.start();
+    for (const auto& m : input)
+      if (inst->consumes(m.kind)) ++r.measurements;
+    inst->start();
+    t_start = Clock::now();  // the time limit is on the measurements
     for (const auto& m : input) {
-      if (!inst.consumes(m.kind)) continue;
+      if (!inst->consumes(m.kind)) continue;
+      if (std::chrono::duration<double>(Clock::now() - t_start).count() > time_limit_s) {
+        r.too_slow = true;
+        break;
+      }
       MeasurementView view(m);
       std::string err;
-      if (inst.process(*view.get(), &err) != SOD_OK) {
+      const auto t0 = Clock::now();
+      const sod_status st = inst->process(*view.get(), &err);
+      r.call_ms[m.kind].push_back(
+          std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+      ++r.fed;
+      if (!inst->alive()) {
+        r.contained = inst->failure();
+        break;
+      }
+      if (st != SOD_OK) {
         if (r.measurement_errors++ == 0) r.first_measurement_error = err;
       }
     }
-    inst.stop();
+    if (inst->alive()) inst->stop();
+    if (!inst->alive() && r.contained.empty()) r.contained = inst->failure();
+  } catch (const PluginProcessDied& e) {
+    r.contained = e.what();
   } catch (const std::exception& e) {
     r.error = e.what();
   }
+  r.wall_s = std::chrono::duration<double>(Clock::now() - t_start).count();
   r.factors = host.factors_;
   r.rejected = host.rejected_;
   r.health_reports = host.health_reports_;
   r.products = host.products_;
   r.bad_products = host.bad_products_;
+  r.log_lines = host.log_lines_;
+  r.log_bytes = host.log_bytes_;
   for (const auto& w : host.warnings_)
     if (w.rfind("product refused: ", 0) == 0) r.bad_products.push_back(w.substr(17));
   return r;
+}
+
+// Log volume plugin-check accepts: a flood is more than kMaxLogLines in all AND more than
+// kMaxLogLinesPerMeasurement on average, or more than kMaxLogBytes.
+constexpr size_t kMaxLogLines = 1000;
+constexpr double kMaxLogLinesPerMeasurement = 5.0;
+constexpr size_t kMaxLogBytes = 16u << 20;
+
+std::string secondsText(double s) {
+  char b[32];
+  std::snprintf(b, sizeof(b), "%g", s);
+  return b;
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+// The synthetic input's period per measurement kind [ms] (synthesize() above).
+double periodMs(uint32_t kind) {
+  switch (kind) {
+    case SOD_MEAS_IMU:
+      return 5.0;
+    case SOD_MEAS_POINT_CLOUD:
+    case SOD_MEAS_GENERIC:
+      return 100.0;
+    case SOD_MEAS_IMAGE:
+    case SOD_MEAS_WHEEL:
+      return 50.0;
+    case SOD_MEAS_GNSS:
+      return 200.0;
+    default:
+      return 0.0;
+  }
 }
 
 bool sameFactors(const std::vector<sod_factor>& a, const std::vector<sod_factor>& b) {
@@ -387,25 +464,40 @@ PluginCheckResult runPluginCheck(const PluginCheckOptions& opt) {
   auto add = [&](V v, const std::string& check, const std::string& detail) {
     res.lines.push_back({v, check, detail});
   };
-  std::shared_ptr<PluginLibrary> lib;
+  std::filesystem::path path;
+  PluginInfo d;
+  std::shared_ptr<PluginLibrary> lib;  // in process only
+  ProcessPluginOptions popt;
+  popt.call_timeout_s = opt.call_timeout_s;
+  const std::string isolation = opt.in_process ? "in process" : "in a child process";
   try {
-    lib = PluginLibrary::load(resolvePlugin(opt.library, opt.plugin_paths));
+    path = resolvePlugin(opt.library, opt.plugin_paths);
+    if (opt.in_process) {
+      lib = PluginLibrary::load(path);
+      d = lib->info();
+    } else {
+      d = ProcessPluginInstance::probe(path, popt);
+    }
+  } catch (const PluginProcessDied& e) {
+    add(V::kFail, "containment", e.what());
+    return res;
   } catch (const std::exception& e) {
     add(V::kFail, "handshake", e.what());
     return res;
   }
-  const auto& d = lib->descriptor();
+  // How the failures below name the plugin.
+  const std::string who = "plugin '" + d.id + "' (library " + d.path.string() + ")";
   add(V::kPass, "handshake",
-      std::string("'") + d.id + "' " + (d.version ? d.version : "?") + ", ABI " +
-          lib->abiVersion() + " (host " + std::to_string(SOD_ABI_VERSION_MAJOR) + "." +
-          std::to_string(SOD_ABI_VERSION_MINOR) + "), " + lib->path().string());
+      "'" + d.id + "' " + (d.version.empty() ? "?" : d.version) + ", ABI " + d.abiVersion() +
+          " (host " + std::to_string(SOD_ABI_VERSION_MAJOR) + "." +
+          std::to_string(SOD_ABI_VERSION_MINOR) + "), " + d.path.string() + ", " + isolation);
   {
     std::vector<std::string> problems;
-    if (!d.version || !*d.version) problems.push_back("empty version string");
+    if (d.version.empty()) problems.push_back("empty version string");
     if (d.consumes == 0) problems.push_back("consumes no measurement kind");
     if (d.consumes & ~0x3Fu) problems.push_back("consumes unknown kind bits");
     if (d.emits & ~0xFu) problems.push_back("emits unknown factor kind bits");
-    if (!d.start || !d.stop) problems.push_back("no start/stop (allowed, but unusual)");
+    if (!d.has_start || !d.has_stop) problems.push_back("no start/stop (allowed, but unusual)");
     std::string detail =
         "consumes " + measurementKindNames(d.consumes) + "; emits " + factorKindNames(d.emits);
     for (const auto& p : problems) detail += "; " + p;
@@ -414,25 +506,95 @@ PluginCheckResult runPluginCheck(const PluginCheckOptions& opt) {
             : (d.consumes == 0 || (d.consumes & ~0x3Fu) || (d.emits & ~0xFu) ? V::kFail : V::kWarn),
         "descriptor", detail);
   }
+  const PluginFactory make = [&](const std::string& params,
+                                 HostServices* host) -> std::unique_ptr<PluginHandle> {
+    if (lib) return std::make_unique<PluginInstance>(lib, d.id, params, host);
+    return std::make_unique<ProcessPluginInstance>(path, d.id, params, host, popt);
+  };
   // Lifecycle edge: create followed directly by destroy.
   {
     CheckHost host;
     try {
-      { PluginInstance inst(lib, "check", opt.params, &host); }
+      { make(opt.params, &host); }
       add(V::kPass, "create/destroy", "destroy directly after create");
+    } catch (const PluginProcessDied& e) {
+      add(V::kFail, "containment", e.what());
+      return res;
     } catch (const std::exception& e) {
       add(V::kFail, "create", e.what());
       return res;
     }
   }
   const std::vector<Measurement> input = synthesize(d.consumes, opt.duration_s);
-  const RunOutcome serial = runOnce(lib, opt.params, input);
+  const double time_limit = opt.time_limit_s > 0 ? opt.time_limit_s
+                                                 : std::max(60.0, 10.0 * opt.duration_s);
+  const RunOutcome serial = runOnce(make, opt.params, input, time_limit);
+  auto named = [&](const std::string& text) {
+    return text.rfind("plugin '", 0) == 0 ? text : who + ": " + text;
+  };
+  if (!serial.contained.empty()) {
+    add(V::kFail, "containment", named(serial.contained));
+  } else if (!opt.in_process) {
+    double longest = 0;
+    for (const auto& [kind, ms] : serial.call_ms)
+      longest = std::max(longest, *std::max_element(ms.begin(), ms.end()));
+    char b[64];
+    std::snprintf(b, sizeof(b), "%.1f", longest);
+    add(V::kPass, "containment",
+        std::string("no crash, exit() or hang in a child process (longest on_measurement ") + b +
+            " ms, call timeout " + secondsText(opt.call_timeout_s) + " s)");
+  }
   if (!serial.error.empty()) {
     add(V::kFail, "lifecycle", serial.error);
-  } else {
+  } else if (serial.contained.empty() && !serial.too_slow) {
     add(V::kPass, "lifecycle",
-        "create -> start -> " + std::to_string(input.size()) + " measurements -> stop -> destroy");
+        "create -> start -> " + std::to_string(serial.fed) + " measurements -> stop -> destroy");
   }
+  // Time per call against the synthetic input's rate: slower than the period on average cannot
+  // keep up in real time (a warning); the time limit stops a plugin far slower than that.
+  {
+    std::string detail;
+    bool slow = false;
+    for (const auto& [kind, ms] : serial.call_ms) {
+      const double med = median(ms), period = periodMs(kind);
+      char b[160];
+      std::snprintf(b, sizeof(b), "%s%s median %.3f ms, max %.3f ms (period %.0f ms)",
+                    detail.empty() ? "" : "; ", measurementKindNames(kind).c_str(), med,
+                    *std::max_element(ms.begin(), ms.end()), period);
+      detail += b;
+      if (period > 0 && med > period) {
+        slow = true;
+        detail += " SLOWER THAN ITS INPUT";
+      }
+    }
+    if (serial.too_slow) {
+      add(V::kFail, "timing",
+          who + " too slow: " + std::to_string(serial.fed) + " of " +
+              std::to_string(serial.measurements) + " measurements in the time limit of " +
+              secondsText(time_limit) + " s; " + detail);
+    } else if (!detail.empty()) {
+      add(slow ? V::kWarn : V::kPass, "timing", detail);
+    }
+  }
+  // Log volume: a plugin that logs many lines per measurement floods the console and costs the
+  // host time (the host rate-limits the printing, not the calls).
+  {
+    const double per = serial.fed ? static_cast<double>(serial.log_lines) / serial.fed : 0.0;
+    char b[200];
+    std::snprintf(b, sizeof(b), "%zu lines, %zu bytes (%.1f lines per measurement)",
+                  serial.log_lines, serial.log_bytes, per);
+    const bool flood = (serial.log_lines > kMaxLogLines && per > kMaxLogLinesPerMeasurement) ||
+                       serial.log_bytes > kMaxLogBytes;
+    add(flood ? V::kFail : V::kPass, "log volume",
+        flood ? who + " floods the log: " + b + "; at most " +
+                    std::to_string(static_cast<int>(kMaxLogLinesPerMeasurement)) +
+                    " lines per measurement (or " +
+                    std::to_string(kMaxLogBytes >> 20) + " MiB in all) is acceptable"
+              : std::string(b));
+  }
+  // A plugin that died or ran out of time is not checked further: what it emitted before says
+  // nothing about the whole run.
+  if (!serial.contained.empty() || serial.too_slow) return res;
   add(serial.measurement_errors ? V::kFail : V::kPass, "measurements",
       serial.measurement_errors ? std::to_string(serial.measurement_errors) +
                                       " returned an error, first: " + serial.first_measurement_error
@@ -492,20 +654,23 @@ PluginCheckResult runPluginCheck(const PluginCheckOptions& opt) {
     add(V::kPass, "products", "none published (optional)");
   }
   // Two instances on two threads at once: no shared mutable state, thread-safe submission.
-  if (serial.error.empty()) {
+  if (serial.error.empty() && serial.contained.empty() && !serial.too_slow) {
     RunOutcome a, b;
-    std::thread ta([&] { a = runOnce(lib, opt.params, input); });
-    std::thread tb([&] { b = runOnce(lib, opt.params, input); });
+    std::thread ta([&] { a = runOnce(make, opt.params, input, time_limit); });
+    std::thread tb([&] { b = runOnce(make, opt.params, input, time_limit); });
     ta.join();
     tb.join();
-    const bool ok = a.error.empty() && b.error.empty() && sameFactors(a.factors, serial.factors) &&
+    const bool ok = a.error.empty() && b.error.empty() && a.contained.empty() &&
+                    b.contained.empty() && sameFactors(a.factors, serial.factors) &&
                     sameFactors(b.factors, serial.factors);
     add(ok ? V::kPass : V::kFail, "concurrency",
         ok ? "two instances on two threads give the serial result"
            : "two concurrent instances differ from the serial run (shared state or a race): " +
                  std::to_string(a.factors.size()) + " and " + std::to_string(b.factors.size()) +
                  " factors vs " + std::to_string(serial.factors.size()) +
-                 (a.error.empty() ? "" : "; " + a.error) + (b.error.empty() ? "" : "; " + b.error));
+                 (a.error.empty() ? "" : "; " + a.error) + (b.error.empty() ? "" : "; " + b.error) +
+                 (a.contained.empty() ? "" : "; " + named(a.contained)) +
+                 (b.contained.empty() ? "" : "; " + named(b.contained)));
   }
   return res;
 }

@@ -15,6 +15,14 @@ struct PluginCheckOptions {
   std::string params = "{}";  // JSON text handed to create()
   double duration_s = 4.0;    // synthetic input time
   std::vector<std::string> plugin_paths;
+  // The plugin runs in a child process (core/host/plugin_process.h), so that a crash, an exit()
+  // or a hang is a FAIL line naming the plugin rather than the end of the check. in_process
+  // runs it in this process instead (e.g. under a debugger).
+  bool in_process = false;
+  double call_timeout_s = 5.0;  // a call that has not returned after this long is a hang [s]
+  // Feeding stops after this much wall time per run (a FAIL: too slow) [s]; 0: the larger of
+  // 60 s and 10x the synthetic duration.
+  double time_limit_s = 0.0;
 };
 
 struct PluginCheckLine {

@@ -224,6 +224,10 @@ struct PluginLibrary::Impl {
 
 PluginLibrary::~PluginLibrary() = default;
 
+std::string PluginInfo::abiVersion() const {
+  return std::to_string(abi_major) + "." + std::to_string(abi_minor);
+}
+
 std::string PluginLibrary::abiVersion() const {
   return std::to_string(descriptor_.abi_major) + "." + std::to_string(descriptor_.abi_minor);
 }
@@ -288,6 +292,17 @@ std::shared_ptr<PluginLibrary> PluginLibrary::load(const fs::path& path) {
   if (!dd.create || !dd.on_measurement || !dd.destroy)
     throw PluginHostError("plugin '" + std::string(dd.id) + "' (" + where +
                           "): descriptor lacks create, on_measurement or destroy");
+  PluginInfo& info = lib->info_;
+  info.id = lib->id_;
+  info.version = lib->version_;
+  info.description = lib->description_;
+  info.path = lib->path_;
+  info.abi_major = dd.abi_major;
+  info.abi_minor = dd.abi_minor;
+  info.consumes = dd.consumes;
+  info.emits = dd.emits;
+  info.has_start = dd.start != nullptr;
+  info.has_stop = dd.stop != nullptr;
   return lib;
 }
 

@@ -67,6 +67,17 @@ bool validateProduct(const sod_product& product, std::string* reason);
 // Returns false and the reason when it fails.
 bool validateFactor(const sod_factor& factor, std::string* reason);
 
+// What the handshake learnt about a plugin library (a copy: valid without the library).
+struct PluginInfo {
+  std::string id, version, description;
+  std::filesystem::path path;  // absolute
+  uint32_t abi_major = 0, abi_minor = 0;
+  uint32_t consumes = 0;  // sod_measurement_kind bits
+  uint32_t emits = 0;     // sod_factor_kind bits
+  bool has_start = false, has_stop = false;
+  std::string abiVersion() const;  // "major.minor"
+};
+
 // A loaded plugin library whose descriptor passed the handshake.
 class PluginLibrary {
  public:
@@ -78,6 +89,7 @@ class PluginLibrary {
   const sod_plugin_descriptor& descriptor() const { return descriptor_; }
   const std::filesystem::path& path() const { return path_; }
   std::string abiVersion() const;  // "major.minor" of the plugin
+  const PluginInfo& info() const { return info_; }
 
  private:
   PluginLibrary() = default;
@@ -86,6 +98,7 @@ class PluginLibrary {
   sod_plugin_descriptor descriptor_{};  // its id/version/description point into the copies below
   std::string id_, version_, description_;
   std::filesystem::path path_;
+  PluginInfo info_;
 };
 
 // Resolves a plugin reference (an id like "lidar", a file name, or a path) to a library file.
@@ -102,25 +115,42 @@ std::vector<std::filesystem::path> pluginSearchPath(const std::vector<std::strin
 // Every loadable superodom plugin file in the search path (first occurrence of each file name).
 std::vector<std::filesystem::path> discoverPlugins(const std::vector<std::string>& extra_dirs);
 
-// One created plugin instance. Not thread-safe by itself: the caller serialises calls (the
-// ABI's threading rule), except that host services may be called from the plugin's threads.
-class PluginInstance {
+// One created plugin instance, in the host's process (PluginInstance) or in a child process of
+// its own (ProcessPluginInstance, core/host/plugin_process.h). Not thread-safe by itself: the
+// caller serialises calls (the ABI's threading rule), except that host services may be called
+// from the plugin's threads.
+class PluginHandle {
+ public:
+  virtual ~PluginHandle() = default;
+  virtual const std::string& name() const = 0;
+  virtual const PluginInfo& info() const = 0;
+  bool consumes(sod_measurement_kind kind) const { return info().consumes & kind; }
+  virtual void start() = 0;  // throws PluginHostError
+  // Returns SOD_OK, or the plugin's status with `error` set. Never throws.
+  virtual sod_status process(const sod_measurement& m, std::string* error) = 0;
+  virtual void stop() = 0;  // throws PluginHostError; idempotent
+  // False once the plugin can no longer be called: its process died or was killed (out of
+  // process only; an in-process plugin that dies takes the host with it).
+  virtual bool alive() const { return true; }
+  virtual std::string failure() const { return std::string(); }  // why not alive()
+};
+
+class PluginInstance : public PluginHandle {
  public:
   // Calls the plugin's create(). Throws PluginHostError with the plugin's own message on failure.
   PluginInstance(std::shared_ptr<PluginLibrary> library, std::string name,
                  const std::string& params_json, HostServices* services);
-  ~PluginInstance();  // stop() if started, then destroy()
+  ~PluginInstance() override;  // stop() if started, then destroy()
   PluginInstance(const PluginInstance&) = delete;
   PluginInstance& operator=(const PluginInstance&) = delete;
 
-  const std::string& name() const { return name_; }
+  const std::string& name() const override { return name_; }
+  const PluginInfo& info() const override { return library_->info(); }
   const sod_plugin_descriptor& descriptor() const { return library_->descriptor(); }
-  bool consumes(sod_measurement_kind kind) const { return descriptor().consumes & kind; }
 
-  void start();  // throws PluginHostError
-  // Returns SOD_OK, or the plugin's status with `error` set. Never throws.
-  sod_status process(const sod_measurement& m, std::string* error);
-  void stop();  // throws PluginHostError; idempotent
+  void start() override;
+  sod_status process(const sod_measurement& m, std::string* error) override;
+  void stop() override;
 
   struct Context;  // what sod_host_api::ctx points to (defined in plugin_host.cpp)
 

@@ -11,6 +11,7 @@ target_link_libraries(superodom_pipeline
 # superodom::runtime namespace only, so an embedding program sees no Ceres, PCL or core symbol.
 add_library(superodom_runtime SHARED runtime_api.cpp)
 add_library(superodom::runtime ALIAS superodom_runtime)
+add_dependencies(superodom_runtime superodom_plugin_process)
 target_include_directories(superodom_runtime PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)

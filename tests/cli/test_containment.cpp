@@ -139,4 +139,67 @@ TEST(Containment, InProcessCrashOnPluginThreadNamesTheLibrary) {
       << r.output;
 }
 
+// --- plugin-check runs the plugin in a child process -------------------------------------
+
+struct CheckCase {
+  const char* params;
+  const char* expect;              // in the FAIL line
+  const char* line = "containment";  // which line fails
+};
+
+class PluginCheckContains : public ::testing::TestWithParam<CheckCase> {};
+
+// Before: plugin-check died with the plugin and printed nothing.
+TEST_P(PluginCheckContains, ReportsTheFailureNamingThePlugin) {
+  const CheckCase c = GetParam();
+  const Result r = run("plugin-check " + kMisbehaving + " --params '" + c.params +
+                       "' --duration 1 --call-timeout 2");
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_TRUE(contains(r.output, "plugin-check FAILED")) << r.output;
+  EXPECT_TRUE(contains(r.output, std::string("FAIL  ") + c.line + ": plugin 'misbehaving' (library " +
+                                     kMisbehaving))
+      << r.output;
+  EXPECT_TRUE(contains(r.output, c.expect)) << r.output;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Containment, PluginCheckContains,
+    ::testing::Values(
+        CheckCase{R"({"action": "segv"})",
+                  "killed by SIGSEGV (segmentation fault) during on_measurement (sensor 'imu', "
+                  "t=1.045000000 s)"},
+        CheckCase{R"({"action": "abort"})", "killed by SIGABRT (abort) during on_measurement"},
+        CheckCase{R"({"action": "fpe"})",
+                  "killed by SIGFPE (arithmetic exception) during on_measurement"},
+        CheckCase{R"({"action": "exit"})", "exited with status 1 during on_measurement"},
+        CheckCase{R"({"action": "segv", "in": "create"})", "killed by SIGSEGV (segmentation "
+                                                            "fault) during create"},
+        CheckCase{R"({"action": "abort", "in": "stop"})", "killed by SIGABRT (abort) during stop"},
+        CheckCase{R"({"action": "hang"})",
+                  "did not return from on_measurement (sensor 'imu', t=1.045000000 s) within 2 "
+                  "s (call timeout): the plugin process was killed"},
+        CheckCase{R"({"action": "flood", "lines": 100})", "floods the log: ", "log volume"}),
+    [](const ::testing::TestParamInfo<CheckCase>& i) { return "case" + std::to_string(i.index); });
+
+// A plugin that sleeps through every call past the time limit is stopped and failed as too
+// slow rather than holding plugin-check for the whole input.
+TEST(Containment, PluginCheckStopsAPluginSlowerThanItsTimeLimit) {
+  const Result r = run("plugin-check " + kMisbehaving +
+                       " --params '{\"action\": \"sleep\", \"sleep_ms\": 100, \"after\": 1}' "
+                       "--duration 1 --time-limit 1");
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_TRUE(contains(r.output, "FAIL  timing: plugin 'misbehaving' (library " + kMisbehaving))
+      << r.output;
+  EXPECT_TRUE(contains(r.output, "too slow: ")) << r.output;
+  EXPECT_TRUE(contains(r.output, "SLOWER THAN ITS INPUT")) << r.output;
+}
+
+TEST(Containment, PluginCheckPassesAWellBehavedPluginInAChildProcess) {
+  const Result r = run("plugin-check " + kMisbehaving + " --duration 1");
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_TRUE(contains(r.output, "in a child process")) << r.output;
+  EXPECT_TRUE(contains(r.output, "PASS  containment: no crash")) << r.output;
+  EXPECT_TRUE(contains(r.output, "PASS  log volume: 0 lines")) << r.output;
+}
+
 }  // namespace

@@ -14,8 +14,10 @@ superodom_add_test(test_plugin_host SOURCES test_plugin_host.cpp
   LIBS superodom_host nlohmann_json::nlohmann_json)
 add_dependencies(test_plugin_host superodom_plugin_wrong_abi superodom_plugin_throwing_create
   superodom_plugin_bad_factor superodom_plugin_unterminated_text superodom_plugin_extreme_factor
-  superodom_plugin_zupt
-  superodom_not_a_plugin)
+  superodom_plugin_zupt superodom_plugin_misbehaving
+  superodom_not_a_plugin
+  # plugin-check runs the plugin in a child process.
+  superodom_plugin_process)
 target_compile_definitions(test_plugin_host PRIVATE
   SUPERODOM_TEST_PLUGIN_DIR="${CMAKE_BINARY_DIR}/lib/superodom/test_plugins")
 superodom_add_plugin(misbehaving TEST_ONLY SOURCES plugins/misbehaving_plugin.c)

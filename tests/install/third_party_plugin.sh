@@ -8,6 +8,7 @@ trap 'rm -rf "$work"' EXIT
 prefix=$work/prefix
 cmake --install "$build" --prefix "$prefix" >/dev/null
 test -x "$prefix/bin/superodom"
+test -x "$prefix/bin/superodom-plugin-process"  # out-of-process plugins (plugin-check)
 test -f "$prefix/include/superodom/plugin_abi.h"
 test -f "$prefix/lib/cmake/superodom_sdk/superodom_sdkConfig.cmake"
 
