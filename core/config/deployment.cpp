@@ -377,6 +377,16 @@ std::vector<PluginConfig> readPlugins(Reader& root, const KnownSensors& known,
     }
     p.weighting = readWeighting(r.object("weighting"));
     shared_paths.push_back(r.pathOf("weighting") + "/shared_information/with");
+    p.isolation = r.oneOf("isolation", {"in_process", "process"}, p.isolation);
+    p.restart = r.get<bool>("restart", p.restart);
+    if (p.restart && p.isolation != "process")
+      throw ParamError(r.pathOf("restart"),
+                       "restart needs \"isolation\": \"process\" (an in-process plugin that "
+                       "crashes takes the host with it)");
+    p.max_restarts = r.get<int>("max_restarts", p.max_restarts, Range{0, 100});
+    p.call_timeout_s =
+        r.get<double>("call_timeout_s", p.call_timeout_s, Range::greaterThan(0.0));
+    p.budget_ms = r.get<double>("budget_ms", p.budget_ms, Range::atLeast(0.0));
     r.finish();
     plugins.push_back(std::move(p));
   }

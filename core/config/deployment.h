@@ -75,6 +75,15 @@ struct PluginConfig {
   std::string params_json = "{}";   // the "params" object serialised, opaque to the core
   Weighting weighting;
   bool enabled = true;
+  // Containment (docs/deployment.md, plugins): "in_process" (default) or "process" (the
+  // instance runs in a child process; a crash or hang there is a FAILED health event).
+  std::string isolation = "in_process";
+  bool restart = false;         // process: start a crashed instance again (with a back-off)
+  int max_restarts = 3;         // process: restarts before the instance stays failed
+  double call_timeout_s = 30;   // process: a call this long is a hang (the child is killed) [s]
+  // Per-call time budget [ms]; 0: twice the input period of the call's sensor (measured from
+  // its stamps). A plugin whose recent calls take longer is reported degraded.
+  double budget_ms = 0;
 };
 
 // source.type "ros": what `superodom ros` subscribes to and publishes (docs/deployment.md,

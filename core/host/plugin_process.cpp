@@ -81,36 +81,59 @@ bool writeAll(int fd, const void* data, size_t n) {
   return true;
 }
 
-bool readAll(int fd, void* data, size_t n) {
-  char* p = static_cast<char*>(data);
-  while (n > 0) {
-    const ssize_t r = ::recv(fd, p, n, 0);
-    if (r < 0 && errno == EINTR) continue;
-    if (r <= 0) return false;
-    p += r;
-    n -= static_cast<size_t>(r);
-  }
-  return true;
-}
-
 bool sendFrame(int fd, uint32_t type, const std::string& payload) {
   const FrameHeader h{type, 0, payload.size()};
   return writeAll(fd, &h, sizeof(h)) && writeAll(fd, payload.data(), payload.size());
 }
 
-// False at the end of the stream; throws ProtocolError on an impossible frame.
-bool recvFrame(int fd, uint32_t* type, std::string* payload) {
-  FrameHeader h{};
-  if (!readAll(fd, &h, sizeof(h))) return false;
-  if (h.length > kMaxFrame)
-    throw ProtocolError("frame of " + std::to_string(h.length) + " bytes (type " +
-                        std::to_string(h.type) + ")");
-  payload->resize(h.length);
-  if (h.length > 0 && !readAll(fd, payload->data(), h.length))
-    throw ProtocolError("stream ended inside a frame");
-  *type = h.type;
-  return true;
-}
+// Reads frames through a buffer, so that a burst of small frames (a plugin logging hundreds
+// of lines per call) costs one recv, not two per frame.
+class FrameReader {
+ public:
+  explicit FrameReader(int fd) : fd_(fd) {}
+  // False at the end of the stream; throws ProtocolError on an impossible frame.
+  bool next(uint32_t* type, std::string* payload) {
+    if (!fill(sizeof(FrameHeader))) return false;
+    FrameHeader h;
+    std::memcpy(&h, buf_.data() + pos_, sizeof(h));
+    if (h.length > kMaxFrame)
+      throw ProtocolError("frame of " + std::to_string(h.length) + " bytes (type " +
+                          std::to_string(h.type) + ")");
+    if (!fill(sizeof(h) + h.length)) throw ProtocolError("stream ended inside a frame");
+    payload->assign(buf_.data() + pos_ + sizeof(h), h.length);
+    pos_ += sizeof(h) + h.length;
+    *type = h.type;
+    return true;
+  }
+
+ private:
+  // At least n unread bytes in the buffer; false at the end of the stream.
+  bool fill(size_t n) {
+    if (buf_.size() - pos_ >= n) return true;
+    buf_.erase(0, pos_);
+    pos_ = 0;
+    while (buf_.size() < n) {
+      const size_t have = buf_.size();
+      const size_t want = std::max<size_t>(n - have, kChunk);
+      buf_.resize(have + want);
+      const ssize_t r = ::recv(fd_, buf_.data() + have, want, 0);
+      if (r < 0 && errno == EINTR) {
+        buf_.resize(have);
+        continue;
+      }
+      if (r <= 0) {
+        buf_.resize(have);
+        return false;
+      }
+      buf_.resize(have + static_cast<size_t>(r));
+    }
+    return true;
+  }
+  static constexpr size_t kChunk = 64 * 1024;
+  int fd_;
+  std::string buf_;
+  size_t pos_ = 0;
+};
 
 struct Out {
   std::string b;
@@ -552,7 +575,8 @@ struct ProcessPluginInstance::Link {
     try {
       uint32_t type = 0;
       std::string payload;
-      while (recvFrame(fd, &type, &payload)) handle(type, payload);
+      FrameReader frames(fd);
+      while (frames.next(&type, &payload)) handle(type, payload);
     } catch (const std::exception& e) {
       error = std::string("broken protocol from the plugin process: ") + e.what();
       ::kill(pid, SIGKILL);
@@ -859,7 +883,27 @@ class ChildLink {
 
   void send(uint32_t type, const std::string& payload) {
     std::lock_guard<std::mutex> wl(write_mu_);
+    if (type == kLog && batching_) {
+      // During a call, log lines are sent together with the next other frame (the call's
+      // reply at the latest): the host sees them in the same order, in far fewer writes.
+      const FrameHeader h{type, 0, payload.size()};
+      pending_.append(reinterpret_cast<const char*>(&h), sizeof(h));
+      pending_ += payload;
+      if (pending_.size() < kMaxPending) return;
+      writeAll(fd_, pending_.data(), pending_.size());
+      pending_.clear();
+      return;
+    }
+    if (!pending_.empty()) {
+      writeAll(fd_, pending_.data(), pending_.size());
+      pending_.clear();
+    }
     sendFrame(fd_, type, payload);
+  }
+  // Between the start of a call and its reply (the main thread's calls into the plugin).
+  void setBatching(bool on) {
+    std::lock_guard<std::mutex> wl(write_mu_);
+    batching_ = on;
   }
 
   // A service request; the reply's body (after the sequence number), or false when the host
@@ -889,7 +933,8 @@ class ChildLink {
     try {
       uint32_t type = 0;
       std::string payload;
-      while (recvFrame(fd_, &type, &payload)) {
+      FrameReader frames(fd_);
+      while (frames.next(&type, &payload)) {
         std::lock_guard<std::mutex> lk(mu_);
         if (type == kServiceReply) {
           In in(payload);
@@ -924,6 +969,9 @@ class ChildLink {
   uint64_t sequence_ = 0;
   bool ended_ = false;
   std::atomic<bool> closing_{false};
+  static constexpr size_t kMaxPending = 256 * 1024;
+  bool batching_ = false;
+  std::string pending_;
 };
 
 // The host services as the plugin sees them in the child: each one a frame to the host.
@@ -1007,6 +1055,7 @@ int runPluginProcess(int fd) {
   uint32_t type = 0;
   std::string payload;
   while (link.nextCall(&type, &payload)) {
+    link.setBatching(true);
     try {
       In in(payload);
       switch (type) {
@@ -1072,6 +1121,7 @@ int runPluginProcess(int fd) {
     } catch (const std::exception& e) {
       link.send(kReply, statusReply(SOD_ERROR, std::string("plugin process: ") + e.what()));
     }
+    link.setBatching(false);
   }
   // The host went away without destroy: end without calling into the plugin again.
   std::fflush(nullptr);

@@ -4,7 +4,7 @@ add_library(superodom_pipeline STATIC pipeline.cpp map_accumulator.cpp run.cpp)
 target_include_directories(superodom_pipeline PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(superodom_pipeline
   PUBLIC superodom_estimator superodom_io superodom_config superodom_host
-  PRIVATE superodom_ros2 Threads::Threads)
+  PRIVATE superodom_ros2 nlohmann_json::nlohmann_json Threads::Threads)
 
 # superodom_runtime: the public embedding API (include/superodom/runtime.hpp) as a shared
 # library. The core is linked in statically and kept private: the version script exports the

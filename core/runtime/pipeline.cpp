@@ -1,10 +1,14 @@
 #include "core/runtime/pipeline.h"
 
 #include "core/host/plugin_host.h"
+#include "core/host/plugin_process.h"
+
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <chrono>
 #include <condition_variable>
+#include <cstdio>
 #include <deque>
 #include <thread>
 
@@ -23,15 +27,23 @@ double msSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
-// The shape of a log message: digits, signs and decimal points folded, so that "factor at
-// t=123 rejected" and "factor at t=456 rejected" count as one message.
+// The shape of a log message: numbers (digits with their signs, decimal points and exponents)
+// folded, so that "factor at t=123 rejected" and "factor at t=4.5e-3 rejected" count as one
+// message.
 std::string messageShape(const std::string& m) {
   std::string s;
   s.reserve(m.size());
-  for (char c : m) {
-    const bool numeric = (c >= '0' && c <= '9') || c == '.' || c == '-' || c == '+' || c == 'e';
+  auto digit = [&](size_t i) { return i < m.size() && m[i] >= '0' && m[i] <= '9'; };
+  for (size_t i = 0; i < m.size(); ++i) {
+    const char c = m[i];
+    const bool in_number = !s.empty() && s.back() == '#';
+    const bool numeric =
+        digit(i) || ((c == '.' || c == '-' || c == '+') && digit(i + 1)) ||
+        (in_number && c == '.') ||
+        (in_number && (c == 'e' || c == 'E') &&
+         (digit(i + 1) || ((m[i + 1] == '-' || m[i + 1] == '+') && digit(i + 2))));
     if (numeric) {
-      if (s.empty() || s.back() != '#') s += '#';
+      if (!in_number) s += '#';
     } else {
       s += c;
     }
@@ -59,9 +71,22 @@ struct Pipeline::Services : public HostServices {
       // counted and summarised by flushLogSummary(). Besides, no plugin prints more than
       // kMaxLinesPerSecond lines per level per second of wall time.
       if (level >= SOD_LOG_WARN) {
-        auto& entry = repeats[{plugin, level, messageShape(message)}];
-        if (entry.count++ > 0) return;
-        entry.first = message;
+        // At most kMaxShapes kinds of message are told apart per plugin and level (a plugin
+        // whose every line differs would otherwise grow this without bound); the others are
+        // only counted, and rate-limited below.
+        const std::string shape = messageShape(message);
+        auto it = repeats.find({plugin, level, shape});
+        if (it != repeats.end()) {
+          ++it->second.count;
+          return;
+        }
+        uint64_t& kinds = shape_kinds[{plugin, level}];
+        if (kinds < kMaxShapes) {
+          ++kinds;
+          repeats[{plugin, level, shape}] = Repeat{1, message};
+        } else {
+          ++untracked[{plugin, level}];
+        }
       }
       auto& rate = rates[{plugin, level}];
       const auto now = Clock::now();
@@ -86,18 +111,40 @@ struct Pipeline::Services : public HostServices {
     pipeline->options_.log(line);
   }
 
-  // One line per (plugin, level, shape) that repeated: its first text and the count.
+  // One line per (plugin, level, shape) that repeated: its first text and the count, the
+  // kMaxSummaryLines most frequent per plugin and level, then one line for the rest.
   void flushLogSummary() {
     if (!pipeline->options_.log) return;
     std::vector<std::string> lines;
     {
       std::lock_guard<std::mutex> lk(log_mu);
       static const char* names[] = {"debug", "info", "warning", "error"};
-      for (const auto& [key, entry] : repeats)
-        if (entry.count > 1)
-          lines.push_back("[" + std::get<0>(key) + "] " + names[std::get<1>(key)] + ": " +
-                          std::to_string(entry.count - 1) + " more like: " + entry.first);
+      std::map<std::pair<std::string, int>, std::vector<const std::pair<const Key, Repeat>*>> by;
+      for (const auto& e : repeats)
+        if (e.second.count > 1) by[{std::get<0>(e.first), std::get<1>(e.first)}].push_back(&e);
+      for (auto& [who, list] : by) {
+        std::stable_sort(list.begin(), list.end(),
+                         [](auto* a, auto* b) { return a->second.count > b->second.count; });
+        const std::string prefix = "[" + who.first + "] " + names[who.second] + ": ";
+        uint64_t rest_lines = 0, rest_kinds = 0;
+        for (size_t k = 0; k < list.size(); ++k) {
+          if (k < kMaxSummaryLines)
+            lines.push_back(prefix + std::to_string(list[k]->second.count - 1) +
+                            " more like: " + list[k]->second.first);
+          else
+            rest_lines += list[k]->second.count - 1, ++rest_kinds;
+        }
+        if (rest_kinds > 0)
+          lines.push_back(prefix + std::to_string(rest_lines) + " more of " +
+                          std::to_string(rest_kinds) + " other repeated messages");
+      }
+      for (const auto& [who, n] : untracked)
+        lines.push_back("[" + who.first + "] " + names[who.second] + ": " + std::to_string(n) +
+                        " lines of more than " + std::to_string(kMaxShapes) +
+                        " different messages, not summarised");
       repeats.clear();
+      shape_kinds.clear();
+      untracked.clear();
     }
     for (const auto& l : lines) pipeline->options_.log(l);
   }
@@ -142,10 +189,13 @@ struct Pipeline::Services : public HostServices {
   Estimator* est() const { return pipeline->estimator_.get(); }
 
   static constexpr int kMaxLinesPerSecond = 20;
+  static constexpr uint64_t kMaxShapes = 64;         // kinds of message per plugin and level
+  static constexpr size_t kMaxSummaryLines = 10;      // per plugin and level
   struct Repeat {
     uint64_t count = 0;
     std::string first;
   };
+  using Key = std::tuple<std::string, int, std::string>;
   struct Rate {
     Clock::time_point window_start{};
     int lines = 0;
@@ -153,7 +203,8 @@ struct Pipeline::Services : public HostServices {
   };
   Pipeline* pipeline;
   std::mutex log_mu;
-  std::map<std::tuple<std::string, int, std::string>, Repeat> repeats;
+  std::map<Key, Repeat> repeats;
+  std::map<std::pair<std::string, int>, uint64_t> shape_kinds, untracked;
   std::map<std::pair<std::string, int>, Rate> rates;
   uint64_t suppressed_total = 0;
 };
@@ -163,9 +214,11 @@ struct Pipeline::Services : public HostServices {
 
 class Pipeline::Worker {
  public:
-  // `done` is called after each measurement with its stamp (the pipeline's in-flight count).
-  Worker(PluginInstance* inst, Estimator* est, std::function<void(sod_time_ns)> done)
-      : inst_(inst), est_(est), done_(std::move(done)) {
+  // `call` hands one measurement to the worker's plugin; `done` is called after each
+  // measurement with its stamp (the pipeline's in-flight count).
+  Worker(std::function<void(const Measurement&)> call, Estimator* est, std::string name,
+         std::function<void(sod_time_ns)> done)
+      : call_(std::move(call)), est_(est), name_(std::move(name)), done_(std::move(done)) {
     thread_ = std::thread([this] { loop(); });
   }
   ~Worker() { close(); }
@@ -204,24 +257,20 @@ class Pipeline::Worker {
       // Nothing may escape a worker thread (it would call std::terminate): a failure of the
       // plugin or of the bookkeeping becomes a health event.
       try {
-        MeasurementView view(*m);
-        std::string err;
-        const auto t0 = Clock::now();
-        if (inst_->process(*view.get(), &err) != SOD_OK)
-          est_->addEvent(m->t, inst_->name(), "degraded", "measurement failed: " + err);
-        est_->addTiming("plugin/" + inst_->name(), msSince(t0));
+        call_(*m);
       } catch (const std::exception& e) {
-        est_->addEvent(m->t, inst_->name(), "failed", std::string("worker: ") + e.what());
+        est_->addEvent(m->t, name_, "failed", std::string("worker: ") + e.what());
       } catch (...) {
-        est_->addEvent(m->t, inst_->name(), "failed", "worker: unknown exception");
+        est_->addEvent(m->t, name_, "failed", "worker: unknown exception");
       }
       done_(m->t);
       std::lock_guard<std::mutex> lk(mu_);
       busy_ = false;
     }
   }
-  PluginInstance* inst_;
+  std::function<void(const Measurement&)> call_;
   Estimator* est_;
+  std::string name_;
   std::function<void(sod_time_ns)> done_;
   std::thread thread_;
   std::mutex mu_;
@@ -229,6 +278,61 @@ class Pipeline::Worker {
   std::deque<std::shared_ptr<const Measurement>> queue_;
   bool closed_ = false, busy_ = false;
 };
+
+// ---------------------------------------------------------------------------------------------
+// Containment: each plugin instance's failures, restarts and call times. Touched only by the
+// thread that owns the instance's calls (the pushing thread in replay, its worker in real time).
+
+struct Pipeline::PluginRun {
+  const PluginConfig* config = nullptr;     // in deployment_.plugins
+  ProcessPluginInstance* process = nullptr;  // isolation "process", else null
+  bool failed = false;    // dead, not (yet) restarted
+  sod_time_ns retry_at = 0;
+  int restarts = 0, failures = 0;
+  std::string last_failure;
+  struct Sensor {
+    sod_time_ns last_t = 0;
+    std::deque<sod_time_ns> intervals;  // recent input intervals [ns]
+    std::deque<double> recent_ms;       // recent call times [ms]
+    uint64_t calls = 0, over_budget = 0;
+    double max_ms = 0, budget_ms = 0;
+    bool slow = false;  // reported degraded, not yet back within its budget
+    uint64_t slow_events = 0;
+  };
+  std::map<std::string, Sensor> sensors;
+};
+
+namespace {
+// A plugin is slow when the median of its last kBudgetWindow calls of one sensor exceeds the
+// budget; the automatic budget is kAutoBudgetPeriods input periods of that sensor (the median
+// of its last kBudgetWindow stamp intervals).
+constexpr size_t kBudgetWindow = 20;
+constexpr double kAutoBudgetPeriods = 2.0;
+// A single call longer than the larger of these is reported at once [ms, budgets].
+constexpr double kSingleCallLimitMs = 1000.0;
+constexpr double kSingleCallBudgets = 10.0;
+// A crashed out-of-process plugin is restarted after 1 s of input time, doubling per restart.
+constexpr sod_time_ns kRestartBackoffNs = 1'000'000'000;
+
+template <class T>
+T medianOf(const std::deque<T>& d) {
+  std::vector<T> v(d.begin(), d.end());
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+std::string fmtMs(double ms) {
+  char b[32];
+  std::snprintf(b, sizeof(b), "%.1f", ms);
+  return b;
+}
+
+std::string fmtS(sod_time_ns ns) {
+  char b[32];
+  std::snprintf(b, sizeof(b), "%g", static_cast<double>(ns) * 1e-9);
+  return b;
+}
+}  // namespace
 
 // A measurement waiting until the IMU has caught up with it.
 struct Pipeline::Pending {
@@ -260,18 +364,37 @@ Pipeline::~Pipeline() {
 void Pipeline::build() {
   estimator_ = std::make_unique<Estimator>(deployment_);
   plugins_.clear();
+  runs_.clear();
   routes_.clear();
   provenance_.clear();
   for (const auto& p : deployment_.plugins) {
     if (!p.enabled) continue;
-    auto lib = PluginLibrary::load(resolvePlugin(p.library, deployment_.plugin_paths));
-    const sod_plugin_descriptor& desc = lib->descriptor();
-    provenance_.push_back(pluginProvenance(p.name, desc.id ? desc.id : "",
-                                           desc.version ? desc.version : "", lib->abiVersion(),
-                                           lib->path()));
-    estimator_->registerPlugin(p.name, p.weighting);
-    plugins_.push_back(
-        std::make_unique<PluginInstance>(lib, p.name, p.params_json, services_.get()));
+    const auto path = resolvePlugin(p.library, deployment_.plugin_paths);
+    auto run = std::make_unique<PluginRun>();
+    run->config = &p;
+    if (p.isolation == "process") {
+      // The library is loaded in the child only: a crash in its static constructors is the
+      // child's too.
+      estimator_->registerPlugin(p.name, p.weighting);
+      ProcessPluginOptions opt;
+      opt.call_timeout_s = p.call_timeout_s;
+      auto inst =
+          std::make_unique<ProcessPluginInstance>(path, p.name, p.params_json, services_.get(), opt);
+      run->process = inst.get();
+      const PluginInfo& info = inst->info();
+      provenance_.push_back(
+          pluginProvenance(p.name, info.id, info.version, info.abiVersion(), info.path));
+      plugins_.push_back(std::move(inst));
+    } else {
+      auto lib = PluginLibrary::load(path);
+      const PluginInfo& info = lib->info();
+      provenance_.push_back(
+          pluginProvenance(p.name, info.id, info.version, info.abiVersion(), info.path));
+      estimator_->registerPlugin(p.name, p.weighting);
+      plugins_.push_back(
+          std::make_unique<PluginInstance>(lib, p.name, p.params_json, services_.get()));
+    }
+    runs_.push_back(std::move(run));
     for (const auto& in : p.inputs) routes_[in].push_back(plugins_.size() - 1);
   }
 }
@@ -335,12 +458,159 @@ void Pipeline::start() {
 
 void Pipeline::startWorkers() {
   if (!realtime_) return;
-  for (auto& p : plugins_)
-    workers_.push_back(std::make_unique<Worker>(p.get(), estimator_.get(), [this](sod_time_ns t) {
-      std::lock_guard<std::mutex> lk(in_flight_mu_);
-      auto it = in_flight_.find(t);
-      if (it != in_flight_.end()) in_flight_.erase(it);
-    }));
+  for (size_t i = 0; i < plugins_.size(); ++i)
+    workers_.push_back(std::make_unique<Worker>(
+        [this, i](const Measurement& m) { callPlugin(i, m); }, estimator_.get(),
+        plugins_[i]->name(), [this](sod_time_ns t) {
+          std::lock_guard<std::mutex> lk(in_flight_mu_);
+          auto it = in_flight_.find(t);
+          if (it != in_flight_.end()) in_flight_.erase(it);
+        }));
+}
+
+void Pipeline::callPlugin(size_t i, const Measurement& m) {
+  PluginRun& run = *runs_[i];
+  PluginHandle& plugin = *plugins_[i];
+  if (run.failed && !restartDue(i, m.t)) return;
+  MeasurementView view(m);
+  std::string e;
+  const auto t0 = Clock::now();
+  const sod_status st = plugin.process(*view.get(), &e);
+  const double ms = msSince(t0);
+  if (!plugin.alive()) {
+    estimator_->addTiming("plugin/" + plugin.name(), ms);
+    pluginDied(i, m.t);
+    return;
+  }
+  if (st != SOD_OK)
+    estimator_->addEvent(m.t, plugin.name(), "degraded", "measurement failed: " + e);
+  estimator_->addTiming("plugin/" + plugin.name(), ms);
+  checkBudget(i, m, ms);
+}
+
+void Pipeline::pluginDied(size_t i, sod_time_ns t) {
+  PluginRun& run = *runs_[i];
+  const PluginConfig& cfg = *run.config;
+  run.failed = true;
+  ++run.failures;
+  run.last_failure = plugins_[i]->failure();
+  std::string reason = run.last_failure;
+  if (cfg.restart && run.restarts < cfg.max_restarts) {
+    const sod_time_ns backoff = kRestartBackoffNs << std::min(run.restarts, 20);
+    run.retry_at = t + backoff;
+    reason += "; restart " + std::to_string(run.restarts + 1) + " of " +
+              std::to_string(cfg.max_restarts) + " after " + fmtS(backoff) + " s of input";
+  } else if (cfg.restart) {
+    reason += "; no restart left (max_restarts " + std::to_string(cfg.max_restarts) +
+              "): the other plugins carry on";
+  } else {
+    reason += "; not restarted (restart: false): the other plugins carry on";
+  }
+  estimator_->addEvent(t, cfg.name, "failed", reason);
+  services_->log(cfg.name, SOD_LOG_ERROR, "failed: " + reason);
+}
+
+bool Pipeline::restartDue(size_t i, sod_time_ns t) {
+  PluginRun& run = *runs_[i];
+  const PluginConfig& cfg = *run.config;
+  // Due in input time, so that a replay restarts at the same measurement every run.
+  if (!run.process || !cfg.restart || run.restarts >= cfg.max_restarts || t < run.retry_at)
+    return false;
+  ++run.restarts;
+  const std::string which =
+      "restart " + std::to_string(run.restarts) + " of " + std::to_string(cfg.max_restarts);
+  try {
+    run.process->restart();
+  } catch (const std::exception& e) {
+    run.last_failure = e.what();
+    std::string reason = which + " failed: " + run.last_failure;
+    if (run.restarts < cfg.max_restarts) {
+      const sod_time_ns backoff = kRestartBackoffNs << std::min(run.restarts, 20);
+      run.retry_at = t + backoff;
+      reason += "; next after " + fmtS(backoff) + " s of input";
+    }
+    estimator_->addEvent(t, cfg.name, "failed", reason);
+    services_->log(cfg.name, SOD_LOG_ERROR, reason);
+    return false;
+  }
+  run.failed = false;
+  const std::string reason = "plugin process restarted (" + which + ") after: " + run.last_failure;
+  estimator_->addEvent(t, cfg.name, "ok", reason);
+  services_->log(cfg.name, SOD_LOG_WARN, reason);
+  return true;
+}
+
+void Pipeline::checkBudget(size_t i, const Measurement& m, double ms) {
+  PluginRun& run = *runs_[i];
+  PluginRun::Sensor& s = run.sensors[m.sensor];
+  if (s.last_t != 0 && m.t > s.last_t) {
+    s.intervals.push_back(m.t - s.last_t);
+    if (s.intervals.size() > kBudgetWindow) s.intervals.pop_front();
+  }
+  s.last_t = m.t;
+  const bool automatic = !(run.config->budget_ms > 0);
+  if (!automatic)
+    s.budget_ms = run.config->budget_ms;
+  else if (!s.intervals.empty())
+    s.budget_ms = kAutoBudgetPeriods * static_cast<double>(medianOf(s.intervals)) * 1e-6;
+  ++s.calls;
+  s.max_ms = std::max(s.max_ms, ms);
+  if (s.budget_ms > 0 && ms > s.budget_ms) ++s.over_budget;
+  s.recent_ms.push_back(ms);
+  if (s.recent_ms.size() > kBudgetWindow) s.recent_ms.pop_front();
+  if (!(s.budget_ms > 0)) return;
+  const std::string budget =
+      fmtMs(s.budget_ms) + " ms (" +
+      (automatic ? "twice the input period of " + fmtMs(s.budget_ms / kAutoBudgetPeriods) +
+                       " ms; deployment key budget_ms"
+                 : std::string("budget_ms")) +
+      ")";
+  auto degrade = [&](const std::string& reason) {
+    s.slow = true;
+    ++s.slow_events;
+    estimator_->addEvent(m.t, run.config->name, "degraded", reason);
+    services_->log(run.config->name, SOD_LOG_WARN, reason);
+  };
+  // One call far over the budget is reported at once (a plugin that sleeps seconds per
+  // measurement is not left unreported for a whole window of calls).
+  const double single_limit_ms = std::max(kSingleCallLimitMs, kSingleCallBudgets * s.budget_ms);
+  if (!s.slow && ms > single_limit_ms) {
+    degrade("slower than its budget: one '" + m.sensor + "' measurement took " + fmtMs(ms) +
+            " ms (over " + fmtMs(single_limit_ms) + " ms); budget " + budget);
+    return;
+  }
+  if (s.recent_ms.size() < kBudgetWindow) return;
+  const double med = medianOf(s.recent_ms);
+  if (!s.slow && med > s.budget_ms) {
+    degrade("slower than its budget: median " + fmtMs(med) + " ms per '" + m.sensor +
+            "' measurement over the last " + std::to_string(kBudgetWindow) + " > " + budget);
+  } else if (s.slow && med <= s.budget_ms) {
+    s.slow = false;
+    estimator_->addEvent(m.t, run.config->name, "ok",
+                         "within its budget again: median " + fmtMs(med) + " ms per '" +
+                             m.sensor + "' measurement <= " + budget);
+  }
+}
+
+std::string Pipeline::pluginCallsJson() const {
+  nlohmann::json j = nlohmann::json::object();
+  for (size_t i = 0; i < runs_.size(); ++i) {
+    const PluginRun& run = *runs_[i];
+    nlohmann::json sensors = nlohmann::json::object();
+    for (const auto& [name, s] : run.sensors)
+      sensors[name] = {{"calls", s.calls},
+                       {"over_budget", s.over_budget},
+                       {"budget_ms", s.budget_ms},
+                       {"max_ms", s.max_ms},
+                       {"slow_events", s.slow_events}};
+    j[run.config->name] = {{"isolation", run.config->isolation},
+                           {"state", run.failed ? "failed" : "ok"},
+                           {"failures", run.failures},
+                           {"restarts", run.restarts},
+                           {"last_failure", run.last_failure},
+                           {"sensors", sensors}};
+  }
+  return nlohmann::json{{"plugin_calls", j}}.dump();
 }
 
 void Pipeline::recordSubmissionLag(const std::string& plugin, sod_time_ns t1) {
@@ -395,12 +665,7 @@ void Pipeline::deliver(const std::shared_ptr<const Measurement>& m) {
       workers_[i]->push(m);
       continue;
     }
-    MeasurementView view(*m);
-    std::string e;
-    const auto t0 = Clock::now();
-    if (plugins_[i]->process(*view.get(), &e) != SOD_OK)
-      estimator_->addEvent(m->t, plugins_[i]->name(), "degraded", "measurement failed: " + e);
-    estimator_->addTiming("plugin/" + plugins_[i]->name(), msSince(t0));
+    callPlugin(i, *m);
   }
 }
 

@@ -25,7 +25,8 @@
 
 namespace superodom {
 
-class PluginInstance;
+class PluginHandle;
+class ProcessPluginInstance;
 
 // A point cloud a plugin published (ABI 1.2 sod_product), copied.
 struct ProductRecord {
@@ -94,17 +95,29 @@ class Pipeline {
   uint64_t resets() const { return resets_; }
   // Health events of earlier segments (before the last reset), kept for the report.
   const std::vector<HealthEvent>& earlierEvents() const { return earlier_events_; }
+  // report.json's "plugin_calls" member (a JSON object, for RunSummary::extra_report_json):
+  // per plugin instance its isolation, calls, calls over budget per sensor with the budget,
+  // longest call, failures and restarts. After finish().
+  std::string pluginCallsJson() const;
 
   struct Services;  // the host services each plugin instance sees (pipeline.cpp)
   class Worker;     // real-time mode: one thread per plugin instance
 
  private:
   struct Pending;
+  struct PluginRun;  // one plugin instance's containment state (pipeline.cpp)
   void build();     // estimator + plugins + routes (+ workers once started)
   void teardown();      // workers closed, plugins stopped and destroyed
   void stopPlugins();   // each plugin's stop(); a failure becomes a health event
   void startPlugins();  // each plugin's start(), then the real-time workers
   void deliver(const std::shared_ptr<const Measurement>& m);
+  // One measurement into plugin i, contained: a dead out-of-process instance is reported
+  // FAILED (and restarted when due), a call over the plugin's budget is counted and a plugin
+  // persistently over it reported DEGRADED. Runs on the thread that owns the plugin's calls.
+  void callPlugin(size_t i, const Measurement& m);
+  void pluginDied(size_t i, sod_time_ns t);
+  bool restartDue(size_t i, sod_time_ns t);  // true: plugin i is alive again
+  void checkBudget(size_t i, const Measurement& m, double ms);
   void emitNewOutputs();
   void releasePending(sod_time_ns up_to);
   void startWorkers();
@@ -124,7 +137,8 @@ class Pipeline {
   std::mutex mu_;
   std::unique_ptr<Services> services_;
   std::unique_ptr<Estimator> estimator_;
-  std::vector<std::unique_ptr<PluginInstance>> plugins_;
+  std::vector<std::unique_ptr<PluginHandle>> plugins_;
+  std::vector<std::unique_ptr<PluginRun>> runs_;  // parallel to plugins_
   std::vector<std::unique_ptr<Worker>> workers_;
   std::map<std::string, std::vector<size_t>> routes_;  // sensor -> plugin indices
   std::vector<PluginProvenance> provenance_;

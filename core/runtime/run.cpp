@@ -127,6 +127,7 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
   summary.imu_samples = pipeline.imuSamples();
   summary.source_stats = source->stats();
   summary.plugins = pipeline.provenance();
+  summary.extra_report_json = pipeline.pluginCallsJson();
   if (map) outputs.addFile("map.pcd", map->pcd());
   outputs.finish(est, summary);
 

@@ -62,6 +62,34 @@ std::string deployment(const std::string& params, const std::string& extra = "",
   return os.str();
 }
 
+Json readJson(const std::string& path) {
+  std::ifstream in(path);
+  Json j;
+  in >> j;
+  return j;
+}
+
+// The EuRoC deployment above with two instances of the misbehaving plugin: "good" (no fault,
+// its zero-velocity factors keep the estimate going) and "bad" with `params` and `extra`.
+std::string twoPlugins(const std::string& params, const std::string& extra,
+                       double duration_s = 12) {
+  std::string d = deployment(params, extra, duration_s);
+  const std::string zupt = "{\"name\": \"zupt\", \"library\": \"" + kTestPlugins +
+                           "/libsuperodom_zupt.so\", \"inputs\": [\"imu\"]}";
+  const size_t at = d.find(zupt);
+  d.replace(at, zupt.size(),
+            "{\"name\": \"good\", \"library\": \"" + kMisbehaving +
+                "\", \"inputs\": [\"imu\"], \"isolation\": \"process\"}");
+  return d;
+}
+
+std::vector<Json> eventsOf(const Json& report, const std::string& module) {
+  std::vector<Json> out;
+  for (const auto& e : report["health_events"])
+    if (e["module"] == module) out.push_back(e);
+  return out;
+}
+
 bool contains(const std::string& s, const std::string& what) {
   return s.find(what) != std::string::npos;
 }
@@ -200,6 +228,229 @@ TEST(Containment, PluginCheckPassesAWellBehavedPluginInAChildProcess) {
   EXPECT_TRUE(contains(r.output, "in a child process")) << r.output;
   EXPECT_TRUE(contains(r.output, "PASS  containment: no crash")) << r.output;
   EXPECT_TRUE(contains(r.output, "PASS  log volume: 0 lines")) << r.output;
+}
+
+// --- run with "isolation": "process" ------------------------------------------------------
+
+// Before: the run died with the plugin (no outputs). Now the crash is a FAILED health event
+// naming the signal and the call, and the other plugin's factors carry the estimate.
+TEST(Containment, ProcessIsolationCrashIsAFailedEventAndTheRunCarriesOn) {
+  const std::string dir = tempDir("process_crash");
+  const std::string cfg = writeFile(
+      dir, "d.json", twoPlugins(R"({"action": "segv", "after": 300})", R"("isolation": "process")"));
+  const Result r = run("run " + cfg + " --out " + dir + "/out --quiet");
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_TRUE(contains(r.output, "[bad] error: failed: the plugin process (pid ")) << r.output;
+  const Json report = readJson(dir + "/out/report.json");
+  const auto ev = eventsOf(report, "bad");
+  ASSERT_EQ(ev.size(), 1u) << report["health_events"].dump(1);
+  EXPECT_EQ(ev[0]["state"], "failed");
+  const std::string reason = ev[0]["reason"];
+  EXPECT_TRUE(contains(reason, "killed by SIGSEGV (segmentation fault) during on_measurement "
+                               "(sensor 'imu', t="))
+      << reason;
+  EXPECT_TRUE(contains(reason, "not restarted (restart: false)")) << reason;
+  EXPECT_EQ(report["plugin_calls"]["bad"]["state"], "failed");
+  EXPECT_EQ(report["plugin_calls"]["bad"]["isolation"], "process");
+  EXPECT_EQ(report["plugin_calls"]["bad"]["failures"], 1);
+  // The calls that returned: the 300th is the one it died in.
+  EXPECT_EQ(report["plugin_calls"]["bad"]["sensors"]["imu"]["calls"], 299);
+  // The survivor's factors over the whole input: 12 s at one per 0.1 s, minus those before
+  // initialisation.
+  EXPECT_EQ(report["plugin_calls"]["good"]["state"], "ok");
+  EXPECT_GT(report["factors"]["good"]["accepted"].get<int>(), 90) << report["factors"].dump();
+  EXPECT_GT(report["keyframes"].get<int>(), 90);
+}
+
+// restart: true restarts the child after 1, 2, 4 ... s of input, max_restarts times.
+TEST(Containment, ProcessIsolationRestartsWithBackOffUpToTheLimit) {
+  const std::string dir = tempDir("process_restart");
+  const std::string cfg = writeFile(
+      dir, "d.json",
+      twoPlugins(R"({"action": "abort", "after": 50})",
+                 R"("isolation": "process", "restart": true, "max_restarts": 2)"));
+  const Result r = run("run " + cfg + " --out " + dir + "/out --quiet");
+  ASSERT_EQ(r.status, 0) << r.output;
+  const Json report = readJson(dir + "/out/report.json");
+  const auto ev = eventsOf(report, "bad");
+  ASSERT_EQ(ev.size(), 5u) << report["health_events"].dump(1);
+  const char* states[] = {"failed", "ok", "failed", "ok", "failed"};
+  for (size_t k = 0; k < 5; ++k) EXPECT_EQ(ev[k]["state"], states[k]) << ev[k].dump();
+  EXPECT_TRUE(contains(ev[0]["reason"], "restart 1 of 2 after 1 s of input")) << ev[0].dump();
+  EXPECT_TRUE(contains(ev[1]["reason"], "plugin process restarted (restart 1 of 2)"));
+  EXPECT_TRUE(contains(ev[2]["reason"], "restart 2 of 2 after 2 s of input")) << ev[2].dump();
+  EXPECT_TRUE(contains(ev[4]["reason"], "no restart left (max_restarts 2)")) << ev[4].dump();
+  // Each child crashes at its 50th IMU sample (0.25 s at 200 Hz); the restarts come after 1 s
+  // and 2 s of input time, so their times are fixed by the input, not by the wall clock.
+  const double t0 = ev[0]["t"];
+  EXPECT_NEAR(ev[1]["t"].get<double>() - t0, 1.0, 0.01);
+  EXPECT_NEAR(ev[2]["t"].get<double>() - t0, 1.0 + 0.245, 0.01);
+  EXPECT_NEAR(ev[3]["t"].get<double>() - ev[2]["t"].get<double>(), 2.0, 0.01);
+  EXPECT_EQ(report["plugin_calls"]["bad"]["restarts"], 2);
+  EXPECT_EQ(report["plugin_calls"]["bad"]["failures"], 3);
+}
+
+// A call that does not return within call_timeout_s: the child is killed, the run goes on.
+TEST(Containment, ProcessIsolationHangIsKilledAfterTheCallTimeout) {
+  const std::string dir = tempDir("process_hang");
+  const std::string cfg = writeFile(
+      dir, "d.json",
+      twoPlugins(R"({"action": "hang", "after": 100})",
+                 R"("isolation": "process", "call_timeout_s": 1)", 4));
+  const Result r = run("run " + cfg + " --out " + dir + "/out --quiet");
+  ASSERT_EQ(r.status, 0) << r.output;
+  const Json report = readJson(dir + "/out/report.json");
+  const auto ev = eventsOf(report, "bad");
+  ASSERT_EQ(ev.size(), 1u) << report["health_events"].dump(1);
+  EXPECT_EQ(ev[0]["state"], "failed");
+  EXPECT_TRUE(contains(ev[0]["reason"], "did not return from on_measurement (sensor 'imu', t="))
+      << ev[0].dump();
+  EXPECT_TRUE(contains(ev[0]["reason"], "within 1 s (call timeout): the plugin process was killed"))
+      << ev[0].dump();
+}
+
+TEST(Containment, ProcessIsolationExitAndCreateCrash) {
+  {
+    const std::string dir = tempDir("process_exit");
+    const std::string cfg = writeFile(
+        dir, "d.json", twoPlugins(R"({"action": "exit"})", R"("isolation": "process")", 4));
+    const Result r = run("run " + cfg + " --out " + dir + "/out --quiet");
+    ASSERT_EQ(r.status, 0) << r.output;
+    const auto ev = eventsOf(readJson(dir + "/out/report.json"), "bad");
+    ASSERT_EQ(ev.size(), 1u);
+    EXPECT_TRUE(contains(ev[0]["reason"], "exited with status 1 during on_measurement"))
+        << ev[0].dump();
+  }
+  {
+    // A crash in create is the deployment failing to start, as a create error is in process:
+    // one line naming the plugin, no outputs.
+    const std::string dir = tempDir("process_create");
+    const std::string cfg =
+        writeFile(dir, "d.json",
+                  twoPlugins(R"({"action": "segv", "in": "create"})", R"("isolation": "process")"));
+    const Result r = run("run " + cfg + " --out " + dir + "/out --quiet");
+    EXPECT_EQ(r.status, 1) << r.output;
+    EXPECT_TRUE(contains(r.output, "superodom run: error: plugin 'bad' (library " + kMisbehaving +
+                                       "): the plugin process (pid "))
+        << r.output;
+    EXPECT_TRUE(contains(r.output, "killed by SIGSEGV (segmentation fault) during create"))
+        << r.output;
+    EXPECT_FALSE(fs::exists(dir + "/out/report.json"));
+  }
+}
+
+TEST(Containment, RestartNeedsProcessIsolation) {
+  const std::string dir = tempDir("restart_in_process");
+  const std::string cfg =
+      writeFile(dir, "d.json", deployment(R"({})", R"("restart": true)"));
+  const Result r = run("validate " + cfg);
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_TRUE(contains(r.output, "/plugins/1/restart")) << r.output;
+  EXPECT_TRUE(contains(r.output, "restart needs \"isolation\": \"process\"")) << r.output;
+}
+
+// Replay with the LiDAR plugin out of process gives the in-process files byte for byte: every
+// call waits for its reply, and the plugin's service calls reach the host in the same order.
+TEST(Containment, ProcessIsolationReplayIsByteIdenticalOnSimLio) {
+  const std::string dir = tempDir("process_bytes");
+  const Result sim = run("simulate --scenario courtyard --duration 4 --seed 3 --no-camera "
+                         "--no-wheel --no-gnss --out " +
+                         dir + "/sim.bag --gt " + dir + "/gt.tum");
+  ASSERT_EQ(sim.status, 0) << sim.output;
+  Json d = readJson(std::string(SUPERODOM_SOURCE_DIR) + "/configs/sim_lio.json");
+  d["plugins"][0]["isolation"] = "process";
+  const std::string cfg = writeFile(dir, "sim_lio_process.json", d.dump(1));
+  const Result a = run("run configs/sim_lio.json --input " + dir + "/sim.bag --out " + dir +
+                       "/in --quiet");
+  const Result b = run("run " + cfg + " --input " + dir + "/sim.bag --out " + dir + "/out --quiet");
+  ASSERT_EQ(a.status, 0) << a.output;
+  ASSERT_EQ(b.status, 0) << b.output;
+  for (const char* f : {"trajectory.tum", "trajectory_sd.csv", "keyframes.tum", "keyframes.csv"}) {
+    std::ifstream fa(dir + "/in/" + f, std::ios::binary), fb(dir + "/out/" + f, std::ios::binary);
+    const std::string ca((std::istreambuf_iterator<char>(fa)), std::istreambuf_iterator<char>());
+    const std::string cb((std::istreambuf_iterator<char>(fb)), std::istreambuf_iterator<char>());
+    EXPECT_FALSE(ca.empty()) << f;
+    EXPECT_TRUE(ca == cb) << f << " differs between in-process and process isolation";
+  }
+  const Json report = readJson(dir + "/out/report.json");
+  EXPECT_EQ(report["plugin_calls"]["lio"]["isolation"], "process");
+  EXPECT_GE(report["keyframes"].get<int>(), 25);
+}
+
+// --- a plugin slower than its budget is reported DEGRADED ----------------------------------
+
+// Before: a plugin sleeping through its calls was never reported. The automatic budget is twice
+// the input period (EuRoC IMU: 5 ms, so 10 ms); the last 30 calls sleep 40 ms each.
+TEST(Containment, PluginSlowerThanItsBudgetIsDegraded) {
+  const std::string dir = tempDir("slow");
+  const std::string cfg = writeFile(
+      dir, "d.json", deployment(R"({"action": "sleep", "sleep_ms": 40, "after": 770})", "", 4));
+  const Result r = run("run " + cfg + " --out " + dir + "/out --quiet");
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_TRUE(contains(r.output, "[bad] warning: slower than its budget: median ")) << r.output;
+  const Json report = readJson(dir + "/out/report.json");
+  const auto ev = eventsOf(report, "bad");
+  ASSERT_EQ(ev.size(), 1u) << report["health_events"].dump(1);
+  EXPECT_EQ(ev[0]["state"], "degraded");
+  EXPECT_TRUE(contains(ev[0]["reason"], "per 'imu' measurement over the last 20 > 10.0 ms (twice "
+                                        "the input period of 5.0 ms; deployment key budget_ms)"))
+      << ev[0].dump();
+  const Json& imu = report["plugin_calls"]["bad"]["sensors"]["imu"];
+  EXPECT_GE(imu["over_budget"].get<int>(), 30) << imu.dump();
+  EXPECT_EQ(imu["slow_events"], 1);
+  EXPECT_NEAR(imu["budget_ms"].get<double>(), 10.0, 0.01);
+  EXPECT_GE(imu["max_ms"].get<double>(), 40.0);
+  // The fast plugin next to it is not reported.
+  EXPECT_TRUE(eventsOf(report, "zupt").empty());
+  EXPECT_EQ(report["plugin_calls"]["zupt"]["sensors"]["imu"]["slow_events"], 0);
+}
+
+// A configured budget replaces the automatic one; a single call far over it is reported at
+// once (a plugin sleeping 1.5 s per measurement is not left for a window of 20 calls).
+TEST(Containment, ConfiguredBudgetAndASingleVerySlowCall) {
+  {
+    const std::string dir = tempDir("budget_ok");
+    const std::string cfg = writeFile(
+        dir, "d.json",
+        deployment(R"({"action": "sleep", "sleep_ms": 40, "after": 770})", R"("budget_ms": 200)",
+                   4));
+    const Result r = run("run " + cfg + " --out " + dir + "/out --quiet");
+    ASSERT_EQ(r.status, 0) << r.output;
+    const Json report = readJson(dir + "/out/report.json");
+    EXPECT_TRUE(eventsOf(report, "bad").empty()) << report["health_events"].dump(1);
+    EXPECT_EQ(report["plugin_calls"]["bad"]["sensors"]["imu"]["budget_ms"], 200.0);
+  }
+  {
+    const std::string dir = tempDir("budget_single");
+    const std::string cfg = writeFile(
+        dir, "d.json", deployment(R"({"action": "sleep", "sleep_ms": 1500, "after": 799})", "", 4));
+    const Result r = run("run " + cfg + " --out " + dir + "/out --quiet");
+    ASSERT_EQ(r.status, 0) << r.output;
+    const auto ev = eventsOf(readJson(dir + "/out/report.json"), "bad");
+    ASSERT_GE(ev.size(), 1u);
+    EXPECT_EQ(ev[0]["state"], "degraded");
+    EXPECT_TRUE(contains(ev[0]["reason"], "slower than its budget: one 'imu' measurement took "))
+        << ev[0].dump();
+  }
+}
+
+// --- log floods -----------------------------------------------------------------------------
+
+// 400 warnings per measurement, every one a different text: the console gets a rate-limited
+// trickle and one summary line, and the host keeps no per-message state beyond 64 kinds.
+TEST(Containment, LogFloodOfDistinctLinesIsRateLimitedAndSummarised) {
+  const std::string dir = tempDir("flood");
+  const std::string cfg = writeFile(
+      dir, "d.json", deployment(R"({"action": "flood", "lines": 400, "distinct": 2, "after": 1})",
+                                "", 4));
+  const Result r = run("run " + cfg + " --out " + dir + "/out --quiet");
+  ASSERT_EQ(r.status, 0) << r.output;
+  size_t lines = 0;
+  for (char c : r.output) lines += c == '\n';
+  // 320 000 warnings; printed: at most 20 per second of wall time plus the summary.
+  EXPECT_LT(lines, 400u) << r.output.substr(0, 2000);
+  EXPECT_TRUE(contains(r.output, "lines of more than 64 different messages, not summarised"))
+      << r.output.substr(r.output.size() > 2000 ? r.output.size() - 2000 : 0);
 }
 
 }  // namespace

@@ -7,8 +7,9 @@
  *   {"in": w}      where: "create", "start", "measurement" (default), "stop", or "thread" (a
  *                  thread of the plugin's own, started by start(), after 100 ms);
  *   {"after": n}   for "measurement": misbehave from the n-th measurement on (default 10);
- *   {"sleep_ms": s} (default 200), {"lines": l} (default 400), {"distinct": 1} makes every
- *                  flooded line differ in its words, not only in its numbers. */
+ *   {"sleep_ms": s} (default 200), {"lines": l} (default 400), {"distinct": 1} makes the
+ *                  flooded lines differ in their words (36 kinds), not only in their numbers,
+ *                  {"distinct": 2} makes every line's text its own. */
 #include <superodom/plugin_abi.h>
 
 #include <pthread.h>
@@ -83,7 +84,18 @@ static void misbehave(instance* self) {
     char line[160];
     long i;
     for (i = 0; i < self->lines; ++i) {
-      if (self->distinct)
+      if (self->distinct == 2) {
+        /* Every line its own text, even with the digits folded: the count spelt in letters. */
+        char spelt[16];
+        unsigned long v = (unsigned long)(self->count * self->lines + i);
+        int k = 0;
+        do {
+          spelt[k++] = (char)('a' + v % 26);
+          v /= 26;
+        } while (v && k < 15);
+        spelt[k] = '\0';
+        snprintf(line, sizeof(line), "flood %s", spelt);
+      } else if (self->distinct)
         snprintf(line, sizeof(line), "flood %s %s line %ld", words[i % 6], words[(i / 6) % 6],
                  i);
       else
