@@ -138,9 +138,17 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
       << " keyframes";
   if (!est.initialized()) out << " (NOT initialised: no usable IMU start)";
   out << "\n";
-  for (const auto& [name, c] : est.factorCounts())
+  for (const auto& [name, c] : est.factorCounts()) {
+    // One line per plugin, its rejections by reason (e.g. before_init: expected, and not
+    // warned about while running).
     out << "  factors " << name << ": " << c.submitted << " submitted, " << c.accepted
-        << " accepted, " << c.rejectedTotal() << " rejected\n";
+        << " accepted, " << c.rejectedTotal() << " rejected";
+    std::string reasons;
+    for (const auto& [reason, n] : c.rejected)
+      if (n > 0) reasons += (reasons.empty() ? "" : ", ") + reason + " " + std::to_string(n);
+    if (!reasons.empty()) out << " (" << reasons << ")";
+    out << "\n";
+  }
   out << "  health events: " << est.healthEvents().size() << "\n";
   if (!est.keyframes().empty()) {
     const NavState& x = est.keyframes().back().state;

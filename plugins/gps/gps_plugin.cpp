@@ -155,9 +155,14 @@ class GpsPlugin : public Plugin {
       f.point_B[i] = lever_arm_B_[i];
       for (int j = 0; j < 3; ++j) f.covariance[i * 6 + j] = P(i, j);
     }
-    if (host_.submit(f) != SOD_OK) {
+    const int32_t st = host_.submit(f);
+    if (st != SOD_OK) {
       ++num_rejected_;
-      host_.warn("gps: factor at t=" + std::to_string(fix.t) + " ns rejected by the host");
+      // SOD_UNAVAILABLE (before the core's initialisation) is expected and counted by the host;
+      // only an invalid factor warns.
+      if (st != SOD_UNAVAILABLE)
+        host_.warn("gps: factor at t=" + std::to_string(fix.t) + " ns rejected by the host (status " +
+                   std::to_string(st) + ")");
       return checkOutage(fix.t);
     }
     ++num_factors_;

@@ -112,7 +112,9 @@ class LidarPlugin : public Plugin {
     for (int r = 0; r < 6; ++r)
       for (int k = 0; k < 6; ++k) f.covariance[6 * r + k] = cov(r, k);
     const int32_t st = host_.submit(f);
-    if (st != SOD_OK)
+    // SOD_UNAVAILABLE (before the core's initialisation, after the input's end) is expected and
+    // counted by the host; anything else is a factor the host found invalid.
+    if (st != SOD_OK && st != SOD_UNAVAILABLE)
       host_.warn(std::string("lidar: host rejected the ") +
                  (map_pose ? "map pose" : "relative pose") + " factor at t=" + std::to_string(c.t) +
                  " ns (status " + std::to_string(st) + ")");

@@ -259,12 +259,16 @@ class WheelOdometryPlugin : public Plugin {
     for (int i = 0; i < 3; ++i) f.translation[i] = T_B0_B1.t[i];
     for (int i = 0; i < 4; ++i) f.rotation[i] = qn.coeffs()[i];  // (x, y, z, w)
     Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>(f.covariance) = P_B;
-    if (host_.submit(f) == SOD_OK) {
+    const int32_t st = host_.submit(f);
+    if (st == SOD_OK) {
       ++num_factors_;
     } else {
       ++num_rejected_;
-      host_.warn("wheel: factor [" + std::to_string(t0) + ", " + std::to_string(t1) +
-                 "] ns rejected by the host");
+      // SOD_UNAVAILABLE (before the core's initialisation, after the input's end) is expected
+      // and counted by the host (report.json, the run's summary); only an invalid factor warns.
+      if (st != SOD_UNAVAILABLE)
+        host_.warn("wheel: factor [" + std::to_string(t0) + ", " + std::to_string(t1) +
+                   "] ns rejected by the host (status " + std::to_string(st) + ")");
     }
   }
 

@@ -13,4 +13,5 @@ add_dependencies(test_hardening superodom superodom_plugin_zupt
 
 superodom_add_test(test_containment SOURCES test_containment.cpp
   LIBS nlohmann_json::nlohmann_json LABELS integration)
-add_dependencies(test_containment superodom superodom_plugin_zupt superodom_plugin_misbehaving)
+add_dependencies(test_containment superodom superodom_plugin_zupt superodom_plugin_misbehaving
+  superodom_plugin_lidar superodom_plugin_wheel)

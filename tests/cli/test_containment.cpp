@@ -1,6 +1,7 @@
 // Plugin containment against the superodom CLI: a plugin that crashes, calls exit(), hangs,
 // sleeps or floods the log is named, reported and (out of process) survived. The misbehaving
-// plugin is tests/host/plugins/misbehaving_plugin.c, a plain C plugin against the SDK.
+// plugin is tests/host/plugins/misbehaving_plugin.c, a plain C plugin against the SDK. And the
+// console stays quiet about expected, counted events.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -451,6 +452,32 @@ TEST(Containment, LogFloodOfDistinctLinesIsRateLimitedAndSummarised) {
   EXPECT_LT(lines, 400u) << r.output.substr(0, 2000);
   EXPECT_TRUE(contains(r.output, "lines of more than 64 different messages, not summarised"))
       << r.output.substr(r.output.size() > 2000 ? r.output.size() - 2000 : 0);
+}
+
+// --- a quiet console (expected events summarised, not warned) -----------------------------
+
+// Factors submitted before the core's initialisation are rejected as expected and counted.
+// Before: one warning per factor from the wheel plugin (19 in the Husky demo's first second;
+// later folded into the first and an "N more like" line). Now no warning at all, and the run's
+// summary gives each plugin's rejections by reason.
+TEST(QuietConsole, ExpectedRejectionsAreCountedInTheSummaryNotWarned) {
+  const std::string dir = tempDir("quiet");
+  const Result sim = run("simulate --scenario courtyard --duration 6 --seed 2 --no-gnss "
+                         "--no-camera --out " +
+                         dir + "/sim.bag --gt " + dir + "/gt.tum");
+  ASSERT_EQ(sim.status, 0) << sim.output;
+  for (const char* config : {"sim_wheel", "sim_lio"}) {
+    const Result r = run(std::string("run configs/") + config + ".json --input " + dir +
+                         "/sim.bag --out " + dir + "/out_" + config + " --quiet");
+    ASSERT_EQ(r.status, 0) << r.output;
+    EXPECT_FALSE(contains(r.output, "warning")) << r.output;
+    const Json report = readJson(dir + "/out_" + config + "/report.json");
+    const std::string plugin = std::string(config) == "sim_wheel" ? "wheel" : "lio";
+    const int before_init = report["factors"][plugin]["rejected_by_reason"]["before_init"];
+    EXPECT_GT(before_init, 0) << report["factors"].dump();
+    EXPECT_TRUE(contains(r.output, "  factors " + plugin + ": ")) << r.output;
+    EXPECT_TRUE(contains(r.output, "before_init " + std::to_string(before_init))) << r.output;
+  }
 }
 
 }  // namespace

@@ -329,7 +329,9 @@ typedef struct sod_host_api {
   int32_t (*preintegrate)(void* ctx, sod_time_ns t0, sod_time_ns t1, sod_imu_delta* out);
 
   /* Queue a factor (copied). Thread-safe, non-blocking. SOD_INVALID_ARGUMENT when the factor
-   * fails validation (it is then counted as rejected). */
+   * fails validation (it is then counted as rejected); SOD_UNAVAILABLE when the host cannot take
+   * it now (before the core's initialisation, after the end of the input): expected, and counted
+   * as rejected with its reason in the run's summary and report.json, so no cause to warn. */
   int32_t (*submit_factor)(void* ctx, const sod_factor* factor);
 
   /* Report this plugin's health; the host records every change with its time. */
