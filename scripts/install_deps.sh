@@ -5,7 +5,7 @@ set -euo pipefail
 PACKAGES=(
   build-essential cmake pkg-config git
   libeigen3-dev libceres-dev libpcl-dev libopencv-dev libboost-dev libboost-filesystem-dev
-  nlohmann-json3-dev libspdlog-dev libcli11-dev libgeographiclib-dev
+  nlohmann-json3-dev libspdlog-dev libcli11-dev libgeographiclib-dev zlib1g-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   librosbag-storage-dev librcpputils-dev librcutils-dev libsensor-msgs-dev libnav-msgs-dev
   libgeometry-msgs-dev python3-rosbag python3-numpy python3-scipy

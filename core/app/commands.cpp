@@ -2,9 +2,11 @@
 
 #include "core/config/deployment.h"
 #include "core/config/deployment_io.h"
+#include "core/config/text_file.h"
 #include "core/eval/eval_command.h"
 #include "core/host/plugin_check.h"
 #include "core/host/plugin_host.h"
+#include "core/runtime/pipeline.h"
 #include "core/runtime/run.h"
 #include "core/sim/simulator.h"
 #include "core/sweep/sweep_command.h"
@@ -34,11 +36,7 @@ void guarded(const char* command, F&& body) {
 
 std::string readParamsArgument(const std::string& arg) {
   if (arg.empty() || arg[0] != '@') return arg;
-  std::ifstream in(arg.substr(1));
-  if (!in) throw std::runtime_error("cannot read params file '" + arg.substr(1) + "'");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
+  return readConfigFile(arg.substr(1), "params file");
 }
 
 void registerPlugins(CLI::App& app) {
@@ -85,13 +83,15 @@ void registerValidate(CLI::App& app) {
       const Deployment d = loadDeployment(config);
       if (print) std::cout << deploymentToJson(d) << "\n";
       checkSourceExists(d);
-      for (const auto& p : d.plugins) {
-        if (!p.enabled) continue;
-        auto lib = PluginLibrary::load(resolvePlugin(p.library, d.plugin_paths));
-        const auto& desc = lib->descriptor();
-        std::cout << "plugin " << p.name << ": " << desc.id << " " << desc.version << " (ABI "
-                  << lib->abiVersion() << ") " << lib->path().string() << "\n";
-      }
+      // Each enabled plugin is loaded and created with its params exactly as `run` does (the
+      // pipeline's own construction), so params that `run` would reject fail here too. The
+      // instances are destroyed without being started.
+      PipelineOptions popt;
+      popt.log = [](const std::string& line) { std::cerr << line << "\n"; };
+      const Pipeline pipeline(d, popt);
+      for (const PluginProvenance& p : pipeline.provenance())
+        std::cout << "plugin " << p.name << ": " << p.id << " " << p.version << " (ABI " << p.abi
+                  << ") " << p.path << "\n";
       std::cout << config << ": valid (" << d.plugins.size() << " plugin(s), source "
                 << d.source.type << " " << d.source.path << ")\n";
       return 0;

@@ -4,6 +4,7 @@
 #include "core/config/deployment.h"
 
 #include "core/config/json_document.h"
+#include "core/config/text_file.h"
 
 #include <superodom/json_params.hpp>
 
@@ -30,6 +31,13 @@ namespace {
 // A unit quaternion given with fewer digits than a double holds is normalised; anything further
 // from unit norm than this is a mistake (a swapped or missing component), not rounding.
 constexpr double kUnitNormTolerance = 1e-3;
+// Largest sensor lever arm |t_B_S| per axis [m] (a sensor on a 300 m ship is within it).
+constexpr double kMaxLeverArm = 1000.0;
+// Upper bound of every duration key that the core turns into integer nanoseconds [s]: a day,
+// far beyond any meaningful window, lag or timeout, and far inside int64 nanoseconds.
+constexpr double kMaxDurationKey = 86400.0;
+// Upper bound of a crop (start offset, duration) [s]: a year of recording.
+constexpr double kMaxCropSeconds = 365.0 * 86400.0;
 
 std::string fmt(double v) { return json_params::detail::fmtNumber(v); }
 
@@ -143,14 +151,19 @@ ImuConfig readImu(Reader r) {
   checkName(imu.sensor, r.pathOf("sensor"), "sensor");
   // Noise is required: the IMU factor's information matrix comes from it, and a silently
   // defaulted IMU model is the most common cause of overconfident fusion.
+  // The ranges span real IMUs, from navigation grade (gyro ~3e-7 rad/s/sqrt(Hz)) to the
+  // cheapest MEMS (~1e-2), with margin on both sides. Outside them the IMU factor's information
+  // is not an uncertainty but a typo (1e-300 made every IMU factor a hard constraint and the run
+  // end kilometres off with exit 0; 1e3 made the IMU worthless).
   Reader n = r.requireObject("noise");
-  const Range positive = Range::greaterThan(0.0);
-  imu.noise.gyro_noise_density = n.require<double>("gyro_noise_density", positive);
-  imu.noise.acc_noise_density = n.require<double>("acc_noise_density", positive);
-  imu.noise.gyro_random_walk = n.require<double>("gyro_random_walk", positive);
-  imu.noise.acc_random_walk = n.require<double>("acc_random_walk", positive);
+  imu.noise.gyro_noise_density = n.require<double>("gyro_noise_density", Range{1e-7, 1.0});
+  imu.noise.acc_noise_density = n.require<double>("acc_noise_density", Range{1e-6, 10.0});
+  imu.noise.gyro_random_walk = n.require<double>("gyro_random_walk", Range{1e-9, 1.0});
+  imu.noise.acc_random_walk = n.require<double>("acc_random_walk", Range{1e-8, 10.0});
   n.finish();
-  imu.gravity = r.get<double>("gravity", imu.gravity, Range{0.0, 100.0, true, false});
+  // From the Moon's 1.62 to Jupiter's 24.8 m/s^2: the static initialisation levels the body
+  // against it, and a value far from the accelerometer's reading at rest is a unit error.
+  imu.gravity = r.get<double>("gravity", imu.gravity, Range{1.0, 30.0});
   imu.time_offset_s = r.get<double>("time_offset_s", imu.time_offset_s, Range{-10.0, 10.0});
   r.finish();
   return imu;
@@ -189,6 +202,14 @@ std::map<std::string, SensorConfig> readSensors(Reader r, const std::string& imu
     SensorConfig cfg;
     cfg.name = name;
     cfg.T_B_S = readExtrinsic(s.requireObject("T_B_S"));
+    // Sensors sit on the body they measure: a lever arm of kilometres is a unit error.
+    for (int k = 0; k < 3; ++k) {
+      if (!(std::abs(cfg.T_B_S.translation[k]) <= kMaxLeverArm)) {
+        throw ParamError(s.pathOf("T_B_S") + "/translation", "expected components within +-" +
+                                                                 fmt(kMaxLeverArm) + " m, got " +
+                                                                 fmt(cfg.T_B_S.translation[k]));
+      }
+    }
     cfg.time_offset_s = s.get<double>("time_offset_s", 0.0, Range{-10.0, 10.0});
     s.finish();
     sensors.emplace(name, cfg);
@@ -201,7 +222,7 @@ std::map<std::string, SensorConfig> readSensors(Reader r, const std::string& imu
 // keys (path, crop, reorder window, ground truth) do not apply to a live input.
 void readRosSource(Reader& r, const KnownSensors& known, SourceConfig& src) {
   RosSourceConfig& ros = src.ros;
-  const Range positive = Range::greaterThan(0.0);
+  const Range positive{0.0, kMaxDurationKey, true, false};
   ros.use_sim_time = r.get<bool>("use_sim_time", ros.use_sim_time);
   Reader frames = r.object("frames");
   for (auto [key, value] :
@@ -291,11 +312,12 @@ SourceConfig readSource(Reader r, const KnownSensors& known, const std::string& 
     r.finish();
     return src;
   }
-  const Range non_negative = Range::atLeast(0.0);
-  src.reorder_window_s = r.get<double>("reorder_window_s", src.reorder_window_s, non_negative);
-  src.max_time_jump_s = r.get<double>("max_time_jump_s", src.max_time_jump_s, non_negative);
-  src.start_offset_s = r.get<double>("start_offset_s", src.start_offset_s, non_negative);
-  src.duration_s = r.get<double>("duration_s", src.duration_s, non_negative);
+  const Range duration{0.0, kMaxDurationKey};
+  const Range crop{0.0, kMaxCropSeconds};
+  src.reorder_window_s = r.get<double>("reorder_window_s", src.reorder_window_s, duration);
+  src.max_time_jump_s = r.get<double>("max_time_jump_s", src.max_time_jump_s, duration);
+  src.start_offset_s = r.get<double>("start_offset_s", src.start_offset_s, crop);
+  src.duration_s = r.get<double>("duration_s", src.duration_s, crop);
   src.ground_truth_topic = r.get<std::string>("ground_truth_topic", "");
   r.finish();
   return src;
@@ -303,20 +325,20 @@ SourceConfig readSource(Reader r, const KnownSensors& known, const std::string& 
 
 Weighting readWeighting(Reader r) {
   Weighting w;
-  w.covariance_scale =
-      r.get<double>("covariance_scale", w.covariance_scale, Range::greaterThan(0.0));
+  // Weighting tunes trust by orders of magnitude, not by hundreds of them: a scale of 1e-300
+  // (or a floor of 1e300) turns the plugin's covariances into something no solve survives.
+  w.covariance_scale = r.get<double>("covariance_scale", w.covariance_scale, Range{1e-6, 1e6});
   const std::string loss = r.oneOf("robust_loss", {"none", "huber", "cauchy"}, "none");
   w.robust_loss = loss == "huber"    ? RobustLoss::kHuber
                   : loss == "cauchy" ? RobustLoss::kCauchy
                                      : RobustLoss::kNone;
-  w.robust_loss_param =
-      r.get<double>("robust_loss_param", w.robust_loss_param, Range::greaterThan(0.0));
-  w.gate_sigmas = r.get<double>("gate_sigmas", w.gate_sigmas, Range::atLeast(0.0));
+  w.robust_loss_param = r.get<double>("robust_loss_param", w.robust_loss_param, Range{1e-3, 1e3});
+  w.gate_sigmas = r.get<double>("gate_sigmas", w.gate_sigmas, Range{0.0, 1e6});
   Reader floor = r.object("covariance_floor");
   w.covariance_floor_translation =
-      floor.get<double>("translation_m", w.covariance_floor_translation, Range::atLeast(0.0));
+      floor.get<double>("translation_m", w.covariance_floor_translation, Range{0.0, 1e4});
   w.covariance_floor_rotation =
-      floor.get<double>("rotation_rad", w.covariance_floor_rotation, Range::atLeast(0.0));
+      floor.get<double>("rotation_rad", w.covariance_floor_rotation, Range{0.0, 10.0});
   floor.finish();
   Reader shared = r.object("shared_information");
   w.shared_information_with = shared.get<std::string>("with", "");
@@ -404,38 +426,41 @@ std::vector<PluginConfig> readPlugins(Reader& root, const KnownSensors& known,
 
 EstimatorConfig readEstimator(Reader r) {
   EstimatorConfig e;
-  const Range positive = Range::greaterThan(0.0);
-  const Range non_negative = Range::atLeast(0.0);
+  // Durations: (0 or) a day at most, see kMaxDurationKey. Standard deviations and thresholds:
+  // physical bounds with margin; 1e-300 or 1e300 broke the solve (information 1e600 = inf).
+  const Range positive{0.0, kMaxDurationKey, true, false};
+  const Range non_negative{0.0, kMaxDurationKey};
   e.mode = r.oneOf("mode", {"replay", "realtime"}, e.mode);
   e.window_size = r.get<int>("window_size", e.window_size, Range{2, 1000});
   e.imu_only_warning_s = r.get<double>("imu_only_warning_s", e.imu_only_warning_s, positive);
   e.static_init_duration_s =
       r.get<double>("static_init_duration_s", e.static_init_duration_s, non_negative);
-  e.static_init_max_gyro = r.get<double>("static_init_max_gyro", e.static_init_max_gyro, positive);
+  e.static_init_max_gyro =
+      r.get<double>("static_init_max_gyro", e.static_init_max_gyro, Range{1e-6, 10.0});
   e.static_init_max_acc_std =
-      r.get<double>("static_init_max_acc_std", e.static_init_max_acc_std, positive);
+      r.get<double>("static_init_max_acc_std", e.static_init_max_acc_std, Range{1e-6, 100.0});
   e.rebias_threshold_gyro =
-      r.get<double>("rebias_threshold_gyro", e.rebias_threshold_gyro, non_negative);
+      r.get<double>("rebias_threshold_gyro", e.rebias_threshold_gyro, Range{0.0, 10.0});
   e.rebias_threshold_acc =
-      r.get<double>("rebias_threshold_acc", e.rebias_threshold_acc, non_negative);
+      r.get<double>("rebias_threshold_acc", e.rebias_threshold_acc, Range{0.0, 100.0});
   e.max_iterations = r.get<int>("max_iterations", e.max_iterations, Range{1, 1000});
   e.max_solve_time_s = r.get<double>("max_solve_time_s", e.max_solve_time_s, positive);
   e.estimate_enu_alignment = r.get<bool>("estimate_enu_alignment", e.estimate_enu_alignment);
   e.enu_alignment_baseline_m =
-      r.get<double>("enu_alignment_baseline_m", e.enu_alignment_baseline_m, non_negative);
+      r.get<double>("enu_alignment_baseline_m", e.enu_alignment_baseline_m, Range{0.0, 1e6});
   e.use_imu_for_bias_feedback =
       r.get<bool>("use_imu_for_bias_feedback", e.use_imu_for_bias_feedback);
   e.factor_commit_lag_s = r.get<double>("factor_commit_lag_s", e.factor_commit_lag_s, non_negative);
-  e.node_snap_s = r.get<double>("node_snap_s", e.node_snap_s, non_negative);
+  e.node_snap_s = r.get<double>("node_snap_s", e.node_snap_s, Range{0.0, 1.0});
   e.gate_reset_after = r.get<int>("gate_reset_after", e.gate_reset_after, Range{0, 1000000});
   e.history_s = r.get<double>("history_s", e.history_s, positive);
   e.max_prediction_ahead_s =
       r.get<double>("max_prediction_ahead_s", e.max_prediction_ahead_s, non_negative);
   e.initial_acc_bias_sigma =
-      r.get<double>("initial_acc_bias_sigma", e.initial_acc_bias_sigma, positive);
+      r.get<double>("initial_acc_bias_sigma", e.initial_acc_bias_sigma, Range{1e-6, 100.0});
   e.moving_init_after_s = r.get<double>("moving_init_after_s", e.moving_init_after_s, non_negative);
   e.moving_init_velocity_sigma =
-      r.get<double>("moving_init_velocity_sigma", e.moving_init_velocity_sigma, positive);
+      r.get<double>("moving_init_velocity_sigma", e.moving_init_velocity_sigma, Range{1e-3, 1e3});
   e.imu_lookahead_s = r.get<double>("imu_lookahead_s", e.imu_lookahead_s, non_negative);
   r.finish();
   return e;
@@ -522,21 +547,17 @@ Deployment parseDeployment(const std::string& json_text, const std::string& orig
 }
 
 Deployment loadDeployment(const std::string& path) {
-  std::error_code ec;
-  const fs::file_status st = fs::status(path, ec);
-  if (!fs::exists(st)) throw ConfigError(path + ": deployment file not found");
-  if (fs::is_directory(st)) {
-    throw ConfigError(path + ": is a directory, expected a deployment file (.json)");
+  std::string text;
+  try {
+    text = readConfigFile(path, "deployment file");
+  } catch (const TextFileError& e) {
+    throw ConfigError(oneLine(e.what()));
   }
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw ConfigError(path + ": cannot open deployment file for reading");
-  std::ostringstream text;
-  text << in.rdbuf();
-  if (in.bad()) throw ConfigError(path + ": read error");
+  std::error_code ec;
   const fs::path abs = fs::absolute(path, ec);
   const std::string base_dir =
       ec ? fs::path(path).parent_path().string() : abs.parent_path().lexically_normal().string();
-  return parseDeployment(text.str(), path, base_dir);
+  return parseDeployment(text, path, base_dir);
 }
 
 void checkSourceExists(const Deployment& d) {

@@ -801,7 +801,8 @@ void Estimator::solveAndSlide() {
   const size_t window = static_cast<size_t>(deployment_.estimator.window_size);
   while (graph_->size() > window) {
     t0 = std::chrono::steady_clock::now();
-    keyframes_.push_back({graph_->state(0), graph_->covariance(0)});
+    keyframes_.push_back({graph_->state(0), timedCovariance(0)});
+    t0 = std::chrono::steady_clock::now();
     graph_->marginalizeOldest();
     // Reference links older than the window cannot be part of a new factor's chain.
     const sod_time_ns oldest = graph_->nodeTimes().front();
@@ -813,11 +814,21 @@ void Estimator::solveAndSlide() {
   repropagateFromNewestNode();
 }
 
+// A node's marginal covariance (the cost grows with the window: docs/deployment.md,
+// estimator.window_size), timed as "covariance" in report.json's timing_ms.
+Matrix15d Estimator::timedCovariance(size_t i) {
+  const auto t0 = std::chrono::steady_clock::now();
+  Matrix15d P = graph_->covariance(i);
+  timing_["covariance"].add(
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+  return P;
+}
+
 void Estimator::repropagateFromNewestNode() {
   // IMU odometry restarts from the newest optimised node and re-integrates every buffered
   // sample after it, so predictions use the freshest bias and pose.
   const NavState x = graph_->newest();
-  const Matrix15d P = graph_->covariance(graph_->size() - 1);
+  const Matrix15d P = timedCovariance(graph_->size() - 1);
   propagator_->reset(x, P);
   while (!history_.empty() && history_.back().state.t >= x.t) history_.pop_back();
   history_.push_back({x, P});

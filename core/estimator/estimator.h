@@ -142,6 +142,7 @@ class Estimator : public HostServices {
   void addToGraph(const std::string& plugin, const sod_factor& f, const Eigen::MatrixXd& cov);
   void solveAndSlide();
   void repropagateFromNewestNode();
+  Matrix15d timedCovariance(size_t i);  // graph_->covariance(i), timed as "covariance"
   void rejectLocked(const std::string& plugin, const std::string& reason, sod_time_ns t,
                     const std::string& detail);
 

@@ -374,6 +374,12 @@ NavState SlidingWindowGraph::newest() const {
 }
 
 Eigen::Matrix<double, 15, 15> SlidingWindowGraph::covariance(size_t i) const {
+  return covariance(i, nodes_.size() <= kDenseCovarianceMaxNodes ? CovarianceMethod::kDense
+                                                                 : CovarianceMethod::kBanded);
+}
+
+Eigen::Matrix<double, 15, 15> SlidingWindowGraph::covariance(size_t i,
+                                                             CovarianceMethod method) const {
   if (i >= nodes_.size()) {
     throw std::out_of_range("SlidingWindowGraph::covariance: index " + std::to_string(i) +
                             " >= size " + std::to_string(nodes_.size()));
@@ -388,8 +394,8 @@ Eigen::Matrix<double, 15, 15> SlidingWindowGraph::covariance(size_t i) const {
   double cost = 0.0;
   problem->Evaluate(eo, &cost, nullptr, nullptr, &crs);
   const int n = crs.num_cols;
-  // Dense whitened Jacobian (tangent columns), scaled to unit column norms, with a ridge of
-  // kRidge per scaled column below it. The covariance comes from its QR factor, not from
+  // Whitened Jacobian (tangent columns), scaled to unit column norms, with a ridge of kRidge
+  // per scaled column below it. The covariance comes from its QR factor, not from
   // H = J^T J: the window's information spans ~1e18 (bias random walk between nodes a few ms
   // apart against metre-level GNSS terms), and forming H squares that condition number so that
   // any regularisation H needs swamps the weak directions. (A ridge relative to H's largest
@@ -398,25 +404,30 @@ Eigen::Matrix<double, 15, 15> SlidingWindowGraph::covariance(size_t i) const {
   // its square (1e-24) must stay below the weakest observed direction of the scaled Jacobian,
   // ~1e-20 with nodes 1 ms apart (tests/graph: CloseNodesKeepTheCovarianceOfWeakDirections).
   constexpr double kRidge = 1e-12;
-  Eigen::MatrixXd J = Eigen::MatrixXd::Zero(crs.num_rows + n, n);
-  for (int r = 0; r < crs.num_rows; ++r) {
-    for (int a = crs.rows[r]; a < crs.rows[r + 1]; ++a) J(r, crs.cols[a]) += crs.values[a];
-  }
-  Eigen::VectorXd d(n);
-  for (int k = 0; k < n; ++k) {
-    const double norm = J.col(k).norm();
-    d[k] = norm > 0.0 ? 1.0 / norm : 1.0;
-  }
-  J = J * d.asDiagonal();
-  J.bottomRows(n).diagonal().setConstant(kRidge);
-  Eigen::HouseholderQR<Eigen::MatrixXd> qr(J);
-  const Eigen::MatrixXd R = qr.matrixQR().topRows(n).triangularView<Eigen::Upper>();
-  // Scaled covariance block of node i: (R^-T E)^T (R^-T E), E selecting its 15 columns.
   const int offset = static_cast<int>(15 * i);
-  Eigen::MatrixXd Y = Eigen::MatrixXd::Zero(n, 15);
-  Y.block(offset, 0, 15, 15).setIdentity();
-  R.transpose().triangularView<Eigen::Lower>().solveInPlace(Y);
-  const Eigen::Matrix<double, 15, 15> Ps = Y.transpose() * Y;
+  Eigen::Matrix<double, 15, 15> Ps;
+  Eigen::VectorXd d(n);
+  if (method == CovarianceMethod::kDense) {
+    Eigen::MatrixXd J = Eigen::MatrixXd::Zero(crs.num_rows + n, n);
+    for (int r = 0; r < crs.num_rows; ++r) {
+      for (int a = crs.rows[r]; a < crs.rows[r + 1]; ++a) J(r, crs.cols[a]) += crs.values[a];
+    }
+    for (int k = 0; k < n; ++k) {
+      const double norm = J.col(k).norm();
+      d[k] = norm > 0.0 ? 1.0 / norm : 1.0;
+    }
+    J = J * d.asDiagonal();
+    J.bottomRows(n).diagonal().setConstant(kRidge);
+    Eigen::HouseholderQR<Eigen::MatrixXd> qr(J);
+    const Eigen::MatrixXd R = qr.matrixQR().topRows(n).triangularView<Eigen::Upper>();
+    // Scaled covariance block of node i: (R^-T E)^T (R^-T E), E selecting its 15 columns.
+    Eigen::MatrixXd Y = Eigen::MatrixXd::Zero(n, 15);
+    Y.block(offset, 0, 15, 15).setIdentity();
+    R.transpose().triangularView<Eigen::Lower>().solveInPlace(Y);
+    Ps = Y.transpose() * Y;
+  } else {
+    Ps = bandedCovariance(crs, i, kRidge, d);
+  }
   Eigen::Matrix<double, 15, 15> P =
       d.segment(offset, 15).asDiagonal() * Ps * d.segment(offset, 15).asDiagonal();
   if (!options_.imu_factors) {
@@ -427,6 +438,97 @@ Eigen::Matrix<double, 15, 15> SlidingWindowGraph::covariance(size_t i) const {
     P.block<9, 9>(6, 6) = held_covariance_;
   }
   return 0.5 * (P + P.transpose());
+}
+
+// The same scaled covariance block as the dense path, from a QR of the same Jacobian done block
+// by block. With node i's columns last, R^-T E is zero above them, so the block is
+// (R_ii^T R_ii)^-1 with R_ii the last 15x15 diagonal block of R, and the rows of R belonging to
+// the other columns are never needed. The columns are eliminated one parameter block at a time
+// (the older nodes oldest first, the newer ones newest first, then T_E_W, node i last): a
+// Householder QR of just the rows that touch the block (the factors at that node, its ridge
+// rows and the rows carried over from the previous step) leaves, below the block's pivot rows,
+// the square-root information of what remains, which carries on to the next block. Every
+// factor touches one node or two consecutive ones (the marginalisation prior a few of the
+// oldest), so each step is a small dense QR and the cost grows linearly with the window (the
+// dense QR's is cubic: a 100-node window cost 0.3 s per call, 76 s of CPU per 10 s of input).
+Eigen::Matrix<double, 15, 15> SlidingWindowGraph::bandedCovariance(const ceres::CRSMatrix& crs,
+                                                                   size_t i, double ridge,
+                                                                   Eigen::VectorXd& d) const {
+  const int n = crs.num_cols;
+  const int nodes = static_cast<int>(nodes_.size());
+  const int target = static_cast<int>(i);
+  // Parameter blocks in elimination order, as (first original column, size).
+  std::vector<std::pair<int, int>> order;
+  for (int k = 0; k < target; ++k) order.emplace_back(15 * k, 15);
+  for (int k = nodes - 1; k > target; --k) order.emplace_back(15 * k, 15);
+  if (n > 15 * nodes) order.emplace_back(15 * nodes, n - 15 * nodes);  // T_E_W
+  order.emplace_back(15 * target, 15);
+  std::vector<int> perm(n), block_of(n);  // original column -> elimination column -> step
+  int next = 0;
+  for (size_t b = 0; b < order.size(); ++b)
+    for (int c = 0; c < order[b].second; ++c) {
+      perm[order[b].first + c] = next;
+      block_of[next++] = static_cast<int>(b);
+    }
+  Eigen::VectorXd norm2 = Eigen::VectorXd::Zero(n);
+  for (int a = 0; a < crs.rows[crs.num_rows]; ++a)
+    norm2[crs.cols[a]] += crs.values[a] * crs.values[a];
+  for (int k = 0; k < n; ++k) d[k] = norm2[k] > 0.0 ? 1.0 / std::sqrt(norm2[k]) : 1.0;
+
+  // A row of the (scaled, permuted) Jacobian: ascending elimination columns and their values.
+  struct Row {
+    std::vector<std::pair<int, double>> entries;
+  };
+  std::vector<std::vector<Row>> pending(order.size());  // rows by the step of their first column
+  const auto add = [&](Row r) {
+    if (r.entries.empty()) return;
+    std::sort(r.entries.begin(), r.entries.end());
+    pending[block_of[r.entries.front().first]].push_back(std::move(r));
+  };
+  for (int r = 0; r < crs.num_rows; ++r) {
+    Row row;
+    for (int a = crs.rows[r]; a < crs.rows[r + 1]; ++a)
+      row.entries.emplace_back(perm[crs.cols[a]], crs.values[a] * d[crs.cols[a]]);
+    add(std::move(row));
+  }
+  for (int k = 0; k < n; ++k) add(Row{{{perm[k], ridge}}});
+
+  for (size_t b = 0; b < order.size(); ++b) {
+    std::vector<Row>& rows = pending[b];
+    // The frontal matrix: these rows over the union of their columns. The block's own columns
+    // come first (every row starts in it, and its ridge rows cover each of its columns).
+    std::vector<int> cols;
+    for (const Row& r : rows)
+      for (const auto& [c, v] : r.entries) cols.push_back(c);
+    std::sort(cols.begin(), cols.end());
+    cols.erase(std::unique(cols.begin(), cols.end()), cols.end());
+    Eigen::MatrixXd F = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(rows.size()),
+                                              static_cast<Eigen::Index>(cols.size()));
+    for (size_t r = 0; r < rows.size(); ++r)
+      for (const auto& [c, v] : rows[r].entries)
+        F(static_cast<Eigen::Index>(r),
+          std::lower_bound(cols.begin(), cols.end(), c) - cols.begin()) = v;
+    const int pivots = order[b].second;
+    const Eigen::HouseholderQR<Eigen::MatrixXd> qr(F);
+    const Eigen::MatrixXd& QR = qr.matrixQR();  // R on and above the diagonal
+    if (b + 1 == order.size()) {
+      const Eigen::Matrix<double, 15, 15> R =
+          QR.topLeftCorner<15, 15>().triangularView<Eigen::Upper>();
+      const Eigen::Matrix<double, 15, 15> Y = R.transpose().triangularView<Eigen::Lower>().solve(
+          Eigen::Matrix<double, 15, 15>::Identity());
+      return Y.transpose() * Y;
+    }
+    // Rows of R past the block's pivots: the square-root information left on later columns.
+    const Eigen::Index last = std::min(F.rows(), F.cols());
+    for (Eigen::Index k = pivots; k < last; ++k) {
+      Row row;
+      for (Eigen::Index c = k; c < F.cols(); ++c)
+        if (QR(k, c) != 0.0) row.entries.emplace_back(cols[static_cast<size_t>(c)], QR(k, c));
+      add(std::move(row));
+    }
+    std::vector<Row>().swap(rows);
+  }
+  throw std::logic_error("SlidingWindowGraph::bandedCovariance: no target block");
 }
 
 void SlidingWindowGraph::setVelocity(size_t i, const Eigen::Vector3d& v_W) {

@@ -18,6 +18,7 @@
 // ImuPreintegration object passed to addNode is modified in place).
 #pragma once
 
+#include <ceres/crs_matrix.h>
 #include <ceres/loss_function.h>
 #include <ceres/problem.h>
 
@@ -125,7 +126,13 @@ class SlidingWindowGraph {
   NavState newest() const;
   // Marginal covariance of node i over [dp_W, dtheta_B, dv_W, db_a, db_g] from the window's
   // information matrix (Gauss-Newton J^T J at the current estimate, priors included).
+  // Up to kDenseCovarianceMaxNodes nodes from a dense QR of the window's Jacobian (the reference
+  // the shipped configurations were validated with); beyond, from a QR done block by block along
+  // the chain of nodes, whose cost grows linearly with the window instead of cubically.
   Eigen::Matrix<double, 15, 15> covariance(size_t i) const;
+  enum class CovarianceMethod { kDense, kBanded };
+  Eigen::Matrix<double, 15, 15> covariance(size_t i, CovarianceMethod method) const;
+  static constexpr size_t kDenseCovarianceMaxNodes = 16;
 
   // (yaw [rad], t_E [m]) of T_E_W once an ENU factor has been added.
   std::optional<std::pair<double, Eigen::Vector3d>> enuAlignment() const;
@@ -161,6 +168,9 @@ class SlidingWindowGraph {
   std::unique_ptr<ceres::Problem> buildProblem(bool for_solve) const;
   void resetAnchor();
   std::vector<BlockInfo> allBlocks() const;
+  // covariance(i, kBanded): the scaled 15x15 block of node i; fills `d` with the column scaling.
+  Eigen::Matrix<double, 15, 15> bandedCovariance(const ceres::CRSMatrix& crs, size_t i,
+                                                 double ridge, Eigen::VectorXd& d) const;
   static void writeNode(const NavState& x, Node* n);
   static NavState readNode(const Node& n);
 

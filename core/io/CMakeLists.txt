@@ -12,7 +12,8 @@ add_library(superodom_io STATIC
   livox_convert.cpp
   rosbag_source.cpp
   rosbag_writer.cpp
-  euroc_source.cpp)
+  euroc_source.cpp
+  image_header.cpp)
 target_include_directories(superodom_io PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(superodom_io
   PUBLIC superodom::sdk Eigen3::Eigen

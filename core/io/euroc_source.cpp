@@ -7,6 +7,9 @@
 #include <fstream>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <optional>
+
+#include "core/io/image_header.h"
 
 namespace fs = std::filesystem;
 
@@ -107,6 +110,21 @@ double readNumber(const cv::FileNode& n, const fs::path& file, const std::string
   return static_cast<double>(n);
 }
 
+// An image file name from a camera CSV names a file inside that camera's data/ folder: no
+// absolute path, no '..' component, no control characters (a CSV must not make the reader open
+// files elsewhere on the machine).
+void checkImageName(const std::string& name, const fs::path& csv, size_t line) {
+  if (name.empty()) csvFail(csv, line, "empty image file name");
+  for (unsigned char c : name)
+    if (c < 0x20 || c == 0x7F) csvFail(csv, line, "image file name contains a control character");
+  const fs::path p(name);
+  bool dotdot = false;
+  for (const auto& part : p) dotdot |= part == "..";
+  if (p.is_absolute() || dotdot)
+    csvFail(csv, line,
+            "image file name '" + name + "' leaves the camera's data/ folder (absolute or '..')");
+}
+
 struct CamRow {
   sod_time_ns t;
   std::string file;
@@ -127,6 +145,11 @@ class EurocSource : public OrderedSource {
     begin_ = INT64_MAX;
     end_ = INT64_MIN;
     for (const auto& [dir, sensor] : folders) {
+      // A folder of mav0 (imu0, cam0, ...): one plain name, never a path out of it.
+      if (dir.empty() || dir == "." || dir == ".." || dir.find('/') != std::string::npos ||
+          dir.find('\0') != std::string::npos)
+        throw SourceError(mav0_.string() + ": '" + dir + "' (source.topics) is not a folder name " +
+                          "of mav0 (expected e.g. imu0, cam0)");
       const fs::path d = mav0_ / dir;
       const fs::path csv = d / "data.csv";
       if (!fs::exists(csv)) {
@@ -147,10 +170,13 @@ class EurocSource : public OrderedSource {
         });
       } else {
         forEachRow(csv, 2, [&](const std::vector<std::string>& tok, size_t line) {
-          if (tok[1].empty()) csvFail(csv, line, "empty image file name");
+          checkImageName(tok[1], csv, line);
           s.cam.push_back({parseStamp(tok[0], csv, line), tok[1], line});
         });
       }
+      sortRows(s, csv);
+      kinds_[sensor] = {"EuRoC folder " + dir, s.is_imu ? "IMU CSV" : "camera images",
+                        s.is_imu ? uint32_t{SOD_MEAS_IMU} : uint32_t{SOD_MEAS_IMAGE}};
       const size_t n = s.is_imu ? s.imu.size() : s.cam.size();
       if (n == 0) throw SourceError(csv.string() + ": no data rows");
       begin_ = std::min(begin_, s.stamp(0));
@@ -167,6 +193,14 @@ class EurocSource : public OrderedSource {
   sod_time_ns startTime() const override { return begin_; }
   sod_time_ns endTime() const override { return end_; }
   std::vector<std::string> sensors() const override { return sensors_; }
+  std::map<std::string, StreamKind> streamKinds() const override { return kinds_; }
+  std::string typeNamesOf(uint32_t kinds) const override {
+    std::string s;
+    if (kinds & SOD_MEAS_IMU) s = "an IMU folder (imu0)";
+    if (kinds & SOD_MEAS_IMAGE)
+      s += (s.empty() ? "" : " or ") + std::string("a camera folder (cam0)");
+    return s.empty() ? "a stream EuRoC does not record (" + Source::typeNamesOf(kinds) + ")" : s;
+  }
 
  protected:
   bool readRaw(Measurement& out) override {
@@ -192,17 +226,30 @@ class EurocSource : public OrderedSource {
       if (before || after) continue;
       const CamRow& row = best->cam[i];
       const fs::path file = best->folder / "data" / row.file;
+      const std::string listed = " (listed in " + (best->folder / "data.csv").string() + ":" +
+                                 std::to_string(row.line) + ")";
+      // The size from the header, before decoding: a small file can decode to gigabytes.
+      std::string why;
+      const std::optional<ImageHeader> header = readImageHeader(file.string(), why);
+      if (!header) {
+        if (!fs::exists(file)) throw SourceError(file.string() + ": image missing" + listed);
+        throw SourceError(file.string() + ": cannot read image: " + why + listed);
+      }
+      if (header->width == 0 || header->height == 0 || header->width > kMaxImageSide ||
+          header->height > kMaxImageSide || header->width * header->height > kMaxImagePixels) {
+        throw SourceError(file.string() + ": " + header->format + " image of " +
+                          std::to_string(header->width) + " x " + std::to_string(header->height) +
+                          " px is not decoded (limit " + std::to_string(kMaxImageSide) +
+                          " px a side, " + std::to_string(kMaxImagePixels >> 20) + " Mi pixels)" +
+                          listed);
+      }
       cv::Mat img;
       try {
         img = cv::imread(file.string(), cv::IMREAD_GRAYSCALE);
       } catch (const cv::Exception& e) {
         throw SourceError(file.string() + ": cannot decode image: " + e.what());
       }
-      if (img.empty()) {
-        throw SourceError(file.string() + ": image missing or unreadable (listed in " +
-                          (best->folder / "data.csv").string() + ":" + std::to_string(row.line) +
-                          ")");
-      }
+      if (img.empty()) throw SourceError(file.string() + ": image missing or unreadable" + listed);
       ImageData d;
       d.width = static_cast<uint32_t>(img.cols);
       d.height = static_cast<uint32_t>(img.rows);
@@ -235,9 +282,29 @@ class EurocSource : public OrderedSource {
     sod_time_ns stamp(size_t i) const { return is_imu ? imu[i].t : cam[i].t; }
   };
 
+  // The merge in readRaw() needs each stream in time order. EuRoC rows are keyed by their stamp
+  // and carry no meaning in their order, so rows out of order (a CSV written in reverse, or
+  // concatenated) are sorted, stably, with a warning in the source's events, instead of every
+  // frame after the first being dropped as late.
+  void sortRows(Stream& s, const fs::path& csv) {
+    size_t back = 0;
+    const size_t n = s.size();
+    for (size_t i = 1; i < n; ++i) back += s.stamp(i) < s.stamp(i - 1);
+    if (back == 0) return;
+    if (s.is_imu)
+      std::stable_sort(s.imu.begin(), s.imu.end(),
+                       [](const ImuRow& a, const ImuRow& b) { return a.t < b.t; });
+    else
+      std::stable_sort(s.cam.begin(), s.cam.end(),
+                       [](const CamRow& a, const CamRow& b) { return a.t < b.t; });
+    logEvent("warning: " + csv.string() + ": " + std::to_string(back) + " of " + std::to_string(n) +
+             " rows have a stamp before the previous row's: sorted by stamp");
+  }
+
   fs::path mav0_;
   std::vector<Stream> streams_;
   std::vector<std::string> sensors_;
+  std::map<std::string, StreamKind> kinds_;  // by sensor
   sod_time_ns begin_ = 0, end_ = 0;
 };
 

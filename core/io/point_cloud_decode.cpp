@@ -1,5 +1,6 @@
 #include "core/io/point_cloud_decode.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -110,6 +111,29 @@ bool decodePointCloud2(const PointCloud2View& in, PointCloudData& out, std::stri
     why = "no x, y, z fields";
     return false;
   }
+  // The fields read must each have their own bytes: a layout where y starts inside x (or two
+  // fields named x) is a broken driver, not a cloud, and decoding it gave garbage coordinates.
+  const PointFieldLayout* used[] = {fx, fy, fz, fi, fr, ft};
+  for (const PointFieldLayout* a : used) {
+    if (!a) continue;
+    for (const auto& f : in.fields) {
+      if (&f == a ||
+          (f.name != a->name && std::find(std::begin(used), std::end(used), &f) == std::end(used)))
+        continue;
+      if (f.name == a->name) {
+        why = "field '" + a->name + "' appears twice";
+        return false;
+      }
+      const uint64_t a0 = a->offset, a1 = a0 + datatypeSize(a->datatype);
+      const uint64_t b0 = f.offset, b1 = b0 + datatypeSize(f.datatype);
+      if (a0 < b1 && b0 < a1) {
+        why = "fields '" + a->name + "' (bytes " + std::to_string(a0) + ".." +
+              std::to_string(a1 - 1) + ") and '" + f.name + "' (bytes " + std::to_string(b0) +
+              ".." + std::to_string(b1 - 1) + ") overlap";
+        return false;
+      }
+    }
+  }
   const uint64_t n = static_cast<uint64_t>(in.width) * in.height;
   if (n > 0 &&
       (in.point_step == 0 ||
@@ -153,7 +177,20 @@ bool decodePointCloud2(const PointCloud2View& in, PointCloudData& out, std::stri
             offset_ns = (std::abs(v) > 1e6 ? v - stamp_s : v) * 1e9;
             break;
         }
-        out.time_offset.push_back(std::isfinite(offset_ns) ? std::llround(offset_ns) : 0);
+        // A sweep lasts a fraction of a second; a time that is not a number or lies beyond
+        // kMaxPointTimeOffsetNs is a corrupt field, not a deskewing hint (and would hold the
+        // cloud back until the IMU reached it).
+        if (!(std::abs(offset_ns) <= kMaxPointTimeOffsetNs)) {
+          why = "point " + std::to_string(static_cast<uint64_t>(row) * in.width + col) +
+                " has per-point time " + std::to_string(v) + " in field '" + ft->name + "' (" +
+                (std::isfinite(offset_ns) ? std::to_string(offset_ns * 1e-9) + " s from the stamp"
+                                          : std::string("not a number")) +
+                "; expected within " + std::to_string(kMaxPointTimeOffsetNs / 1000000000) +
+                " s of the stamp)";
+          out = PointCloudData{};
+          return false;
+        }
+        out.time_offset.push_back(std::llround(offset_ns));
       }
     }
   }

@@ -8,7 +8,9 @@
 //     t           uint32 nanoseconds relative to the stamp (Ouster),
 //     offset_time uint32 nanoseconds relative to the stamp (Livox),
 //     timestamp   float64 seconds, absolute (Livox/Hesai) when > 1e6 s, else relative.
-// Points with a non-finite coordinate are dropped.
+// Points with a non-finite coordinate are dropped. A cloud is refused (false, with the reason)
+// when two of the fields it reads overlap or share a name, or when a per-point time is not a
+// number or lies more than kMaxPointTimeOffsetNs from the stamp.
 #pragma once
 
 #include <superodom/plugin_abi.h>
@@ -38,6 +40,9 @@ struct PointCloud2View {
   size_t data_size = 0;
   sod_time_ns stamp = 0;  // header.stamp [ns], to turn absolute point times into offsets
 };
+
+// Largest |per-point time - stamp| [ns]: ten sweeps of the slowest spinning LiDARs (1 Hz).
+constexpr double kMaxPointTimeOffsetNs = 10e9;
 
 // Decodes into `out`. Returns false with a reason in `why` for an unusable layout (missing x/y/z,
 // a field beyond point_step, too little data, big-endian data, unknown datatype).

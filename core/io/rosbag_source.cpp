@@ -284,6 +284,16 @@ void requireTopic(const std::string& path, const std::vector<BagTopicInfo>& topi
 
 using rosmsg::stampNs;
 
+// The measurement kind convert() makes of a message type.
+uint32_t kindOf(const std::string& type) {
+  if (type == kImu) return SOD_MEAS_IMU;
+  if (type == kCloud) return SOD_MEAS_POINT_CLOUD;
+  if (type == kImage) return SOD_MEAS_IMAGE;
+  if (type == kFix) return SOD_MEAS_GNSS;
+  if (type == kOdom || type == kTwist) return SOD_MEAS_WHEEL;
+  return SOD_MEAS_GENERIC;
+}
+
 template <typename Msg>
 boost::shared_ptr<Msg> decode(const rosbag::MessageInstance& m, const std::string& path,
                               uint64_t index) {
@@ -311,6 +321,8 @@ class RosbagSource : public OrderedSource {
         requireTopic(path_, topics, topic, nullptr);
         topic_to_sensor_[topic] = sensor;
         wanted.push_back(topic);
+        for (const auto& t : topics)
+          if (t.topic == topic) kinds_[sensor] = {"topic " + topic, t.datatype, kindOf(t.datatype)};
       }
       for (const auto& [topic, sensor] : cfg.topics) {
         bool is_right = false;
@@ -346,6 +358,18 @@ class RosbagSource : public OrderedSource {
   sod_time_ns startTime() const override { return begin_; }
   sod_time_ns endTime() const override { return end_; }
   std::vector<std::string> sensors() const override { return sensors_; }
+  std::map<std::string, StreamKind> streamKinds() const override { return kinds_; }
+  std::string typeNamesOf(uint32_t kinds) const override {
+    std::string s;
+    const auto add = [&](const std::string& t) { s += (s.empty() ? "" : " or ") + t; };
+    if (kinds & SOD_MEAS_IMU) add(kImu);
+    if (kinds & SOD_MEAS_POINT_CLOUD) add(kCloud);
+    if (kinds & SOD_MEAS_IMAGE) add(kImage);
+    if (kinds & SOD_MEAS_WHEEL) add(kOdom + " or " + kTwist);
+    if (kinds & SOD_MEAS_GNSS) add(kFix);
+    if (kinds & SOD_MEAS_GENERIC) add("any other message type");
+    return s.empty() ? "nothing" : s;
+  }
 
  protected:
   bool readRaw(Measurement& out) override {
@@ -413,6 +437,7 @@ class RosbagSource : public OrderedSource {
   std::unique_ptr<rosbag::View> view_;
   rosbag::View::iterator it_;
   std::map<std::string, std::string> topic_to_sensor_;
+  std::map<std::string, StreamKind> kinds_;  // by sensor
   std::vector<std::string> sensors_;
   sod_time_ns begin_ = 0, end_ = 0;
   uint64_t index_ = 0;

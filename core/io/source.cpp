@@ -44,6 +44,17 @@ uint64_t StreamStats::droppedTotal() const {
 
 Source::~Source() = default;
 
+std::string Source::typeNamesOf(uint32_t kinds) const {
+  static const std::pair<uint32_t, const char*> names[] = {
+      {SOD_MEAS_IMU, "imu"},     {SOD_MEAS_POINT_CLOUD, "point_cloud"},
+      {SOD_MEAS_IMAGE, "image"}, {SOD_MEAS_WHEEL, "wheel"},
+      {SOD_MEAS_GNSS, "gnss"},   {SOD_MEAS_GENERIC, "generic"}};
+  std::string s;
+  for (const auto& [bit, name] : names)
+    if (kinds & bit) s += (s.empty() ? "" : " or ") + std::string(name) + " measurements";
+  return s.empty() ? "nothing" : s;
+}
+
 std::unique_ptr<Source> makeSource(const SourceConfig& cfg,
                                    const std::map<std::string, double>& time_offset_s_by_sensor) {
   if (cfg.type == "rosbag") return makeRosbagSource(cfg, time_offset_s_by_sensor);

@@ -65,6 +65,14 @@ struct SourceStats {
   std::vector<std::string> events;  // human-readable log of recoverable problems (capped)
 };
 
+// What one stream of the recording carries: where it comes from ("topic /imu/data"), the
+// recording's own type name ("sensor_msgs/Imu") and the measurement kind its messages become.
+struct StreamKind {
+  std::string origin;
+  std::string type_name;
+  uint32_t kind = 0;  // one sod_measurement_kind
+};
+
 class Source {
  public:
   virtual ~Source();
@@ -79,6 +87,12 @@ class Source {
   // Sensor names this source produces (stereo right cameras are merged into the left).
   virtual std::vector<std::string> sensors() const = 0;
   virtual const SourceStats& stats() const { return stats_; }
+  // By sensor name (stereo right cameras included): what each stream carries, known before the
+  // first next(). Empty when the source cannot tell; then nothing is checked.
+  virtual std::map<std::string, StreamKind> streamKinds() const { return {}; }
+  // The source's type names for a mask of measurement kinds, for messages ("nav_msgs/Odometry
+  // or geometry_msgs/TwistStamped").
+  virtual std::string typeNamesOf(uint32_t kinds) const;
 
  protected:
   SourceStats stats_;

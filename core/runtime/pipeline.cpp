@@ -2,6 +2,7 @@
 
 #include "core/host/plugin_host.h"
 #include "core/host/plugin_process.h"
+#include "core/io/source.h"
 
 #include <nlohmann/json.hpp>
 
@@ -442,6 +443,36 @@ void Pipeline::requireSensors(const std::vector<std::string>& have) const {
                         plugins_[idx.front()]->name() +
                         "') is not delivered by the source; it delivers: " + list);
     }
+}
+
+void Pipeline::requireStreamKinds(const Source& source) const {
+  std::map<std::string, std::string> left_of;  // stereo right camera -> its left
+  for (const auto& [left, right] : deployment_.source.stereo_pairs) left_of[right] = left;
+  for (const auto& [sensor, s] : source.streamKinds()) {
+    const std::string stream =
+        s.origin + " (sensor '" + sensor + "') carries " + s.type_name + ", ";
+    if (sensor == deployment_.imu.sensor) {
+      if (s.kind != SOD_MEAS_IMU)
+        throw ConfigError(stream + "but it feeds the IMU (/imu/sensor): expected " +
+                          source.typeNamesOf(SOD_MEAS_IMU));
+      continue;
+    }
+    // A stereo right view reaches its left camera's plugins.
+    const auto l = left_of.find(sensor);
+    const auto r = routes_.find(l == left_of.end() ? sensor : l->second);
+    if (r == routes_.end()) continue;  // read but used by no plugin
+    uint32_t consumed = 0;
+    std::string names;
+    for (size_t i : r->second) {
+      consumed |= plugins_[i]->info().consumes;
+      names += (names.empty() ? "'" : ", '") + plugins_[i]->name() + "'";
+    }
+    if (!(consumed & s.kind))
+      throw ConfigError(
+          stream + "which reaches no plugin: " + (r->second.size() > 1 ? "plugins " : "plugin ") +
+          names + " consume" + (r->second.size() > 1 ? " " : "s ") +
+          measurementKindNames(consumed) + "; expected " + source.typeNamesOf(consumed));
+  }
 }
 
 void Pipeline::setCallbacks(PipelineCallbacks callbacks) {

@@ -27,6 +27,7 @@ namespace superodom {
 
 class PluginHandle;
 class ProcessPluginInstance;
+class Source;
 
 // A point cloud a plugin published (ABI 1.2 sod_product), copied.
 struct ProductRecord {
@@ -73,6 +74,10 @@ class Pipeline {
   std::vector<std::string> inputSensors() const;
   // Throws ConfigError naming the first input sensor missing from `delivered`.
   void requireSensors(const std::vector<std::string>& delivered) const;
+  // Throws ConfigError when a stream of `source` carries what its sensor cannot use: the IMU
+  // sensor anything but IMU samples, another sensor a kind none of its plugins consumes (those
+  // messages would reach nobody, silently). Names the stream, its type and the expected types.
+  void requireStreamKinds(const Source& source) const;
 
   void setCallbacks(PipelineCallbacks callbacks);  // before start()
   void start();                                    // starts the plugins

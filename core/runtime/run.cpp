@@ -54,6 +54,10 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
   offsets[d.imu.sensor] = d.imu.time_offset_s;
   for (const auto& [name, s] : d.sensors) offsets[name] = s.time_offset_s;
   std::unique_ptr<Source> source = makeSource(d.source, offsets);
+  // What the source noticed while opening the input (e.g. EuRoC rows it had to sort) is said
+  // now, not only in report.json.
+  for (const std::string& e : source->stats().events)
+    if (e.rfind("warning: ", 0) == 0) err << "superodom run: " << e << "\n";
 
   // Plugin logs share the console with the progress line: one mutex for both.
   std::mutex log_mu;
@@ -66,6 +70,7 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
   };
   Pipeline pipeline(d, popt);
   pipeline.requireSensors(source->sensors());
+  pipeline.requireStreamKinds(*source);
 
   OutputWriter outputs(d.output.directory, d.output.imu_rate_trajectory);
   std::unique_ptr<MapAccumulator> map;

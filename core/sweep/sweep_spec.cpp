@@ -3,6 +3,7 @@
 #include "core/config/deployment.h"
 #include "core/config/deployment_io.h"
 #include "core/config/json_document.h"
+#include "core/config/text_file.h"
 #include "core/sim/simulator.h"
 
 #include <superodom/json_params.hpp>
@@ -258,13 +259,15 @@ void applyOverride(json& deployment, const OverrideAxis& axis, const json& value
 SweepSpec loadSweepSpec(const std::string& path) {
   SweepSpec s;
   s.file = fs::absolute(path).lexically_normal().string();
-  std::ifstream in(path);
-  if (!in) throw SweepError(path + ": cannot read the sweep file");
-  std::stringstream ss;
-  ss << in.rdbuf();
+  std::string text;
+  try {
+    text = readConfigFile(path, "sweep file");
+  } catch (const TextFileError& e) {
+    throw SweepError(e.what());
+  }
   const fs::path base = fs::path(s.file).parent_path();
   try {
-    json doc = parseJsonDocument(ss.str());
+    json doc = parseJsonDocument(text);
     substituteVariables(doc);
     Reader r(doc);
     s.name = r.get<std::string>("name", fs::path(s.file).stem().string());

@@ -154,6 +154,29 @@ TEST(Cli, MissingLibraryListsTheSearchedPaths) {
       << r.output;
 }
 
+// docs/deployment.md says `validate` checks that each plugin accepts its params; it only loaded
+// the libraries, so params that `run` refused passed validation. Now validate creates each
+// enabled plugin with its params and fails with the same message as run.
+TEST(Cli, ValidateCreatesEachPluginWithItsParams) {
+  const std::string dir = tempDir("validate_params");
+  std::string text = eurocZupt();
+  text.replace(text.find("\"params\": {}"), 12, "\"params\": {\"window_s\": -1}");
+  const std::string cfg = writeFile(dir, "d.json", text);
+  const Result v = run("validate " + cfg);
+  EXPECT_EQ(v.status, 1) << v.output;
+  const std::string expected =
+      "plugin 'zupt' (zupt): create failed: params: every value must be positive";
+  EXPECT_NE(v.output.find(expected), std::string::npos) << v.output;
+  EXPECT_EQ(v.output.find(": valid ("), std::string::npos) << v.output;
+  const Result r = run("run " + cfg + " --out " + dir + "/out --quiet");
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_NE(r.output.find(expected), std::string::npos) << r.output;
+  // The same deployment with valid params validates.
+  const Result ok = run("validate " + writeFile(dir, "ok.json", eurocZupt()));
+  EXPECT_EQ(ok.status, 0) << ok.output;
+  EXPECT_NE(ok.output.find("plugin zupt: zupt "), std::string::npos) << ok.output;
+}
+
 TEST(Cli, WrongAbiPluginNamesBothVersions) {
   const std::string dir = tempDir("abi");
   std::string text = eurocZupt();

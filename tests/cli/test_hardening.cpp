@@ -163,12 +163,40 @@ TEST(Hardening, FactorCountsAddUpOnSimulatedRuns) {
 
 // --- time sanity in the source layer ---------------------------------------------------------
 
+// Writes one measurement as the message type of its kind (the simulator's layout).
+void writeAsItsKind(superodom::RosbagWriter& w, const std::string& topic,
+                    const superodom::Measurement& m, sod_time_ns t) {
+  switch (m.kind) {
+    case SOD_MEAS_IMU:
+      w.writeImu(topic, "imu", m.imu, t);
+      break;
+    case SOD_MEAS_POINT_CLOUD:
+      w.writePointCloud(topic, "velodyne", m.cloud, t);
+      break;
+    case SOD_MEAS_WHEEL: {
+      std::array<double, 36> cov;
+      std::copy(m.wheel.covariance, m.wheel.covariance + 36, cov.begin());
+      w.writeOdometry(
+          topic, "odom", "base_link", Eigen::Vector3d::Zero(), Eigen::Quaterniond::Identity(),
+          Eigen::Vector3d(m.wheel.linear[0], m.wheel.linear[1], m.wheel.linear[2]),
+          Eigen::Vector3d(m.wheel.angular[0], m.wheel.angular[1], m.wheel.angular[2]), cov, t);
+      break;
+    }
+    default:
+      FAIL() << "unexpected measurement kind " << m.kind;
+  }
+}
+
+using MessageWriter = std::function<void(superodom::RosbagWriter&, const std::string& topic,
+                                         const superodom::Measurement&, sod_time_ns t)>;
+
 // Rewrites a simulated bag with the repository's bag writer, message by message at its original
 // place in the file (record time = the original stamp, the sweep's end for a cloud);
-// `stamp_of(kind, index_of_kind, t)` gives the header stamp to write.
+// `stamp_of(kind, index_of_kind, t)` gives the header stamp to write and `write` the message.
 void rewriteBag(const std::string& in, const std::string& out,
                 const std::map<std::string, std::string>& topic_to_sensor,
-                const std::function<sod_time_ns(uint32_t, size_t, sod_time_ns)>& stamp_of) {
+                const std::function<sod_time_ns(uint32_t, size_t, sod_time_ns)>& stamp_of,
+                const MessageWriter& write = writeAsItsKind) {
   superodom::SourceConfig cfg;
   cfg.type = "rosbag";
   cfg.path = in;
@@ -186,26 +214,7 @@ void rewriteBag(const std::string& in, const std::string& out,
     if (m.kind == SOD_MEAS_POINT_CLOUD && !m.cloud.time_offset.empty())
       arrival += *std::max_element(m.cloud.time_offset.begin(), m.cloud.time_offset.end());
     w.setRecordTime(arrival);
-    const sod_time_ns t = stamp_of(m.kind, count[m.kind]++, m.t);
-    switch (m.kind) {
-      case SOD_MEAS_IMU:
-        w.writeImu(topic, "imu", m.imu, t);
-        break;
-      case SOD_MEAS_POINT_CLOUD:
-        w.writePointCloud(topic, "velodyne", m.cloud, t);
-        break;
-      case SOD_MEAS_WHEEL: {
-        std::array<double, 36> cov;
-        std::copy(m.wheel.covariance, m.wheel.covariance + 36, cov.begin());
-        w.writeOdometry(
-            topic, "odom", "base_link", Eigen::Vector3d::Zero(), Eigen::Quaterniond::Identity(),
-            Eigen::Vector3d(m.wheel.linear[0], m.wheel.linear[1], m.wheel.linear[2]),
-            Eigen::Vector3d(m.wheel.angular[0], m.wheel.angular[1], m.wheel.angular[2]), cov, t);
-        break;
-      }
-      default:
-        FAIL() << "unexpected measurement kind " << m.kind;
-    }
+    write(w, topic, m, stamp_of(m.kind, count[m.kind]++, m.t));
   }
   w.close();
 }
@@ -304,6 +313,71 @@ TEST(Hardening, OneCloudStampedFarAheadDoesNotDropTheLaterClouds) {
   }
   EXPECT_GT(accepted[0], 50);
   EXPECT_GE(accepted[1], accepted[0] - 3);
+}
+
+// --- inputs of the wrong type --------------------------------------------------------------
+
+sod_time_ns sameStamp(uint32_t, size_t, sod_time_ns t) { return t; }
+
+// A simulated IMU + wheel drive (8 s) in `dir`/sim.bag.
+void simulateWheelDrive(const std::string& dir) {
+  const Result sim =
+      run("simulate --scenario courtyard --duration 8 --seed 3 --no-camera --no-lidar "
+          "--no-gnss --out " +
+          dir + "/sim.bag --gt " + dir + "/gt.tum");
+  ASSERT_EQ(sim.status, 0) << sim.output;
+}
+
+const std::map<std::string, std::string> kWheelTopics = {{"/imu/data", "imu"},
+                                                         {"/wheel/odom", "wheel"}};
+
+// sensor_msgs/Imu on the wheel topic: the run ended with exit 0, the wheel plugin received
+// nothing and the position stayed 0. Now one error names the topic, its type and what the
+// wheel plugin takes, before anything runs.
+TEST(Hardening, ImuMessagesOnTheWheelTopicAreOneClearError) {
+  const std::string dir = tempDir("imu_on_wheel");
+  simulateWheelDrive(dir);
+  rewriteBag(dir + "/sim.bag", dir + "/bad.bag", kWheelTopics, sameStamp,
+             [](superodom::RosbagWriter& w, const std::string& topic,
+                const superodom::Measurement& m, sod_time_ns t) {
+               if (m.kind != SOD_MEAS_WHEEL) return writeAsItsKind(w, topic, m, t);
+               superodom::ImuData imu{};
+               std::copy(m.wheel.angular, m.wheel.angular + 3, imu.gyro);
+               w.writeImu(topic, "base_link", imu, t);
+             });
+  const std::string cfg = std::string(SUPERODOM_SOURCE_DIR) + "/configs/sim_wheel.json";
+  const Result r = run("run " + cfg + " --input " + dir + "/bad.bag --out " + dir + "/out --quiet");
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_NE(r.output.find("topic /wheel/odom (sensor 'wheel') carries sensor_msgs/Imu, which "
+                          "reaches no plugin: plugin 'wheel' consumes wheel; expected "
+                          "nav_msgs/Odometry or geometry_msgs/TwistStamped"),
+            std::string::npos)
+      << r.output;
+  EXPECT_FALSE(fs::exists(dir + "/out/report.json"));
+}
+
+// sensor_msgs/NavSatFix on the IMU topic: the run said only "no usable IMU start". Now the
+// error names the topic, its type and sensor_msgs/Imu.
+TEST(Hardening, NavSatFixOnTheImuTopicIsOneClearError) {
+  const std::string dir = tempDir("fix_on_imu");
+  simulateWheelDrive(dir);
+  rewriteBag(dir + "/sim.bag", dir + "/bad.bag", kWheelTopics, sameStamp,
+             [](superodom::RosbagWriter& w, const std::string& topic,
+                const superodom::Measurement& m, sod_time_ns t) {
+               if (m.kind != SOD_MEAS_IMU) return writeAsItsKind(w, topic, m, t);
+               superodom::GnssData fix{};
+               fix.latitude_deg = 47.0;
+               fix.longitude_deg = 8.0;
+               w.writeNavSatFix(topic, "gps", fix, t);
+             });
+  const std::string cfg = std::string(SUPERODOM_SOURCE_DIR) + "/configs/sim_wheel.json";
+  const Result r = run("run " + cfg + " --input " + dir + "/bad.bag --out " + dir + "/out --quiet");
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_NE(r.output.find("topic /imu/data (sensor 'imu') carries sensor_msgs/NavSatFix, but it "
+                          "feeds the IMU (/imu/sensor): expected sensor_msgs/Imu"),
+            std::string::npos)
+      << r.output;
+  EXPECT_FALSE(fs::exists(dir + "/out/report.json"));
 }
 
 }  // namespace

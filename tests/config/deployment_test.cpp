@@ -10,6 +10,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include <sys/stat.h>
+
 namespace fs = std::filesystem;
 using nlohmann::json;
 using superodom::ConfigError;
@@ -299,22 +301,72 @@ TEST(Deployment, RangeChecks) {
   json j = validDeployment();
   j["imu"]["noise"]["acc_noise_density"] = -2e-3;
   EXPECT_EQ(errorOf(j),
-            "test.json: /imu/noise/acc_noise_density: expected a value > 0, got "
+            "test.json: /imu/noise/acc_noise_density: expected a value in [1e-06, 10], got "
             "-0.002");
   j = validDeployment();
   j["imu"]["noise"]["gyro_random_walk"] = 0;
-  EXPECT_EQ(errorOf(j), "test.json: /imu/noise/gyro_random_walk: expected a value > 0, got 0");
+  EXPECT_EQ(errorOf(j),
+            "test.json: /imu/noise/gyro_random_walk: expected a value in [1e-09, 1], got 0");
   j = validDeployment();
   j["plugins"][0]["weighting"] = {{"gate_sigmas", -1}};
   EXPECT_EQ(errorOf(j),
-            "test.json: /plugins/0/weighting/gate_sigmas: expected a value >= 0, got "
+            "test.json: /plugins/0/weighting/gate_sigmas: expected a value in [0, 1000000], got "
             "-1");
   j = validDeployment();
   j["estimator"]["window_size"] = 1;
   EXPECT_EQ(errorOf(j), "test.json: /estimator/window_size: expected a value in [2, 1000], got 1");
   j = validDeployment();
   j["source"]["duration_s"] = -5;
-  EXPECT_EQ(errorOf(j), "test.json: /source/duration_s: expected a value >= 0, got -5");
+  EXPECT_EQ(errorOf(j), "test.json: /source/duration_s: expected a value in [0, 31536000], got -5");
+}
+
+// Noise densities or gravity of 1e-300 ran to exit 0 with kilometres of error; every number of
+// the file now has a physical range, and the message names the key and the range.
+TEST(Deployment, AbsurdValuesAreRejectedWithKeyAndRange) {
+  const auto with = [](const std::string& ptr, double v) {
+    json j = validDeployment();
+    j[json::json_pointer(ptr)] = v;
+    return j;
+  };
+  EXPECT_EQ(errorOf(with("/imu/noise/gyro_noise_density", 1e-300)),
+            "test.json: /imu/noise/gyro_noise_density: expected a value in [1e-07, 1], got 1e-300");
+  EXPECT_EQ(errorOf(with("/imu/noise/acc_noise_density", 1e-300)),
+            "test.json: /imu/noise/acc_noise_density: expected a value in [1e-06, 10], got 1e-300");
+  EXPECT_EQ(errorOf(with("/imu/noise/gyro_random_walk", 1e300)),
+            "test.json: /imu/noise/gyro_random_walk: expected a value in [1e-09, 1], got 1e+300");
+  EXPECT_EQ(errorOf(with("/imu/noise/acc_random_walk", 1e-300)),
+            "test.json: /imu/noise/acc_random_walk: expected a value in [1e-08, 10], got 1e-300");
+  EXPECT_EQ(errorOf(with("/imu/gravity", 1e-300)),
+            "test.json: /imu/gravity: expected a value in [1, 30], got 1e-300");
+  EXPECT_EQ(errorOf(with("/sensors/lidar/T_B_S/translation/0", 1e300)),
+            "test.json: /sensors/lidar/T_B_S/translation: expected components within +-1000 m, "
+            "got 1e+300");
+  EXPECT_EQ(errorOf(with("/source/reorder_window_s", 1e300)),
+            "test.json: /source/reorder_window_s: expected a value in [0, 86400], got 1e+300");
+  EXPECT_EQ(errorOf(with("/source/duration_s", 1e300)),
+            "test.json: /source/duration_s: expected a value in [0, 31536000], got 1e+300");
+  EXPECT_EQ(errorOf(with("/plugins/0/weighting/covariance_scale", 1e-300)),
+            "test.json: /plugins/0/weighting/covariance_scale: expected a value in [1e-06, "
+            "1000000], got 1e-300");
+  EXPECT_EQ(errorOf(with("/plugins/0/weighting/covariance_floor/translation_m", 1e300)),
+            "test.json: /plugins/0/weighting/covariance_floor/translation_m: expected a value in "
+            "[0, 10000], got 1e+300");
+  EXPECT_EQ(errorOf(with("/estimator/initial_acc_bias_sigma", 1e-300)),
+            "test.json: /estimator/initial_acc_bias_sigma: expected a value in [1e-06, 100], got "
+            "1e-300");
+  EXPECT_EQ(
+      errorOf(with("/estimator/factor_commit_lag_s", 1e300)),
+      "test.json: /estimator/factor_commit_lag_s: expected a value in [0, 86400], got 1e+300");
+  EXPECT_EQ(errorOf(with("/estimator/history_s", 1e300)),
+            "test.json: /estimator/history_s: expected a value in (0, 86400], got 1e+300");
+  // The ends of the ranges are accepted: real IMUs from navigation grade to cheap MEMS.
+  json j = validDeployment();
+  j["imu"]["noise"] = {{"gyro_noise_density", 1e-7},
+                       {"acc_noise_density", 10.0},
+                       {"gyro_random_walk", 1e-9},
+                       {"acc_random_walk", 10.0}};
+  j["imu"]["gravity"] = 1.62;
+  EXPECT_NO_THROW(parse(j));
 }
 
 TEST(Deployment, NaNAndOverflowAreErrors) {
@@ -368,6 +420,34 @@ TEST(Deployment, MissingFileIsOneClearMessage) {
     EXPECT_EQ(std::string(e.what()),
               tmp.path.string() + ": is a directory, expected a deployment file (.json)");
   }
+}
+
+// A FIFO blocked the reader until a writer appeared, /dev/zero never ended and a 100 MB file was
+// read whole: each is one clear line now, before anything is read.
+TEST(Deployment, NonRegularAndHugeFilesAreRefusedWithoutReading) {
+  TempDir tmp;
+  const fs::path fifo = tmp.path / "pipe.json";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  const auto errorOfFile = [](const std::string& path) -> std::string {
+    try {
+      superodom::loadDeployment(path);
+    } catch (const ConfigError& e) {
+      return e.what();
+    }
+    ADD_FAILURE() << "expected a ConfigError for " << path;
+    return "";
+  };
+  EXPECT_EQ(
+      errorOfFile(fifo.string()),
+      fifo.string() + ": is a FIFO (named pipe), expected a deployment file (a regular file)");
+  EXPECT_EQ(errorOfFile("/dev/zero"),
+            "/dev/zero: is a character device, expected a deployment file (a regular file)");
+  // 100 MB, sparse: nothing is written, and the loader must not read it either.
+  const fs::path big = tmp.path / "big.json";
+  std::ofstream(big).put('{');
+  fs::resize_file(big, 100u << 20);
+  EXPECT_EQ(errorOfFile(big.string()),
+            big.string() + ": is 104857600 bytes, larger than any deployment file (limit 16 MiB)");
 }
 
 TEST(Deployment, LoadFromFileNamesTheFileInErrors) {

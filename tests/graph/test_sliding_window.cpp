@@ -303,5 +303,51 @@ TEST(SlidingWindowGraph, RejectsBadCalls) {
   EXPECT_FALSE(g.enuAlignment().has_value());
 }
 
+// The banded (sparse QR) covariance that takes over beyond kDenseCovarianceMaxNodes agrees with
+// the dense reference on every node of a window, with relative poses, weak W positions, close
+// nodes (the dynamic range of the test above) and ENU fixes (the T_E_W block), after
+// marginalisations (the prior). Its reason to exist: the dense QR of a 100-node window cost
+// ~0.3 s per call and made 10 s of LiDAR input take 76 s of CPU.
+TEST(SlidingWindowGraph, BandedCovarianceMatchesTheDenseOne) {
+  const auto s = test::makeScenario(26, 71);
+  WindowOptions wo;
+  wo.window_size = 20;
+  SlidingWindowGraph g(wo);
+  g.initialize(s.x0_est, s.prior_cov);
+  auto add_node = [&](int64_t t) {
+    const NavState prev = g.newest();
+    auto pre = std::make_shared<ImuPreintegration>(
+        ImuPreintegration::fromSamples(s.imu.samples, prev.t, t, prev.b_a, prev.b_g, s.noise));
+    NavState guess = pre->predict(prev, Eigen::Vector3d(0, 0, -wo.gravity));
+    guess.t = t;
+    g.addNode(guess, pre);
+  };
+  for (size_t k = 1; k < s.node_t.size(); ++k) {
+    add_node(s.node_t[k]);
+    g.addRelativePose(s.node_t[k - 1], s.node_t[k], s.rel[k - 1].t, s.rel[k - 1].q, s.rel_cov,
+                      RobustLoss::kNone, 1.0);
+    const NavState& x = s.truth[k];
+    if (k % 3 == 0)
+      g.addAbsolutePosition(s.node_t[k], x.p_W, Eigen::Vector3d::Zero(), true,
+                            4.0 * Eigen::Matrix3d::Identity(), RobustLoss::kNone, 1.0);
+    if (k % 5 == 0) add_node(s.node_t[k] + 1000000);  // 1 ms later, IMU factor only
+    EXPECT_TRUE(g.solve().usable);
+    while (g.size() > wo.window_size) g.marginalizeOldest();
+  }
+  ASSERT_GT(g.size(), SlidingWindowGraph::kDenseCovarianceMaxNodes);
+  ASSERT_TRUE(g.enuAlignment().has_value());
+  using M = SlidingWindowGraph::CovarianceMethod;
+  for (size_t i = 0; i < g.size(); ++i) {
+    const Matrix15d A = g.covariance(i, M::kDense), B = g.covariance(i, M::kBanded);
+    // Compared in the standard deviations of the dense result (a correlation-like measure that
+    // treats well and weakly determined directions alike).
+    const Eigen::Matrix<double, 15, 1> sd = A.diagonal().cwiseSqrt();
+    const Matrix15d rel = (B - A).cwiseQuotient(sd * sd.transpose());
+    EXPECT_LT(rel.cwiseAbs().maxCoeff(), 1e-6) << "node " << i;
+  }
+  // covariance(i) picks the banded method for this window.
+  EXPECT_EQ(g.covariance(g.size() - 1), g.covariance(g.size() - 1, M::kBanded));
+}
+
 }  // namespace
 }  // namespace superodom

@@ -143,3 +143,70 @@ TEST(PointCloudDecode, BadLayoutsAreRejectedWithReason) {
   EXPECT_FALSE(decodePointCloud2(d.done(), out, why));
   EXPECT_NE(why.find("unknown datatype"), std::string::npos);
 }
+
+// Overlapping or repeated fields decoded to garbage coordinates and reached the plugin: now the
+// cloud is refused with the reason (the sources count it as malformed).
+TEST(PointCloudDecode, OverlappingOrRepeatedFieldsAreRejected) {
+  PointCloudData out;
+  std::string why;
+  Builder a(12, 2);
+  a.field("x", 0, 7);
+  a.field("y", 2, 7);  // starts inside x
+  a.field("z", 8, 7);
+  EXPECT_FALSE(decodePointCloud2(a.done(), out, why));
+  EXPECT_EQ(why, "fields 'x' (bytes 0..3) and 'y' (bytes 2..5) overlap");
+  EXPECT_TRUE(out.xyz.empty());
+  Builder b(16, 2);
+  b.field("x", 0, 7);
+  b.field("y", 4, 7);
+  b.field("z", 8, 7);
+  b.field("time", 8, 7);  // the per-point time on top of z
+  EXPECT_FALSE(decodePointCloud2(b.done(), out, why));
+  EXPECT_NE(why.find("overlap"), std::string::npos) << why;
+  Builder c(16, 2);
+  c.field("x", 0, 7);
+  c.field("y", 4, 7);
+  c.field("z", 8, 7);
+  c.field("x", 12, 7);
+  EXPECT_FALSE(decodePointCloud2(c.done(), out, why));
+  EXPECT_EQ(why, "field 'x' appears twice");
+  // A field the decoder does not read may sit anywhere (padding, vendor data).
+  Builder d(16, 2);
+  d.field("x", 0, 7);
+  d.field("y", 4, 7);
+  d.field("z", 8, 7);
+  d.field("vendor", 2, 6);
+  EXPECT_TRUE(decodePointCloud2(d.done(), out, why)) << why;
+}
+
+// A per-point time that is NaN (or absurdly far from the stamp) became offset 0 and the cloud
+// was fed to the plugin; now the cloud is refused naming the point and the field.
+TEST(PointCloudDecode, NonFiniteOrAbsurdPerPointTimeIsRejected) {
+  PointCloudData out;
+  std::string why;
+  for (const float t :
+       {std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity(), 1e6f}) {
+    Builder b(16, 3);
+    b.field("x", 0, 7);
+    b.field("y", 4, 7);
+    b.field("z", 8, 7);
+    b.field("time", 12, 7);
+    for (uint32_t i = 0; i < 3; ++i) b.put<float>(i, 0, 1.0f + static_cast<float>(i));
+    b.put<float>(0, 12, 0.0f);
+    b.put<float>(1, 12, 0.05f);
+    b.put<float>(2, 12, t);
+    EXPECT_FALSE(decodePointCloud2(b.done(), out, why)) << t;
+    EXPECT_NE(why.find("point 2 has per-point time"), std::string::npos) << why;
+    EXPECT_NE(why.find("field 'time'"), std::string::npos) << why;
+    EXPECT_TRUE(out.xyz.empty() && out.time_offset.empty());
+  }
+  // Within the bound the times pass as before.
+  Builder ok(16, 2);
+  ok.field("x", 0, 7);
+  ok.field("y", 4, 7);
+  ok.field("z", 8, 7);
+  ok.field("time", 12, 7);
+  ok.put<float>(1, 12, 0.0625f);
+  ASSERT_TRUE(decodePointCloud2(ok.done(), out, why)) << why;
+  EXPECT_EQ(out.time_offset, (std::vector<int64_t>{0, 62500000}));
+}
