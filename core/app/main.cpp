@@ -5,11 +5,15 @@
 
 #include <CLI/CLI.hpp>
 
+#include <csignal>
 #include <iostream>
 
 int main(int argc, char** argv) {
   // A plugin that crashes or calls exit() is named before the process ends.
   superodom::installPluginCrashReport("superodom");
+  // A file growing past the size limit (ulimit -f) fails its write with EFBIG, reported as one
+  // error naming the file, instead of the default SIGXFSZ killing the process.
+  std::signal(SIGXFSZ, SIG_IGN);
   CLI::App app{"superodom " SUPERODOM_VERSION
                " - IMU-centric multi-sensor odometry (Super Odometry) with run-time plugins"};
   app.set_version_flag("--version", std::string("superodom ") + SUPERODOM_VERSION +

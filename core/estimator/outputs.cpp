@@ -61,14 +61,19 @@ TimingStats timingStats(std::vector<double> s) {
   return st;
 }
 
-OutputWriter::OutputWriter(const std::string& directory, bool imu_rate_trajectory)
-    : dir_(directory) {
-  std::error_code ec;
-  std::filesystem::create_directories(dir_, ec);
-  if (ec) throw FileWriteError("cannot create output directory '" + dir_ + "': " + ec.message());
+const std::vector<std::string>& OutputWriter::memberNames() {
+  static const std::vector<std::string> names = {
+      "trajectory.tum", "trajectory_sd.csv",  "keyframes.tum", "keyframes.csv",
+      "map.pcd",        "trajectory_enu.tum", "report.json"};
+  return names;
+}
+
+OutputWriter::OutputWriter(const std::string& directory, bool imu_rate_trajectory,
+                           OutputSet::Log log)
+    : set_(std::make_unique<OutputSet>(directory, memberNames(), std::move(log))) {
   if (imu_rate_trajectory) {
-    trajectory_ = std::make_unique<AtomicFileWriter>(dir_ + "/trajectory.tum");
-    trajectory_sd_ = std::make_unique<AtomicFileWriter>(dir_ + "/trajectory_sd.csv");
+    trajectory_ = &set_->open("trajectory.tum");
+    trajectory_sd_ = &set_->open("trajectory_sd.csv");
     sd_buffer_ =
         "# standard deviations of the IMU-rate state in trajectory.tum: position in W [m], "
         "rotation (right perturbation, in B) [rad], velocity in W [m/s]\n"
@@ -100,7 +105,7 @@ void OutputWriter::addFile(const std::string& name, std::string content) {
 
 std::string OutputWriter::fileList() const {
   std::string s;
-  for (const auto& f : written_) s += (s.empty() ? "" : ",") + f;
+  for (const auto& f : set_->files()) s += (s.empty() ? "" : ",") + f;
   return s;
 }
 
@@ -165,6 +170,11 @@ void OutputWriter::finish(const Estimator& est, const RunSummary& sum) {
   report["real_time_factor"] = sum.wall_time_s > 0 ? sum.input_duration_s / sum.wall_time_s : 0.0;
   report["measurements"] = sum.measurements;
   report["imu_samples"] = sum.imu_samples;
+  report["interrupted"] = sum.interrupted;
+  if (sum.interrupted) {
+    report["interrupted_by"] = sum.interrupted_by;
+    report["input_time_reached_s"] = static_cast<double>(sum.input_time_reached) * 1e-9;
+  }
   report["initialized"] = est.initialized();
   report["keyframes"] = est.keyframes().size();
   json timing = json::object();
@@ -211,11 +221,25 @@ void OutputWriter::finish(const Estimator& est, const RunSummary& sum) {
                        {"modified_utc", p.modified_utc}});
   }
   report["plugins"] = plugins;
-  report["source"] = {{"delivered", sum.source_stats.delivered},
-                      {"reordered", sum.source_stats.reordered},
-                      {"dropped_out_of_order", sum.source_stats.dropped_out_of_order},
-                      {"malformed", sum.source_stats.malformed},
-                      {"events", sum.source_stats.events}};
+  const SourceStats& ss = sum.source_stats;
+  json streams = json::object();
+  for (const auto& [name, st] : ss.streams) {
+    json by_reason = json::object();
+    for (const auto& [reason, n] : st.dropped) by_reason[reason] = n;
+    streams[name] = {{"read", st.read},
+                     {"delivered", st.delivered},
+                     {"dropped", st.droppedTotal()},
+                     {"dropped_by_reason", by_reason}};
+  }
+  report["source"] = {{"delivered", ss.delivered},
+                      {"reordered", ss.reordered},
+                      {"dropped_out_of_order", ss.dropped_out_of_order},
+                      {"malformed", ss.malformed},
+                      {"unpaired_stereo", ss.unpaired_stereo},
+                      {"dropped_time_jump", ss.dropped_time_jump},
+                      {"time_resets", ss.time_resets},
+                      {"streams", streams},
+                      {"events", ss.events}};
   if (!est.keyframes().empty()) {
     const NavState& x = est.keyframes().back().state;
     report["final_state"] = {{"t", static_cast<double>(x.t) * 1e-9},
@@ -241,31 +265,20 @@ void OutputWriter::finish(const Estimator& est, const RunSummary& sum) {
     }
   }
 
-  // Commit: the IMU-rate trajectory first (largest), then the small files.
+  // Every file into the partial directory, then the set is published, report.json last.
   if (trajectory_) {
     trajectory_->write(buffer_);
     buffer_.clear();
-    trajectory_->commit();
-    written_.push_back("trajectory.tum");
     trajectory_sd_->write(sd_buffer_);
     sd_buffer_.clear();
-    trajectory_sd_->commit();
-    written_.push_back("trajectory_sd.csv");
   }
-  writeFileAtomically(dir_ + "/keyframes.tum", kf_tum);
-  written_.push_back("keyframes.tum");
-  writeFileAtomically(dir_ + "/keyframes.csv", kf_csv);
-  written_.push_back("keyframes.csv");
-  if (align) {
-    writeFileAtomically(dir_ + "/trajectory_enu.tum", enu);
-    written_.push_back("trajectory_enu.tum");
-  }
-  for (const auto& [name, content] : extra_files_) {
-    writeFileAtomically(dir_ + "/" + name, content);
-    written_.push_back(name);
-  }
-  writeFileAtomically(dir_ + "/report.json", report.dump(2) + "\n");
-  written_.push_back("report.json");
+  set_->add("keyframes.tum", kf_tum);
+  set_->add("keyframes.csv", kf_csv);
+  if (align) set_->add("trajectory_enu.tum", enu);
+  for (const auto& [name, content] : extra_files_) set_->add(name, content);
+  extra_files_.clear();
+  set_->add("report.json", report.dump(2) + "\n");
+  set_->commit("report.json");
 }
 
 }  // namespace superodom

@@ -5,12 +5,14 @@
 //   keyframes.csv       keyframe states, biases and marginal covariances (documented columns)
 //   trajectory_enu.tum  keyframes in the GNSS ENU frame, when a W-to-ENU alignment exists
 //   report.json         timing, factor counts, health events, summary
-// Every file is written to a temporary name and renamed into place at the end of the run; a run
-// that fails leaves no partial file and does not touch the previous run's outputs.
+// They are one OutputSet (core/io/output_set.h): written into a hidden partial directory and
+// published together at the end, report.json last; a run that fails or is killed leaves the
+// previous run's outputs as they were.
 #pragma once
 
 #include "core/estimator/estimator.h"
 #include "core/io/atomic_file.h"
+#include "core/io/output_set.h"
 #include "core/io/source.h"
 
 #include <cstdint>
@@ -38,6 +40,11 @@ struct RunSummary {
   std::string deployment, config, mode, input;
   double input_duration_s = 0, wall_time_s = 0;
   uint64_t measurements = 0, imu_samples = 0;
+  // A stop requested (SIGINT/SIGTERM) before the input ended: which signal, and the host time
+  // [ns] of the last measurement that went in.
+  bool interrupted = false;
+  std::string interrupted_by;
+  sod_time_ns input_time_reached = 0;
   SourceStats source_stats;
   std::vector<PluginProvenance> plugins;
   // A JSON object whose members are added to report.json's top level (a front end's own
@@ -52,19 +59,21 @@ PluginProvenance pluginProvenance(const std::string& name, const std::string& id
 
 class OutputWriter {
  public:
-  OutputWriter(const std::string& directory, bool imu_rate_trajectory);
+  // Recovers what dead runs left in `directory` (one `log` line each; OutputSet).
+  OutputWriter(const std::string& directory, bool imu_rate_trajectory, OutputSet::Log log = {});
   // One IMU-rate state with its covariance (appended to trajectory.tum / trajectory_sd.csv).
   void imuState(const NavState& x, const Matrix15d& covariance);
   // One more file of the set (e.g. map.pcd), committed with the others by finish().
   void addFile(const std::string& name, std::string content);
-  // Writes the remaining files and commits all of them.
+  // Writes the remaining files and publishes the set.
   void finish(const Estimator& estimator, const RunSummary& summary);
   std::string fileList() const;
+  // Every file name a run's output set may hold.
+  static const std::vector<std::string>& memberNames();
 
  private:
-  std::string dir_;
-  std::unique_ptr<AtomicFileWriter> trajectory_, trajectory_sd_;
-  std::vector<std::string> written_;
+  std::unique_ptr<OutputSet> set_;
+  OutputSet::File *trajectory_ = nullptr, *trajectory_sd_ = nullptr;
   std::string buffer_, sd_buffer_;
   std::vector<std::pair<std::string, std::string>> extra_files_;
 };

@@ -11,6 +11,7 @@
 #include "core/eval/bag_trajectory.h"
 #include "core/eval/trajectory_eval.h"
 #include "core/eval/trajectory_plot.h"
+#include "core/io/output_set.h"
 #include "core/io/trajectory_io.h"
 
 namespace superodom {
@@ -31,6 +32,11 @@ bool endsWithCsv(const std::string& p) {
 // TUM is the estimate format of every format except kitti; a .csv file is read as EuRoC.
 std::vector<StampedPose> readFor(const std::string& path, const std::string& format, bool is_gt,
                                  const std::string& times) {
+  // A run's output directory whose publication was interrupted mixes two runs' files.
+  const auto slash = path.find_last_of('/');
+  const std::string problem =
+      outputSetProblem(slash == std::string::npos ? "." : path.substr(0, slash + 1));
+  if (!problem.empty()) throw std::invalid_argument(path + ": " + problem);
   if (format == "kitti") return readKittiTrajectory(path, times);
   if (format == "euroc" && (is_gt || endsWithCsv(path))) return readEurocGroundTruth(path);
   if (format == "tum" || format == "euroc") {

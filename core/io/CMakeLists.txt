@@ -5,6 +5,7 @@ find_package(OpenCV REQUIRED COMPONENTS core imgcodecs)
 add_library(superodom_io STATIC
   measurement.cpp
   atomic_file.cpp
+  output_set.cpp
   trajectory_io.cpp
   source.cpp
   point_cloud_decode.cpp

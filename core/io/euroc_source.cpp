@@ -223,7 +223,10 @@ class EurocSource : public OrderedSource {
       // Skip decoding images well before the crop (1 s covers any sane time offset).
       const bool before = cropBegin() > INT64_MIN / 2 && out.t < cropBegin() - 1000000000LL;
       const bool after = cropEnd() < INT64_MAX / 2 && out.t > cropEnd() + 1000000000LL;
-      if (before || after) continue;
+      if (before || after) {
+        countSkipped(out.sensor, "outside_crop");
+        continue;
+      }
       const CamRow& row = best->cam[i];
       const fs::path file = best->folder / "data" / row.file;
       const std::string listed = " (listed in " + (best->folder / "data.csv").string() + ":" +

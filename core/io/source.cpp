@@ -113,6 +113,12 @@ void OrderedSource::countMalformed(const std::string& sensor) {
   ++st.dropped["malformed"];
 }
 
+void OrderedSource::countSkipped(const std::string& sensor, const std::string& reason) {
+  auto& st = stats_.streams[sensor];
+  ++st.read;
+  ++st.dropped[reason];
+}
+
 // Counts a dropped measurement on its stream (both streams for a merged stereo pair).
 void OrderedSource::drop(const Measurement& m, const std::string& reason) {
   ++stats_.streams[m.sensor].dropped[reason];
@@ -341,6 +347,18 @@ bool OrderedSource::next(Measurement& out) {
     if (!right.empty()) ++stats_.streams[right].delivered;
   }
   return true;
+}
+
+void OrderedSource::stop() {
+  for (const Entry& e : heap_) drop(*e.m, "stopped");
+  heap_.clear();
+  for (auto& [name, c] : clocks_) dropHeld(c, c.held.size(), "stopped");
+  for (auto& side : pending_)
+    for (auto& [left, list] : side) {
+      for (const auto& m : list) drop(*m, "stopped");
+      list.clear();
+    }
+  input_done_ = true;
 }
 
 double OrderedSource::progress() const {

@@ -43,7 +43,9 @@ class SourceError : public std::runtime_error {
 
 // What became of one stream's messages: read = delivered + sum(dropped), where a stereo right
 // view merged into its left counts as delivered on both streams. Reasons: "malformed",
-// "outside_crop", "out_of_order", "time_jump", "unpaired_stereo", "after_reset".
+// "outside_crop", "out_of_order", "time_jump", "unpaired_stereo", "after_reset", "stopped" (held
+// in the source's buffers when the caller stopped reading, stop()). `read` counts what the
+// reader looked at: a source cropped or reset does not read its file to the end.
 struct StreamStats {
   uint64_t read = 0;       // messages of this stream the reader handed over (or skipped)
   uint64_t delivered = 0;  // returned by next()
@@ -93,6 +95,9 @@ class Source {
   // The source's type names for a mask of measurement kinds, for messages ("nav_msgs/Odometry
   // or geometry_msgs/TwistStamped").
   virtual std::string typeNamesOf(uint32_t kinds) const;
+  // The caller stops reading before the end (an interrupted run): whatever the source still
+  // buffers is counted as dropped ("stopped"). next() returns false afterwards.
+  virtual void stop() {}
 
  protected:
   SourceStats stats_;
@@ -111,6 +116,7 @@ class OrderedSource : public Source {
  public:
   bool next(Measurement& out) override;
   double progress() const override;
+  void stop() override;
 
  protected:
   OrderedSource(const SourceConfig& cfg, const std::map<std::string, double>& offsets_s);
@@ -121,6 +127,8 @@ class OrderedSource : public Source {
   void logEvent(const std::string& what);
   // A message of `sensor` the reader skipped as unusable (counted as read and dropped).
   void countMalformed(const std::string& sensor);
+  // A message of `sensor` the reader skipped unread for `reason` (e.g. "outside_crop").
+  void countSkipped(const std::string& sensor, const std::string& reason);
   std::string rightOf(const std::string& left) const;  // "" if not a stereo left
   // Host-time crop bounds (valid after initCrop()), so readers can skip expensive decoding.
   sod_time_ns cropBegin() const { return crop_begin_; }

@@ -77,7 +77,9 @@ int64_t steadyNs() {
 std::atomic<int> g_signal{0};
 void onSignal(int sig) {
   if (g_signal.exchange(sig) != 0) {
-    // A second signal while flushing: stop at once (outputs are atomic, never half-written).
+    // A second signal while flushing: stop at once. The unpublished outputs go (a set being
+    // published is completed by the next run); the previous outputs stay as they were.
+    rt::discardUnpublishedOutputs();
     signal(sig, SIG_DFL);
     raise(sig);
   }
@@ -983,8 +985,8 @@ int LiveNode::run() {
   o.rate = opt_.wait_for_plugins ? 0.0 : 1.0;
   o.verbose = opt_.verbose;
   o.log = [this](const std::string& line) { log(line); };
-  // The IMU-rate trajectory streams into temporary files from the start (memory stays flat);
-  // writeOutputs() at shutdown commits the set, each file atomically.
+  // The IMU-rate trajectory streams into the output set's partial directory from the start
+  // (memory stays flat); writeOutputs() at shutdown publishes the whole set together.
   o.write_outputs = !opt_.no_output;
   o.output_directory = opt_.out_dir;
   pipeline_ = rt::Pipeline::fromFile(opt_.config, o);

@@ -1,6 +1,6 @@
 # superodom_pipeline: the pipeline every front end shares (file source in `superodom run`, the
 # live nodes, the embedding API) and `superodom run` itself.
-add_library(superodom_pipeline STATIC pipeline.cpp map_accumulator.cpp run.cpp)
+add_library(superodom_pipeline STATIC pipeline.cpp map_accumulator.cpp run.cpp stop_signals.cpp)
 target_include_directories(superodom_pipeline PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(superodom_pipeline
   PUBLIC superodom_estimator superodom_io superodom_config superodom_host

@@ -10,6 +10,7 @@
 #include "core/ros2/rosbag2_reader.h"
 #include "core/runtime/map_accumulator.h"
 #include "core/runtime/pipeline.h"
+#include "core/runtime/stop_signals.h"
 
 #include <unistd.h>
 
@@ -72,7 +73,9 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
   pipeline.requireSensors(source->sensors());
   pipeline.requireStreamKinds(*source);
 
-  OutputWriter outputs(d.output.directory, d.output.imu_rate_trajectory);
+  // SIGINT/SIGTERM stop the input; the window is flushed and the outputs written as at the end.
+  StopSignals stop;
+  OutputWriter outputs(d.output.directory, d.output.imu_rate_trajectory, popt.log);
   std::unique_ptr<MapAccumulator> map;
   if (d.output.write_map) map = std::make_unique<MapAccumulator>(d.output.map_voxel_m);
   PipelineCallbacks callbacks;
@@ -94,14 +97,19 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
   const auto rt_start = Clock::now();
 
   Measurement m;
-  while (source->next(m)) {
+  bool input_ended = false;
+  while (!stop.requested()) {
+    if (!source->next(m)) {
+      input_ended = true;
+      break;
+    }
     if (first_t == 0) first_t = m.t;
     last_t = std::max(last_t, m.t);
     if (realtime && opt.rate > 0) {
-      // Pace the input to wall time.
+      // Pace the input to wall time (a stop request ends the wait; this sample still goes in).
       const auto due = rt_start + std::chrono::nanoseconds(static_cast<int64_t>(
                                       static_cast<double>(m.t - first_t) / opt.rate));
-      std::this_thread::sleep_until(due);
+      stop.sleepUntil(due);
     }
     pipeline.push(std::move(m));
     m = Measurement();
@@ -114,6 +122,15 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
           << std::fixed << std::setprecision(1) << in_s << " s of input, "
           << (wall_s > 0 ? in_s / wall_s : 0.0) << "x real time   " << std::flush;
     }
+  }
+  const int stop_signal = input_ended ? 0 : stop.signal();
+  if (stop_signal != 0) {
+    source->stop();
+    std::lock_guard<std::mutex> lk(log_mu);
+    err << "\rsuperodom run: " << signalName(stop_signal) << ": input stopped at t = " << std::fixed
+        << std::setprecision(3) << static_cast<double>(last_t) * 1e-9 << " s ("
+        << std::setprecision(1) << static_cast<double>(last_t - first_t) * 1e-9
+        << " s of input); flushing the window and writing the outputs (again to abort)\n";
   }
   pipeline.finish();
   if (tty) err << "\r" << std::string(60, ' ') << "\r";
@@ -130,6 +147,11 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
   summary.wall_time_s = wall_s;
   summary.measurements = pipeline.measurements();
   summary.imu_samples = pipeline.imuSamples();
+  summary.interrupted = stop_signal != 0;
+  if (summary.interrupted) {
+    summary.interrupted_by = signalName(stop_signal);
+    summary.input_time_reached = last_t;
+  }
   summary.source_stats = source->stats();
   summary.plugins = pipeline.provenance();
   summary.extra_report_json = pipeline.pluginCallsJson();
@@ -167,6 +189,11 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
         << map->scans() << " registered scans, " << map->scansUnplaced() << " not placed\n";
   out << "  outputs: " << fs::path(d.output.directory).string() << "/{" << outputs.fileList()
       << "}\n";
+  if (stop_signal != 0) {
+    out << "  interrupted by " << signalName(stop_signal) << " at t = " << std::setprecision(3)
+        << static_cast<double>(last_t) * 1e-9 << " s (report.json: \"interrupted\": true)\n";
+    return 128 + stop_signal;
+  }
   return est.initialized() ? 0 : 2;
 }
 

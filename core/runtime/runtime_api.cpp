@@ -205,8 +205,10 @@ void Pipeline::start() {
   if (I.started) return;
   try {
     if (I.options.write_outputs) {
-      I.outputs = std::make_unique<OutputWriter>(I.output_dir,
-                                                 I.deployment.output.imu_rate_trajectory);
+      I.outputs = std::make_unique<OutputWriter>(
+          I.output_dir, I.deployment.output.imu_rate_trajectory,
+          I.options.log ? I.options.log
+                        : [](const std::string& line) { std::cerr << line << "\n"; });
       if (I.deployment.output.write_map)
         I.map = std::make_unique<MapAccumulator>(I.deployment.output.map_voxel_m);
     }
@@ -377,6 +379,8 @@ void Pipeline::writeOutputs(const std::string& extra_report_json) {
   }
   I.written = true;
 }
+
+void discardUnpublishedOutputs() noexcept { discardUnpublishedOutputSets(); }
 
 std::string abiVersion() {
   return std::to_string(SOD_ABI_VERSION_MAJOR) + "." + std::to_string(SOD_ABI_VERSION_MINOR);

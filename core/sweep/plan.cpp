@@ -1,6 +1,7 @@
 #include "core/sweep/plan.h"
 
 #include "core/io/atomic_file.h"
+#include "core/io/output_set.h"
 #include "core/sweep/process.h"
 
 #include <chrono>
@@ -383,6 +384,9 @@ int runTask(const std::string& out_dir, size_t index, std::ostream& err) {
                         "");
     if (g_stop_signal) return interrupted();
     if (st != 0) return fail("run", st, lastLine((dir / "run.log").string()));
+    // The run's outputs are read only as a complete set (core/io/output_set.h).
+    const std::string set_problem = outputSetProblem((dir / "out").string());
+    if (!set_problem.empty()) return fail("run", 1, set_problem);
     result["outputs"] = {"out/trajectory.tum", "out/report.json"};
     json eval = json::object();
     if (needsEval(plan.doc)) {

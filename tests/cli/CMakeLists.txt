@@ -15,3 +15,7 @@ superodom_add_test(test_containment SOURCES test_containment.cpp
   LIBS nlohmann_json::nlohmann_json LABELS integration)
 add_dependencies(test_containment superodom superodom_plugin_zupt superodom_plugin_misbehaving
   superodom_plugin_lidar superodom_plugin_wheel)
+
+superodom_add_test(test_outputs SOURCES test_outputs.cpp
+  LIBS nlohmann_json::nlohmann_json LABELS integration)
+add_dependencies(test_outputs superodom superodom_plugin_wheel)

@@ -26,6 +26,22 @@ inline int expectFactorCountsAddUp(const nlohmann::json& report) {
   return checked;
 }
 
+// Per stream of the source: read = delivered + dropped, and dropped = sum of dropped_by_reason.
+// Returns the number of streams checked.
+inline int expectStreamCountsAddUp(const nlohmann::json& report) {
+  int checked = 0;
+  for (const auto& [stream, c] : report.at("source").at("streams").items()) {
+    uint64_t by_reason = 0;
+    for (const auto& [reason, n] : c.at("dropped_by_reason").items())
+      by_reason += n.get<uint64_t>();
+    EXPECT_EQ(c.at("dropped").get<uint64_t>(), by_reason) << stream << ": " << c.dump();
+    EXPECT_EQ(c.at("read").get<uint64_t>(), c.at("delivered").get<uint64_t>() + by_reason)
+        << stream << ": " << c.dump();
+    ++checked;
+  }
+  return checked;
+}
+
 inline nlohmann::json readReport(const std::string& path) {
   std::ifstream in(path);
   return nlohmann::json::parse(in);  // throws (failing the test) on invalid JSON or UTF-8

@@ -150,15 +150,17 @@ TEST(Hardening, FactorCountsAddUpOnSimulatedRuns) {
   const Result sim = run("simulate --scenario courtyard --duration 6 --seed 2 --no-gnss --out " +
                          dir + "/sim.bag --gt " + dir + "/gt.tum");
   ASSERT_EQ(sim.status, 0) << sim.output;
-  int plugins = 0;
+  int plugins = 0, streams = 0;
   for (const std::string cfg : {"sim_full", "sim_wheel"}) {
     const Result r = run("run " + std::string(SUPERODOM_SOURCE_DIR) + "/configs/" + cfg +
                          ".json --input " + dir + "/sim.bag --out " + dir + "/" + cfg + " --quiet");
     ASSERT_EQ(r.status, 0) << cfg << "\n" << r.output;
-    plugins += superodom::test::expectFactorCountsAddUp(
-        superodom::test::readReport(dir + "/" + cfg + "/report.json"));
+    const Json report = superodom::test::readReport(dir + "/" + cfg + "/report.json");
+    plugins += superodom::test::expectFactorCountsAddUp(report);
+    streams += superodom::test::expectStreamCountsAddUp(report);
   }
   EXPECT_EQ(plugins, 3);
+  EXPECT_EQ(streams, 5);  // imu, lidar, camera (sim_full); imu, wheel (sim_wheel)
 }
 
 // --- time sanity in the source layer ---------------------------------------------------------
@@ -276,6 +278,15 @@ TEST(Hardening, OneImuSampleStampedFarAheadDoesNotSilenceTheOtherStreams) {
   EXPECT_NE(report["source"]["events"].dump().find("dropped 1 imu"), std::string::npos)
       << report["source"].dump();
   superodom::test::expectFactorCountsAddUp(report);
+  // The bad stamp is counted on its stream, and every stream's counts add up.
+  EXPECT_EQ(superodom::test::expectStreamCountsAddUp(report), 2);
+  EXPECT_EQ(report["source"]["streams"]["imu"]["dropped_by_reason"].value("time_jump", 0), 1)
+      << report["source"]["streams"].dump();
+  EXPECT_EQ(report["source"]["dropped_time_jump"].get<int>(), 1);
+  const Json clean = superodom::test::readReport(dir + "/clean/report.json");
+  EXPECT_EQ(superodom::test::expectStreamCountsAddUp(clean), 2);
+  EXPECT_EQ(clean["source"]["streams"]["imu"]["read"], report["source"]["streams"]["imu"]["read"]);
+  EXPECT_EQ(clean["source"]["streams"]["imu"]["dropped"].get<int>(), 0);
 }
 
 // One LiDAR cloud stamped +1e6 s: dropped, and the later clouds are all registered (before,
@@ -304,6 +315,9 @@ TEST(Hardening, OneCloudStampedFarAheadDoesNotDropTheLaterClouds) {
     ASSERT_EQ(r.status, 0) << name << "\n" << r.output;
     const Json report = superodom::test::readReport(dir + "/" + name + "/report.json");
     superodom::test::expectFactorCountsAddUp(report);
+    EXPECT_EQ(superodom::test::expectStreamCountsAddUp(report), 2);
+    EXPECT_EQ(report["source"]["streams"]["lidar"]["dropped_by_reason"].value("time_jump", 0), k)
+        << report["source"]["streams"].dump();
     accepted[k] = report["factors"]["lio"]["accepted"].get<int>();
     if (k) {
       EXPECT_EQ(report["source"]["dropped_out_of_order"].get<int>(), 0);

@@ -1,7 +1,7 @@
 # zlib: the EuRoC tests write PNGs too large to hold decoded (streamed deflate).
 find_package(ZLIB REQUIRED)
 superodom_add_test(test_io_files
-  SOURCES atomic_file_test.cpp trajectory_io_test.cpp
+  SOURCES atomic_file_test.cpp output_set_test.cpp trajectory_io_test.cpp
   LIBS superodom_io)
 superodom_add_test(test_io_sources
   SOURCES source_order_test.cpp rosbag_source_test.cpp rosbag_writer_test.cpp

@@ -102,6 +102,13 @@ TEST(EurocSource, ParentFolderAndDurationCrop) {
   while (src->next(m)) (m.kind == SOD_MEAS_IMAGE ? frames : imu)++;
   EXPECT_EQ(frames, 11u);  // 20 Hz, both ends included
   EXPECT_EQ(imu, 101u);    // 200 Hz
+  // Every row looked at is accounted for, images skipped undecoded past the crop too.
+  for (const auto& [name, st] : src->stats().streams)
+    EXPECT_EQ(st.read, st.delivered + st.droppedTotal()) << name;
+  const StreamStats& cam0 = src->stats().streams.at("cam0");
+  EXPECT_EQ(cam0.delivered, 11u);
+  EXPECT_EQ(cam0.read, 40u);  // every row of its data.csv
+  EXPECT_EQ(cam0.dropped.at("outside_crop"), 29u);
 }
 
 TEST(EurocCalibration, CameraAndImuYaml) {

@@ -268,3 +268,22 @@ TEST(TimeSanity, StreamCountsAddUpWithEveryDropReason) {
   EXPECT_EQ(droppedOf(st, "left", "unpaired_stereo"), 1u);
   EXPECT_EQ(droppedOf(st, "a", "outside_crop"), 1u);
 }
+
+// A caller that stops reading part-way (an interrupted run): what the reorder buffer held is
+// counted as dropped ("stopped") on its stream, so read = delivered + dropped still holds, and
+// the source delivers nothing more.
+TEST(SourceStop, BufferedMeasurementsAreCountedAsStopped) {
+  SourceConfig cfg;
+  cfg.reorder_window_s = 0.1;
+  ScriptedSource s(cfg, {}, imuAndWheel(0, 1000));
+  Measurement m;
+  for (int i = 0; i < 20; ++i) ASSERT_TRUE(s.next(m));
+  s.stop();
+  EXPECT_FALSE(s.next(m));
+  const SourceStats& st = s.stats();
+  expectStreamCountsAddUp(st);
+  EXPECT_EQ(st.delivered, 20u);
+  EXPECT_GT(droppedOf(st, "imu", "stopped"), 0u);
+  EXPECT_GT(droppedOf(st, "wheel", "stopped"), 0u);
+  EXPECT_LT(st.streams.at("imu").read, 100u);  // the rest of the input is never read
+}

@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <sstream>
@@ -422,13 +423,13 @@ TEST_F(LiveNodeTest, ClockJumpingBackResetsThePipelineWithALoggedEvent) {
 }
 
 // Every file under its final name in `out` is complete: report.json parses, each TUM line has
-// its 8 numbers, each file ends with a newline. Temporary files (".tmp.<pid>") never carry a
-// final name.
+// its 8 numbers, each file ends with a newline. Hidden entries (an unpublished output set's
+// partial directory, the publication marker) carry no final name.
 void expectCompleteFiles(const fs::path& out) {
   if (!fs::exists(out)) return;
   for (const auto& f : fs::directory_iterator(out)) {
     const std::string name = f.path().filename().string();
-    if (name.find(".tmp.") != std::string::npos) continue;
+    if (name[0] == '.') continue;
     const std::string text = readText(f.path());
     SCOPED_TRACE(f.path().string());
     ASSERT_FALSE(text.empty());
@@ -451,11 +452,23 @@ void expectCompleteFiles(const fs::path& out) {
   }
 }
 
-TEST_F(LiveNodeTest, SigkillLeavesNoHalfWrittenOutputFile) {
+// Every entry of `dir`: a file's content, or "<dir>" for a directory.
+std::map<std::string, std::string> listing(const fs::path& dir) {
+  std::map<std::string, std::string> m;
+  for (const auto& e : fs::directory_iterator(dir))
+    m[e.path().filename().string()] = e.is_directory() ? "<dir>" : readText(e.path());
+  return m;
+}
+
+// SIGKILL while running and at points spread over the shutdown flush, into a directory holding
+// a previous run's outputs: afterwards it holds the previous set untouched or the whole new set
+// (or, killed during the few renames of the publication, a set marked incomplete), never a
+// partial file under a final name; the next run into it removes what the killed node left.
+TEST_F(LiveNodeTest, SigkillLeavesThePreviousOutputsOrTheWholeNewSet) {
   const fs::path bag = cropHusky(10);
   const json cfg = liveDeployment("husky");
   const std::vector<std::string> topics = {"/imu/data", "/husky_velocity_controller/odom"};
-  // A clean SIGTERM first: how long the shutdown flush takes, and its complete file set.
+  // A clean SIGTERM first: how long the shutdown flush takes, and the previous outputs.
   auto node = startNode(cfg, "node_clean", "--out " + q(dir() / "out_clean"));
   play(bag, topics);
   const auto t0 = std::chrono::steady_clock::now();
@@ -464,11 +477,14 @@ TEST_F(LiveNodeTest, SigkillLeavesNoHalfWrittenOutputFile) {
   const double flush_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   expectCompleteFiles(dir() / "out_clean");
-  ASSERT_TRUE(fs::exists(dir() / "out_clean/report.json"));
-  // Then SIGKILL while running, and at points spread over the flush: whatever the moment,
-  // no final name holds a partial file.
+  const auto previous = listing(dir() / "out_clean");
+  ASSERT_TRUE(previous.count("report.json"));
+  for (const auto& [name, text] : previous) EXPECT_NE(name[0], '.') << name;
+  writeJson(dir() / "replay.json", replayDeployment("husky", bag));
+  int kept = 0, replaced = 0;
   for (double frac : {-1.0, 0.3, 0.6, 0.8, 0.95}) {
     const fs::path out = dir() / ("out_" + std::to_string(static_cast<int>(frac * 100)));
+    fs::copy(dir() / "out_clean", out, fs::copy_options::recursive);
     auto n = startNode(cfg, "node_" + out.filename().string(), "--out " + q(out));
     play(bag, topics);
     if (frac >= 0) {
@@ -478,9 +494,50 @@ TEST_F(LiveNodeTest, SigkillLeavesNoHalfWrittenOutputFile) {
     n->kill(SIGKILL);
     const int rc = n->wait(10);
     EXPECT_TRUE(rc == 128 + SIGKILL || (frac > 0 && rc == 0)) << rc;  // late: already done
+    SCOPED_TRACE(out.string());
     expectCompleteFiles(out);
+    auto now = listing(out);
+    size_t partial = 0, partial_empty = 0;
+    bool marked = false;
+    for (auto it = now.begin(); it != now.end();) {
+      if (it->first.rfind(".superodom-partial-", 0) == 0) {
+        ++partial;
+        partial_empty += fs::is_empty(out / it->first);
+        it = now.erase(it);
+      } else {
+        marked |= it->first == ".superodom-committing";
+        ++it;
+      }
+    }
+    EXPECT_LE(partial, 1u);
+    if (!marked) {
+      if (now == previous) {
+        ++kept;
+        EXPECT_EQ(partial, 1u);  // the killed node's unpublished set
+      } else {
+        // Published before the kill: the whole new set, nothing of the old one (and, killed
+        // between the marker's removal and its own, the emptied partial directory).
+        ++replaced;
+        EXPECT_EQ(partial, partial_empty);
+        ASSERT_EQ(now.size(), previous.size());
+        for (const auto& [name, text] : previous) EXPECT_TRUE(now.count(name)) << name;
+        EXPECT_NE(now.at("report.json"), previous.at("report.json"));
+      }
+    }
+    // The next run into the directory cleans up after the killed node.
+    const auto [rrc, rout] =
+        superodom("run " + q(dir() / "replay.json") + " --quiet --out " + q(out),
+                  "replay_" + out.filename().string());
+    ASSERT_EQ(rrc, 0) << rout;
+    if (partial + marked > 0) {
+      EXPECT_NE(rout.find("outputs: " + out.string()), std::string::npos) << rout;
+    }
+    for (const auto& e : fs::directory_iterator(out))
+      EXPECT_NE(e.path().filename().string()[0], '.') << e.path();
   }
-  std::cout << "shutdown flush " << flush_s * 1000 << " ms\n";
+  EXPECT_GE(kept, 1);  // the kill while running
+  std::cout << "shutdown flush " << flush_s * 1000 << " ms; previous set kept " << kept
+            << "x, replaced whole " << replaced << "x\n";
 }
 
 }  // namespace

@@ -62,9 +62,10 @@ struct Options {
   // Plugin log lines and warnings ("[plugin] level: message"); default: standard error.
   std::function<void(const std::string& line)> log;
   // The output files of `superodom run` (trajectory.tum, keyframes.tum/csv, report.json, ...):
-  // when true, the IMU-rate trajectory streams into temporary files in the output directory
-  // from start() on, and writeOutputs() commits the whole set. output_directory "" means the
-  // deployment's output.directory.
+  // when true, the IMU-rate trajectory streams into a hidden partial directory inside the
+  // output directory from start() on, and writeOutputs() publishes the whole set together
+  // (docs/outputs.md); a process that dies first leaves the previous outputs as they were.
+  // output_directory "" means the deployment's output.directory.
   bool write_outputs = false;
   std::string output_directory;
 };
@@ -177,10 +178,10 @@ class SUPERODOM_RUNTIME_API Pipeline {
   std::vector<FactorCounts> factorCounts() const;
   std::vector<HealthEvent> healthEvents() const;
 
-  // With Options::write_outputs: commits trajectory.tum, trajectory_sd.csv, keyframes.tum,
-  // keyframes.csv, report.json (and map.pcd with output.write_map) into the output directory,
-  // each file atomically; calls finish() first. `extra_report_json` is a JSON object merged
-  // into report.json's top level (e.g. a live node's latency figures). Throws Error.
+  // With Options::write_outputs: publishes trajectory.tum, trajectory_sd.csv, keyframes.tum,
+  // keyframes.csv, report.json (and map.pcd with output.write_map) into the output directory
+  // as one set (all or none, report.json last); calls finish() first. `extra_report_json` is a JSON
+  // object merged into report.json's top level (e.g. a live node's latency figures). Throws Error.
   void writeOutputs(const std::string& extra_report_json = "{}");
 
   struct Impl;
@@ -192,6 +193,11 @@ class SUPERODOM_RUNTIME_API Pipeline {
 
 // "major.minor" of the plugin ABI the runtime was built with.
 SUPERODOM_RUNTIME_API std::string abiVersion();
+
+// Async-signal-safe: removes the unpublished output files of every pipeline of this process
+// that is not publishing them right now, for a signal handler that then ends the process
+// (e.g. on a second SIGINT). A set being published is completed by the next run instead.
+SUPERODOM_RUNTIME_API void discardUnpublishedOutputs() noexcept;
 
 }  // namespace runtime
 }  // namespace superodom
