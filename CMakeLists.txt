@@ -51,6 +51,12 @@ endif()
 if(SUPERODOM_BUILD_DDS)
   find_package(CycloneDDS 0.10 REQUIRED CONFIG)
 endif()
+# `superodom ros2` (core/ros2live): the live node over Cyclone DDS, on the live core both nodes
+# share (core/live), which needs the embedding API and the ROS-free live bookkeeping.
+set(SUPERODOM_ROS2_NODE OFF)
+if(SUPERODOM_BUILD_DDS AND SUPERODOM_BUILD_ROS1 AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/core/runtime/CMakeLists.txt)
+  set(SUPERODOM_ROS2_NODE ON)
+endif()
 
 include(SuperodomHelpers)
 

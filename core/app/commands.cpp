@@ -314,6 +314,9 @@ void registerCommands(CLI::App& app) {
 #ifdef SUPERODOM_WITH_ROS1
   registerRos(app, &g_exit_code);
 #endif
+#ifdef SUPERODOM_WITH_ROS2
+  registerRos2(app, &g_exit_code);
+#endif
 }
 
 }  // namespace superodom::app

@@ -13,6 +13,8 @@ namespace superodom::app {
 void registerCommands(CLI::App& app);
 // `superodom ros` (ros_command.cpp), when built with SUPERODOM_BUILD_ROS1.
 void registerRos(CLI::App& app, int* exit_code);
+// `superodom ros2` (ros2_command.cpp), when built with SUPERODOM_BUILD_DDS.
+void registerRos2(CLI::App& app, int* exit_code);
 int exitCode();
 std::string abiVersionString();
 

@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cctype>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -218,7 +219,7 @@ std::map<std::string, SensorConfig> readSensors(Reader r, const std::string& imu
   return sensors;
 }
 
-// The keys of a live ROS 1 source (type "ros") beside its topics and stereo pairs; a recording's
+// The keys of a live source (type "ros", "ros2") beside its topics and stereo pairs; a recording's
 // keys (path, crop, reorder window, ground truth) do not apply to a live input.
 void readRosSource(Reader& r, const KnownSensors& known, SourceConfig& src) {
   RosSourceConfig& ros = src.ros;
@@ -256,16 +257,41 @@ void readRosSource(Reader& r, const KnownSensors& known, SourceConfig& src) {
   ros.diagnostics_period_s =
       r.get<double>("diagnostics_period_s", ros.diagnostics_period_s, positive);
   ros.stale_timeout_s = r.get<double>("stale_timeout_s", ros.stale_timeout_s, positive);
-  ros.master_timeout_s = r.get<double>("master_timeout_s", ros.master_timeout_s, positive);
+  if (src.type == "ros")
+    ros.master_timeout_s = r.get<double>("master_timeout_s", ros.master_timeout_s, positive);
   ros.clock_jump_back_s = r.get<double>("clock_jump_back_s", ros.clock_jump_back_s, positive);
   ros.queue_size = static_cast<size_t>(
       r.get<int>("queue_size", static_cast<int>(ros.queue_size), Range{1, 100000}));
+  if (src.type != "ros2") return;
+  // DDS: a domain id maps to UDP ports 7400 + 250 * id ...; 232 is the highest that fits.
+  ros.domain_id = r.get<int>("domain_id", ros.domain_id, Range{-1, 232});
+  ros.network_interface = r.get<std::string>("network_interface", ros.network_interface);
+  if (ros.network_interface.empty() ||
+      !std::all_of(ros.network_interface.begin(), ros.network_interface.end(), [](char c) {
+        return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
+      }))
+    throw ParamError(r.pathOf("network_interface"),
+                     "expected an interface name such as \"lo\" or \"eth0\"");
+  Reader qos = r.object("qos");
+  for (const std::string& topic : qos.keys()) {
+    Reader q = qos.requireObject(topic);
+    if (!src.topics.count(topic) && topic != "/clock")
+      throw ParamError(q.path(),
+                       "topic " + json(topic).dump() + " is not in /source/topics (nor /clock)");
+    TopicQos t;
+    t.reliability = q.oneOf("reliability", {"best_effort", "reliable"}, "");
+    t.durability = q.oneOf("durability", {"volatile", "transient_local"}, "");
+    t.depth = q.get<int>("depth", 0, Range{1, 100000});
+    q.finish();
+    ros.qos[topic] = t;
+  }
 }
 
 SourceConfig readSource(Reader r, const KnownSensors& known, const std::string& base_dir) {
   SourceConfig src;
-  src.type = r.oneOf("type", {"rosbag", "rosbag2", "euroc", "ros"});
-  if (src.type != "ros") src.path = resolvePath(requireNonEmpty(r, "path"), base_dir);
+  src.type = r.oneOf("type", {"rosbag", "rosbag2", "euroc", "ros", "ros2"});
+  const bool live = src.type == "ros" || src.type == "ros2";
+  if (!live) src.path = resolvePath(requireNonEmpty(r, "path"), base_dir);
 
   src.topics = r.require<std::map<std::string, std::string>>("topics");
   const std::string topics_path = r.pathOf("topics");
@@ -307,7 +333,7 @@ SourceConfig readSource(Reader r, const KnownSensors& known, const std::string& 
     }
   }
 
-  if (src.type == "ros") {
+  if (live) {
     readRosSource(r, known, src);
     r.finish();
     return src;
@@ -406,8 +432,7 @@ std::vector<PluginConfig> readPlugins(Reader& root, const KnownSensors& known,
                        "restart needs \"isolation\": \"process\" (an in-process plugin that "
                        "crashes takes the host with it)");
     p.max_restarts = r.get<int>("max_restarts", p.max_restarts, Range{0, 100});
-    p.call_timeout_s =
-        r.get<double>("call_timeout_s", p.call_timeout_s, Range::greaterThan(0.0));
+    p.call_timeout_s = r.get<double>("call_timeout_s", p.call_timeout_s, Range::greaterThan(0.0));
     p.budget_ms = r.get<double>("budget_ms", p.budget_ms, Range::atLeast(0.0));
     r.finish();
     plugins.push_back(std::move(p));
@@ -561,7 +586,8 @@ Deployment loadDeployment(const std::string& path) {
 }
 
 void checkSourceExists(const Deployment& d) {
-  if (d.source.type == "ros") return;  // live: the topics appear when the robot runs
+  if (d.source.type == "ros" || d.source.type == "ros2")
+    return;  // live: the topics appear when the robot runs
   std::error_code ec;
   const fs::file_status st = fs::status(d.source.path, ec);
   const std::string where = d.file + ": /source/path: ";

@@ -78,16 +78,25 @@ struct PluginConfig {
   // Containment (docs/deployment.md, plugins): "in_process" (default) or "process" (the
   // instance runs in a child process; a crash or hang there is a FAILED health event).
   std::string isolation = "in_process";
-  bool restart = false;         // process: start a crashed instance again (with a back-off)
-  int max_restarts = 3;         // process: restarts before the instance stays failed
-  double call_timeout_s = 30;   // process: a call this long is a hang (the child is killed) [s]
+  bool restart = false;        // process: start a crashed instance again (with a back-off)
+  int max_restarts = 3;        // process: restarts before the instance stays failed
+  double call_timeout_s = 30;  // process: a call this long is a hang (the child is killed) [s]
   // Per-call time budget [ms]; 0: twice the input period of the call's sensor (measured from
   // its stamps). A plugin whose recent calls take longer is reported degraded.
   double budget_ms = 0;
 };
 
-// source.type "ros": what `superodom ros` subscribes to and publishes (docs/deployment.md,
-// "source type ros"). Only read for that type; every key has a default.
+// A ROS 2 subscription's QoS as the deployment overrides it (source.qos, type "ros2"): empty
+// strings and depth 0 keep the default (ROS 2's sensor-data profile for inputs).
+struct TopicQos {
+  std::string reliability;  // "" | "best_effort" | "reliable"
+  std::string durability;   // "" | "volatile" | "transient_local"
+  int depth = 0;            // KEEP_LAST history depth; 0: the default
+};
+
+// source.type "ros" / "ros2": what `superodom ros` / `superodom ros2` subscribe to and publish
+// (docs/deployment.md, "source type ros"; docs/ros2.md). Only read for those types; every key
+// has a default.
 struct RosSourceConfig {
   bool use_sim_time = false;             // follow /clock (rosbag play --clock); sets /use_sim_time
   std::string odom_frame = "odom";       // header.frame_id of the odometry and path: the world W
@@ -107,12 +116,18 @@ struct RosSourceConfig {
   double master_timeout_s = 30.0;  // wait this long for the ROS master at start, then fail
   double clock_jump_back_s = 0.5;  // /clock or IMU stamps this far back: reset the pipeline
   size_t queue_size = 50;          // per sensor, between the subscriber and the pipeline
+  // "ros2" only: the DDS domain (ROS_DOMAIN_ID; -1: the environment's ROS_DOMAIN_ID, else 0),
+  // the one network interface DDS uses, and per-topic QoS overrides of the subscriptions.
+  int domain_id = -1;
+  std::string network_interface = "lo";
+  std::map<std::string, TopicQos> qos;  // by topic (a key of topics, or "/clock")
 };
 
 struct SourceConfig {
-  std::string type;  // "rosbag" (ROS 1) | "rosbag2" (ROS 2) | "euroc" | "ros"
+  // "rosbag" (ROS 1) | "rosbag2" (ROS 2) | "euroc" | "ros" (live ROS 1) | "ros2" (live ROS 2)
+  std::string type;
   // bag file (rosbag2: .mcap/.db3 file or bag directory) or EuRoC folder (mav0 or its parent);
-  // empty for "ros"
+  // empty for "ros" and "ros2"
   std::string path;
   // rosbag, rosbag2: topic -> sensor name. euroc: folder name (imu0, cam0, cam1) -> sensor name.
   std::map<std::string, std::string> topics;
@@ -127,7 +142,7 @@ struct SourceConfig {
   double start_offset_s = 0.0;     // skip this much input time at the start
   double duration_s = 0.0;         // 0 = all
   std::string ground_truth_topic;  // optional (rosbag): geometry_msgs/PoseStamped topic
-  RosSourceConfig ros;             // type "ros" only
+  RosSourceConfig ros;             // types "ros" and "ros2" only
 };
 
 struct EstimatorConfig {
@@ -165,8 +180,8 @@ struct EstimatorConfig {
 struct OutputConfig {
   std::string directory = "out";  // --out overrides
   bool imu_rate_trajectory = true;
-  bool write_map = false;     // map.pcd from the plugins' registered scans (products)
-  double map_voxel_m = 0.2;   // its voxel grid: one point (the centroid) per voxel [m]
+  bool write_map = false;    // map.pcd from the plugins' registered scans (products)
+  double map_voxel_m = 0.2;  // its voxel grid: one point (the centroid) per voxel [m]
 };
 
 struct Deployment {

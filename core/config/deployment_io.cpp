@@ -49,7 +49,7 @@ std::string deploymentToJson(const Deployment& d) {
   src["start_offset_s"] = d.source.start_offset_s;
   src["duration_s"] = d.source.duration_s;
   src["ground_truth_topic"] = d.source.ground_truth_topic;
-  if (d.source.type == "ros") {
+  if (d.source.type == "ros" || d.source.type == "ros2") {
     // A live source has no recording keys; it re-reads as itself with its own.
     for (const char* k : {"path", "reorder_window_s", "start_offset_s", "duration_s",
                           "ground_truth_topic", "max_time_jump_s"})
@@ -66,9 +66,22 @@ std::string deploymentToJson(const Deployment& d) {
     src["path_max_poses"] = r.path_max_poses;
     src["diagnostics_period_s"] = r.diagnostics_period_s;
     src["stale_timeout_s"] = r.stale_timeout_s;
-    src["master_timeout_s"] = r.master_timeout_s;
+    if (d.source.type == "ros") src["master_timeout_s"] = r.master_timeout_s;
     src["clock_jump_back_s"] = r.clock_jump_back_s;
     src["queue_size"] = r.queue_size;
+    if (d.source.type == "ros2") {
+      src["domain_id"] = r.domain_id;
+      src["network_interface"] = r.network_interface;
+      json qos = json::object();
+      for (const auto& [topic, q] : r.qos) {
+        json o = json::object();
+        if (!q.reliability.empty()) o["reliability"] = q.reliability;
+        if (!q.durability.empty()) o["durability"] = q.durability;
+        if (q.depth > 0) o["depth"] = q.depth;
+        qos[topic] = o;
+      }
+      src["qos"] = qos;
+    }
   }
 
   json& imu = j["imu"];

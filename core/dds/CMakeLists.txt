@@ -7,7 +7,8 @@
 if(NOT SUPERODOM_BUILD_DDS)
   return()
 endif()
-set(_idl builtin_interfaces std_msgs geometry_msgs sensor_msgs nav_msgs tf2_msgs diagnostic_msgs)
+set(_idl builtin_interfaces std_msgs geometry_msgs sensor_msgs nav_msgs tf2_msgs diagnostic_msgs
+  rosgraph_msgs)
 set(_idl_files)
 foreach(_f ${_idl})
   list(APPEND _idl_files ${CMAKE_CURRENT_SOURCE_DIR}/idl/${_f}.idl)

@@ -215,4 +215,112 @@ uint64_t Reader::samplesLost() const {
   return st.total_count;
 }
 
+std::string ros2TypeName(const std::string& dds) {
+  // <package>::msg::dds_::<Type>_ (also srv/action: any middle module)
+  const size_t dds_pos = dds.find("::dds_::");
+  if (dds_pos == std::string::npos || dds.size() < dds_pos + 9 || dds.back() != '_') return dds;
+  std::string head = dds.substr(0, dds_pos);
+  for (size_t p = head.find("::"); p != std::string::npos; p = head.find("::", p + 1))
+    head.replace(p, 2, "/");
+  return head + "/" + dds.substr(dds_pos + 8, dds.size() - dds_pos - 9);
+}
+
+namespace {
+QosProfile profileOf(const dds_qos_t* q) {
+  QosProfile p;
+  dds_reliability_kind_t rel;
+  dds_duration_t blocking;
+  if (q && dds_qget_reliability(q, &rel, &blocking))
+    p.reliability = rel == DDS_RELIABILITY_RELIABLE ? QosProfile::Reliability::kReliable
+                                                    : QosProfile::Reliability::kBestEffort;
+  dds_durability_kind_t dur;
+  if (q && dds_qget_durability(q, &dur))
+    p.durability = dur == DDS_DURABILITY_VOLATILE ? QosProfile::Durability::kVolatile
+                                                  : QosProfile::Durability::kTransientLocal;
+  dds_history_kind_t hist;
+  int32_t depth = 0;
+  if (q && dds_qget_history(q, &hist, &depth)) p.depth = hist == DDS_HISTORY_KEEP_ALL ? 0 : depth;
+  return p;
+}
+
+std::string hexGuid(const dds_guid_t& g) {
+  static const char* digits = "0123456789abcdef";
+  std::string s;
+  for (int i = 0; i < 12; ++i) {  // the GUID prefix names the participant
+    s += digits[g.v[i] >> 4];
+    s += digits[g.v[i] & 15];
+  }
+  return s;
+}
+}  // namespace
+
+PublicationMonitor::PublicationMonitor(Participant& participant) {
+  publications_ =
+      dds_create_reader(participant.handle(), DDS_BUILTIN_TOPIC_DCPSPUBLICATION, nullptr, nullptr);
+  if (publications_ < 0) throw Error(ddsError("DDS DCPSPublication reader", publications_));
+  participants_ =
+      dds_create_reader(participant.handle(), DDS_BUILTIN_TOPIC_DCPSPARTICIPANT, nullptr, nullptr);
+  if (participants_ < 0) {
+    dds_delete(publications_);
+    throw Error(ddsError("DDS DCPSParticipant reader", participants_));
+  }
+}
+
+PublicationMonitor::~PublicationMonitor() {
+  if (participants_ > 0) dds_delete(participants_);
+  if (publications_ > 0) dds_delete(publications_);
+}
+
+// Cyclone announces each participant's process name, id and host as QoS properties.
+std::string PublicationMonitor::participantName(const dds_guid_t& guid) {
+  const std::string key = hexGuid(guid);
+  constexpr int kMax = 256;
+  void* samples[kMax];
+  dds_sample_info_t infos[kMax];
+  std::string name;
+  for (void*& p : samples) p = nullptr;
+  const dds_return_t n = dds_read(participants_, samples, infos, kMax, kMax);
+  for (int i = 0; i < n; ++i) {
+    if (!infos[i].valid_data) continue;
+    const auto* p = static_cast<const dds_builtintopic_participant_t*>(samples[i]);
+    if (hexGuid(p->key) != key) continue;
+    char* process = nullptr;
+    char* pid = nullptr;
+    char* host = nullptr;
+    if (dds_qget_prop(p->qos, "__ProcessName", &process) && dds_qget_prop(p->qos, "__Pid", &pid) &&
+        dds_qget_prop(p->qos, "__Hostname", &host))
+      name = std::string(process) + " (pid " + pid + ") on " + host;
+    dds_free(process);
+    dds_free(pid);
+    dds_free(host);
+  }
+  if (n > 0) dds_return_loan(participants_, samples, n);
+  return name.empty() ? "DDS participant " + key : name;
+}
+
+std::vector<DiscoveredWriter> PublicationMonitor::take() {
+  std::vector<DiscoveredWriter> out;
+  for (;;) {
+    constexpr int kBatch = 16;
+    void* samples[kBatch];
+    dds_sample_info_t infos[kBatch];
+    for (void*& p : samples) p = nullptr;
+    const dds_return_t n = dds_take(publications_, samples, infos, kBatch, kBatch);
+    if (n <= 0) break;
+    for (int i = 0; i < n; ++i) {
+      if (!infos[i].valid_data || infos[i].instance_state != DDS_IST_ALIVE) continue;
+      const auto* e = static_cast<const dds_builtintopic_endpoint_t*>(samples[i]);
+      DiscoveredWriter w;
+      w.topic = e->topic_name ? e->topic_name : "";
+      w.type = e->type_name ? e->type_name : "";
+      w.qos = profileOf(e->qos);
+      w.publisher = participantName(e->participant_key);
+      out.push_back(std::move(w));
+    }
+    dds_return_loan(publications_, samples, n);
+    if (n < kBatch) break;
+  }
+  return out;
+}
+
 }  // namespace superodom::dds

@@ -12,6 +12,7 @@
 #include <functional>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace superodom::dds {
 
@@ -75,14 +76,14 @@ class Writer {
   bool write(const void* sample);
   // Readers matched so far (publication_matched status).
   uint32_t matchedReaders() const;
-  uint64_t failures() const { return failures_; }
+  uint64_t failures() const { return failures_.load(); }
   const std::string& topic() const { return topic_; }
 
  private:
   std::string topic_;
   dds_entity_t topic_entity_ = 0;
   dds_entity_t writer_ = 0;
-  uint64_t failures_ = 0;
+  std::atomic<uint64_t> failures_{0};
 };
 
 // A topic reader for one IDL type. The callback runs on a Cyclone listener thread for every
@@ -112,6 +113,36 @@ class Reader {
   dds_entity_t topic_entity_ = 0;
   dds_entity_t reader_ = 0;
   std::atomic<uint64_t> callback_failures_{0};
+};
+
+// "sensor_msgs::msg::dds_::Imu_" -> "sensor_msgs/msg/Imu", the name `ros2 topic info` shows;
+// a DDS type name not of that form is returned unchanged.
+std::string ros2TypeName(const std::string& dds_type_name);
+
+// A writer as discovery announced it (the DCPSPublication built-in topic), local or remote.
+struct DiscoveredWriter {
+  std::string topic;      // DDS topic name ("rt/imu")
+  std::string type;       // DDS type name ("sensor_msgs::msg::dds_::Imu_")
+  QosProfile qos;         // its reliability, durability and history depth
+  std::string publisher;  // "<process> (pid <n>) on <host>", or its participant's GUID
+};
+
+// Follows the writers that appear in the participant's domain, so that a topic published with
+// another type than the one subscribed to (which DDS never matches, so no sample arrives) or
+// with an incompatible QoS can be reported by name. Polled: take() returns the writers
+// discovered since the previous call.
+class PublicationMonitor {
+ public:
+  explicit PublicationMonitor(Participant& participant);
+  ~PublicationMonitor();
+  PublicationMonitor(const PublicationMonitor&) = delete;
+  PublicationMonitor& operator=(const PublicationMonitor&) = delete;
+  std::vector<DiscoveredWriter> take();
+
+ private:
+  std::string participantName(const dds_guid_t& guid);
+  dds_entity_t publications_ = 0;
+  dds_entity_t participants_ = 0;
 };
 
 }  // namespace superodom::dds

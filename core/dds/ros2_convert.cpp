@@ -159,6 +159,43 @@ void toRos1(const tf2_msgs_msg_dds__TFMessage_& in, tf2_msgs::TFMessage& out) {
   }
 }
 
+ImuView::ImuView(const sensor_msgs::Imu& in) {
+  header(in.header, msg_.header);
+  quat(in.orientation, msg_.orientation);
+  array(in.orientation_covariance, msg_.orientation_covariance);
+  vec(in.angular_velocity, msg_.angular_velocity);
+  array(in.angular_velocity_covariance, msg_.angular_velocity_covariance);
+  vec(in.linear_acceleration, msg_.linear_acceleration);
+  array(in.linear_acceleration_covariance, msg_.linear_acceleration_covariance);
+}
+
+ImageView::ImageView(const sensor_msgs::Image& in) {
+  header(in.header, msg_.header);
+  msg_.height = in.height;
+  msg_.width = in.width;
+  msg_.encoding = cstr(in.encoding);
+  msg_.is_bigendian = in.is_bigendian;
+  msg_.step = in.step;
+  borrow(msg_.data, const_cast<uint8_t*>(in.data.data()), in.data.size());
+}
+
+NavSatFixView::NavSatFixView(const sensor_msgs::NavSatFix& in) {
+  header(in.header, msg_.header);
+  msg_.status.status = in.status.status;
+  msg_.status.service = in.status.service;
+  msg_.latitude = in.latitude;
+  msg_.longitude = in.longitude;
+  msg_.altitude = in.altitude;
+  array(in.position_covariance, msg_.position_covariance);
+  msg_.position_covariance_type = in.position_covariance_type;
+}
+
+TwistStampedView::TwistStampedView(const geometry_msgs::TwistStamped& in) {
+  header(in.header, msg_.header);
+  vec(in.twist.linear, msg_.twist.linear);
+  vec(in.twist.angular, msg_.twist.angular);
+}
+
 OdometryView::OdometryView(const nav_msgs::Odometry& in) {
   header(in.header, msg_.header);
   msg_.child_frame_id = cstr(in.child_frame_id);

@@ -41,6 +41,44 @@ void toRos1(const geometry_msgs_msg_dds__PoseWithCovarianceStamped_& in,
             geometry_msgs::PoseWithCovarianceStamped& out);
 void toRos1(const tf2_msgs_msg_dds__TFMessage_& in, tf2_msgs::TFMessage& out);
 
+// Views of the input types too: what a ROS 2 publisher of sensor data (a driver, the tests' bag
+// player) sends.
+class ImuView {
+ public:
+  explicit ImuView(const sensor_msgs::Imu& in);
+  const sensor_msgs_msg_dds__Imu_* sample() const { return &msg_; }
+
+ private:
+  sensor_msgs_msg_dds__Imu_ msg_{};
+};
+
+class ImageView {
+ public:
+  explicit ImageView(const sensor_msgs::Image& in);
+  const sensor_msgs_msg_dds__Image_* sample() const { return &msg_; }
+
+ private:
+  sensor_msgs_msg_dds__Image_ msg_{};
+};
+
+class NavSatFixView {
+ public:
+  explicit NavSatFixView(const sensor_msgs::NavSatFix& in);
+  const sensor_msgs_msg_dds__NavSatFix_* sample() const { return &msg_; }
+
+ private:
+  sensor_msgs_msg_dds__NavSatFix_ msg_{};
+};
+
+class TwistStampedView {
+ public:
+  explicit TwistStampedView(const geometry_msgs::TwistStamped& in);
+  const geometry_msgs_msg_dds__TwistStamped_* sample() const { return &msg_; }
+
+ private:
+  geometry_msgs_msg_dds__TwistStamped_ msg_{};
+};
+
 class OdometryView {
  public:
   explicit OdometryView(const nav_msgs::Odometry& in);

@@ -270,7 +270,7 @@ TEST(Deployment, MissingRequiredField) {
   j["source"].erase("type");
   EXPECT_EQ(errorOf(j),
             "test.json: /source/type: required field is missing (expected one of "
-            "'rosbag', 'rosbag2', 'euroc', 'ros')");
+            "'rosbag', 'rosbag2', 'euroc', 'ros', 'ros2')");
   j = validDeployment();
   j["sensors"]["cam1"].erase("T_B_S");
   EXPECT_EQ(errorOf(j), "test.json: /sensors/cam1/T_B_S: required field is missing");
@@ -293,8 +293,8 @@ TEST(Deployment, BadEnumValue) {
   j = validDeployment();
   j["source"]["type"] = "bag";
   EXPECT_EQ(errorOf(j),
-            "test.json: /source/type: expected one of 'rosbag', 'rosbag2', 'euroc', 'ros', got "
-            "string \"bag\"");
+            "test.json: /source/type: expected one of 'rosbag', 'rosbag2', 'euroc', 'ros', 'ros2', "
+            "got string \"bag\"");
 }
 
 TEST(Deployment, RangeChecks) {
@@ -780,8 +780,8 @@ TEST(Deployment, MessagesStayOnOneLine) {
   j = validDeployment();
   j["source"]["type"] = "ros\nbag";
   EXPECT_EQ(errorOf(j),
-            "test.json: /source/type: expected one of 'rosbag', 'rosbag2', 'euroc', 'ros', got "
-            "string \"ros\\nbag\" (did you mean 'rosbag'?)");
+            "test.json: /source/type: expected one of 'rosbag', 'rosbag2', 'euroc', 'ros', 'ros2', "
+            "got string \"ros\\nbag\" (did you mean 'rosbag'?)");
 }
 
 TEST(Deployment, AbsurdNestingIsRefused) {
