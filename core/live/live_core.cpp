@@ -228,8 +228,8 @@ void LiveCore::start() {
   o.rate = opt_.wait_for_plugins ? 0.0 : 1.0;
   o.verbose = opt_.verbose;
   o.log = [this](const std::string& line) { log(line); };
-  // The IMU-rate trajectory streams into temporary files from the start (memory stays flat);
-  // writeOutputs() at shutdown commits the set, each file atomically.
+  // The IMU-rate trajectory streams into the output set's partial directory from the start
+  // (memory stays flat); writeOutputs() at shutdown publishes the whole set together.
   o.write_outputs = !opt_.no_output;
   o.output_directory = opt_.out_dir;
   pipeline_ = rt::Pipeline::fromFile(opt_.config, o);

@@ -43,7 +43,9 @@ using live::MsgKind;
 std::atomic<int> g_signal{0};
 void onSignal(int sig) {
   if (g_signal.exchange(sig) != 0) {
-    // A second signal while flushing: stop at once (outputs are atomic, never half-written).
+    // A second signal while flushing: stop at once. The unpublished outputs go (a set being
+    // published is completed by the next run); the previous outputs stay as they were.
+    runtime::discardUnpublishedOutputs();
     signal(sig, SIG_DFL);
     raise(sig);
   }
