@@ -11,6 +11,7 @@ add_library(superodom_lidar_core STATIC
   dynamic_octree_map.cpp
   lidar_odometry.cpp
   lidar_params.cpp
+  motion_model.cpp
   multi_metric_icp.cpp
   pca_features.cpp
   point_cloud_io.cpp

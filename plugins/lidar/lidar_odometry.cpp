@@ -32,7 +32,11 @@ Mat6 bodyPoseJacobian(const Pose& T_M_L, const Pose& T_L_B) {
 }
 
 LidarOdometry::LidarOdometry(const LidarParams& params, const Pose& T_B_L)
-    : params_(params), T_B_L_(T_B_L), T_L_B_(T_B_L.inverse()), map_(params.map) {}
+    : params_(params),
+      T_B_L_(T_B_L),
+      T_L_B_(T_B_L.inverse()),
+      map_(params.map),
+      motion_(params.motion) {}
 
 Mat6 LidarOdometry::relativePriorCovariance(const PredictedPose& prev,
                                             const PredictedPose& cur) const {
@@ -114,7 +118,11 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
     map_.insert(world);
     map_.removeFarVoxels(T_M_L.t, params_.map_radius);
   };
+  const bool engine = params_.motion_prior == MotionPriorSource::kEngine;
   auto remember = [&](const Pose& T_M_L) {
+    // The map frame's attitude in W, once a registered scan has an IMU prediction: gravity in M.
+    if (engine && have_pred_cur && !motion_.hasWorldAttitude())
+      motion_.setWorldAttitude(pred_cur.T_W_B.R * (T_M_L * T_L_B_).R.transpose());
     T_M_L_prev2_ = T_M_L_prev_;
     have_prev2_ = initialized_;
     T_M_L_prev_ = T_M_L;
@@ -138,6 +146,7 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
       return out;
     }
     insertScan(T_M_L);
+    if (engine) motion_.start(scan.t, T_M_L * T_L_B_);
     out.first_scan = true;
     out.T_M_B = T_M_L * T_L_B_;
     remember(T_M_L);
@@ -153,8 +162,27 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
   //    T_M_L = T_M_Lprev * T_L_B * (T_W_Bprev^-1 T_W_B) * T_B_L; else constant velocity.
   Pose T_init;
   PosePrior prior;
-  const bool use_prior = have_pred_cur && have_pred_prev_;
-  if (use_prior) {
+  MotionPrediction motion_pred;
+  const bool use_prior = engine || (have_pred_cur && have_pred_prev_);
+  if (engine) {
+    // The engine's motion model: the IMU delta from the previous scan with the velocity of the
+    // registrations (motion_model.h), or constant velocity. Floors as for the host's prior, in
+    // the body tangent [dp_M, dtheta_B], then carried to the registration's [dp_M, dtheta_L].
+    ImuDelta delta;
+    const bool have_delta = imu_delta_ && imu_delta_(t_prev_, scan.t, &delta);
+    motion_pred = motion_.predict(scan.t, have_delta ? &delta : nullptr);
+    motion_pred.covariance.diagonal().head<3>().array() +=
+        params_.prior_min_sigma_translation * params_.prior_min_sigma_translation;
+    motion_pred.covariance.diagonal().tail<3>().array() +=
+        params_.prior_min_sigma_rotation * params_.prior_min_sigma_rotation;
+    T_init = motion_pred.T_M_B * T_B_L_;
+    const Mat6 Hinv = bodyPoseJacobian(T_init, T_L_B_).inverse();
+    prior.T = T_init;
+    prior.covariance = Hinv * motion_pred.covariance * Hinv.transpose();
+    out.used_engine_prior = true;
+    out.engine_prior_constant_velocity = !motion_pred.with_imu;
+    out.used_imu_prior = motion_pred.with_imu;
+  } else if (use_prior) {
     const Pose dT_B = pred_prev_.T_W_B.inverse() * pred_cur.T_W_B;
     T_init = T_M_L_prev_ * T_L_B_ * dT_B * T_B_L_;
     // Covariance over [dp_W, dtheta_B] of T_W_B -> over [dp_M, dtheta_L] of T_M_L:
@@ -183,6 +211,7 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
         << "] m and finite; pose carried by the prediction";
     out.problem = why.str();
     out.T_M_B = T_init * T_L_B_;
+    if (engine) motion_.carry(scan.t, motion_pred);
     remember(T_init);
     return out;
   }
@@ -195,12 +224,22 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
   const auto features =
       extractPcaFeatures(reg, makeScanIndex(ds, params_.features), params_.features);
   out.icp = registerScan(features, map_, T_init, use_prior ? &prior : nullptr, params_.icp);
+  if (!out.icp.valid && params_.recovery_search_factor > 1.0) {
+    // Too few correspondences within the search radius of the guess (a guess off by more than
+    // it, a sweep that sees little of the map): once more with a wider search, from the same
+    // guess and prior, before the scan is given up.
+    IcpParams wide = params_.icp;
+    wide.max_correspondence_distance *= params_.recovery_search_factor;
+    out.icp = registerScan(features, map_, T_init, use_prior ? &prior : nullptr, wide);
+    out.recovered = out.icp.valid;
+  }
   if (!out.icp.valid) {
     out.problem = "too few correspondences (" +
                   std::to_string(out.icp.num_correspondences[0] + out.icp.num_correspondences[1] +
                                  out.icp.num_correspondences[2]) +
                   ") for scan matching; pose carried by the prediction";
     out.T_M_B = T_init * T_L_B_;
+    if (engine) motion_.carry(scan.t, motion_pred);
     remember(T_init);  // the next factor starts here; the map is not polluted by this scan
     return out;
   }
@@ -247,6 +286,15 @@ ScanOutput LidarOdometry::process(const ScanInput& scan, const PosePredictor& pr
     out.map_covariance = withScanToMapBias(0.5 * (C + C.transpose()));
   }
 
+  if (engine) {
+    // The registration's posterior (geometry and prior) over [dp_M, dtheta_L], carried to the
+    // body tangent: its position block updates the motion model's velocity.
+    Mat6 info = out.icp.normal_matrix / residual_variance;
+    info += prior.covariance.inverse();
+    const Mat6 H = bodyPoseJacobian(T_M_L, T_L_B_);
+    const Mat6 P_post = H * info.inverse() * H.transpose();
+    motion_.update(scan.t, T_M_L * T_L_B_, P_post.topLeftCorner<3, 3>(), motion_pred);
+  }
   // 6. Map update (only the voxels this scan touches) and bounded memory.
   insertScan(T_M_L);
   remember(T_M_L);

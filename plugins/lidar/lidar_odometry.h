@@ -10,6 +10,7 @@
 #include "degeneracy.h"
 #include "dynamic_octree_map.h"
 #include "lidar_params.h"
+#include "motion_model.h"
 #include "multi_metric_icp.h"
 #include "se3.h"
 
@@ -35,6 +36,8 @@ struct PredictedPose {
   bool covariance_valid = false;  // finite and positive-definite
 };
 using PosePredictor = std::function<bool(sod_time_ns t, PredictedPose* out)>;
+// The host's IMU delta between two stamps (preintegrate), for the engine's motion model.
+using ImuDeltaSource = std::function<bool(sod_time_ns t0, sod_time_ns t1, ImuDelta* out)>;
 
 struct ScanOutput {
   bool has_factor = false;  // a relative pose between the previous scan and this one
@@ -56,6 +59,10 @@ struct ScanOutput {
   // is skipped (the host's world frame exists once the IMU is initialised).
   bool waiting_for_prediction = false;
   bool used_imu_prior = false;
+  // motion_prior "engine": the prior was the engine's motion model, with the IMU delta or at
+  // constant velocity (no delta, or the map frame's gravity not known yet).
+  bool used_engine_prior = false, engine_prior_constant_velocity = false;
+  bool recovered = false;  // registered only with the wider search (recovery_search_factor)
   size_t points_in = 0, points_filtered = 0, points_downsampled = 0;
   // With keepScan(true): the downsampled (and, when deskewed, motion-corrected) sweep in L at
   // the stamp, i.e. the points registered and inserted into the map.
@@ -72,6 +79,10 @@ class LidarOdometry {
   const DynamicOctreeMap& map() const { return map_; }
   // Whether process() hands the processed sweep back in ScanOutput::scan_L (a copy).
   void keepScan(bool on) { keep_scan_ = on; }
+  // The IMU deltas of the engine's motion model (motion_prior "engine"); without one it runs at
+  // constant velocity.
+  void setImuDeltaSource(ImuDeltaSource source) { imu_delta_ = std::move(source); }
+  const MotionModel& motionModel() const { return motion_; }
   const LidarParams& params() const { return params_; }
 
  private:
@@ -87,6 +98,8 @@ class LidarOdometry {
   PredictedPose pred_prev_;
   bool have_pred_prev_ = false;
   bool keep_scan_ = false;
+  ImuDeltaSource imu_delta_;
+  MotionModel motion_;
 };
 
 // d xi_out / d xi_in for T_out = T_B_L * T_in * T_L_B with both poses perturbed as

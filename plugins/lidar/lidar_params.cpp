@@ -70,6 +70,25 @@ LidarParams parseLidarParams(const std::string& json_text) {
                            "must be \"relative_pose\" or \"map_pose\", not \"" + f + "\"");
   }
   {
+    const std::string m = r.get<std::string>("motion_prior", "host");
+    if (m == "host")
+      p.motion_prior = MotionPriorSource::kHost;
+    else if (m == "engine")
+      p.motion_prior = MotionPriorSource::kEngine;
+    else
+      throw jp::ParamError("params/motion_prior",
+                           "must be \"host\" or \"engine\", not \"" + m + "\"");
+  }
+  number(r, "recovery_search_factor", p.recovery_search_factor, jp::Range::atLeast(1.0));
+  {
+    jp::Reader m = r.object("motion");
+    number(m, "imu_acc_sigma", p.motion.imu_acc_sigma, kPositive);
+    number(m, "cv_acc_sigma", p.motion.cv_acc_sigma, kPositive);
+    number(m, "cv_gyro_sigma", p.motion.cv_gyro_sigma, kPositive);
+    number(m, "initial_velocity_sigma", p.motion.initial_velocity_sigma, kPositive);
+    m.finish();
+  }
+  {
     jp::Reader f = r.object("features");
     integer(f, "k", p.features.k, 3, 100);
     number(f, "radius", p.features.radius, kPositive);

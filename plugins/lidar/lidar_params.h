@@ -4,6 +4,7 @@
 
 #include "degeneracy.h"
 #include "dynamic_octree_map.h"
+#include "motion_model.h"
 #include "multi_metric_icp.h"
 #include "pca_features.h"
 #include "se3.h"
@@ -22,6 +23,14 @@ namespace lidar {
 //   map. The map's own drift is not in the covariance, so do not fuse it with another absolute
 //   sensor (GNSS) over long runs.
 enum class LidarFactor { kRelativePose, kMapPose };
+
+// Where the scan matching's initial guess and prior come from (README "Motion prior"):
+// - kHost: the host's IMU prediction (predict_state) and the growth of its covariance between
+//   the scans; right when the host fuses the IMU (its velocity is estimated).
+// - kEngine: the engine's own motion model (motion_model.h): the IMU delta (preintegrate) with
+//   the velocity of its own registrations, constant velocity without the IMU. For a host whose
+//   prediction is no better than that (IMU only deskews and seeds: sim_lidar_only).
+enum class MotionPriorSource { kHost, kEngine };
 
 struct LidarParams {
   std::string sensor;                // point-cloud sensor to use; "" = the first one seen
@@ -64,6 +73,11 @@ struct LidarParams {
   // ("local_map", at most once per local_map_period_s of sweep time; 0 = never).
   double local_map_period_s = 1.0;  // [s]
   LidarFactor factor = LidarFactor::kRelativePose;  // "relative_pose" | "map_pose"
+  MotionPriorSource motion_prior = MotionPriorSource::kHost;  // "host" | "engine"
+  MotionModelParams motion;  // the engine's motion model (motion_prior "engine")
+  // A registration with too few correspondences is tried once more from the same guess with the
+  // map search radius (icp.max_correspondence_distance) times this; 1 = no retry.
+  double recovery_search_factor = 3.0;
   // Variance of a map pose along a degenerate direction [m^2 or rad^2]. Larger than
   // degeneracy.degenerate_variance because absolute factors on one state pile up in the
   // window's marginalisation prior: 600 factors at 1e2 (a 60 s corridor) would hold the axis to

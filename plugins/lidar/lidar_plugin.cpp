@@ -20,6 +20,8 @@ namespace superodom {
 namespace lidar {
 namespace {
 
+using Mat9 = Eigen::Matrix<double, 9, 9>;
+
 Pose toPose(const sod_pose& p) {
   Pose T;
   T.t = Vec3(p.translation[0], p.translation[1], p.translation[2]);
@@ -48,6 +50,24 @@ class LidarPlugin : public Plugin {
       sensor_ = sensor;
       T_B_L_ = toPose(host_.extrinsic(sensor));
       odometry_ = std::make_unique<LidarOdometry>(params_, T_B_L_);
+      odometry_->setImuDeltaSource([this](sod_time_ns t0, sod_time_ns t1, ImuDelta* out) {
+        sod_imu_delta d;
+        if (!host_.preintegrate(t0, t1, &d)) return false;
+        Mat9 C;
+        for (int r = 0; r < 9; ++r)
+          for (int k = 0; k < 9; ++k) C(r, k) = d.covariance[9 * r + k];
+        const Eigen::Quaterniond q(d.gamma[3], d.gamma[0], d.gamma[1], d.gamma[2]);
+        out->alpha = Vec3(d.alpha[0], d.alpha[1], d.alpha[2]);
+        out->beta = Vec3(d.beta[0], d.beta[1], d.beta[2]);
+        out->gravity_W = Vec3(d.gravity_W[0], d.gravity_W[1], d.gravity_W[2]);
+        if (!(q.norm() > 0.5) || !out->alpha.allFinite() || !out->beta.allFinite() ||
+            !C.allFinite() || !out->gravity_W.allFinite())
+          return false;
+        out->gamma = q.normalized().toRotationMatrix();
+        out->cov_alpha = C.topLeftCorner<3, 3>();  // [alpha, gamma, beta] (ABI order)
+        out->cov_gamma = C.block<3, 3>(3, 3);
+        return true;
+      });
       host_.info("lidar: using sensor '" + sensor + "'");
     } else if (sensor != sensor_) {
       if (warned_other_.insert(sensor).second)
@@ -119,7 +139,12 @@ class LidarPlugin : public Plugin {
                  (map_pose ? "map pose" : "relative pose") + " factor at t=" + std::to_string(c.t) +
                  " ns (status " + std::to_string(st) + ")");
     const DegeneracyResult& d = map_pose ? o.map_degeneracy : o.degeneracy;
-    if (d.isDegenerate())
+    if (o.recovered)
+      setHealth(SOD_HEALTH_DEGRADED, c.t,
+                "scan matching recovered: too few correspondences within the search radius of "
+                "the prior, registered with a search radius " +
+                    std::to_string(params_.recovery_search_factor) + " times wider");
+    else if (d.isDegenerate())
       setHealth(SOD_HEALTH_DEGRADED, c.t,
                 "geometrically degenerate scan: " + d.summary() +
                     (map_pose ? " (translation in the map frame, rotation in the LiDAR frame)"

@@ -20,3 +20,9 @@ add_dependencies(test_lidar_point_cloud_io superodom-lidar-align)
 # Zero, too-near, NaN, 2-million-point and reversed-time sweeps amid good ones (core/sim sweeps).
 superodom_add_test(test_lidar_bad_sweeps SOURCES test_lidar_bad_sweeps.cpp
   LIBS superodom_lidar_core superodom_sim)
+# The engine's own motion model (motion_prior "engine"): IMU-delta prediction, velocity updates.
+superodom_add_test(test_lidar_motion_model SOURCES test_motion_model.cpp LIBS superodom_lidar_core)
+# configs/sim_lidar_only.json through the CLI on 10 s stairwell and corridor bags (seed 7001):
+# no divergence, no keyframe gap over 1 s.
+superodom_add_test(test_lidar_only_run SOURCES test_lidar_only_run.cpp LABELS integration)
+add_dependencies(test_lidar_only_run superodom superodom_plugin_lidar)
