@@ -116,6 +116,11 @@ void Estimator::addEvent(sod_time_ns t, const std::string& module, const std::st
 // ---------------------------------------------------------------------------------------------
 // IMU input and IMU odometry.
 
+std::map<std::string, FactorCounts> Estimator::factorCountsCopy() const {
+  std::lock_guard<std::recursive_mutex> lk(mu_);
+  return counts_;
+}
+
 std::vector<HealthEvent> Estimator::healthEventsFrom(size_t first) const {
   std::lock_guard<std::recursive_mutex> lk(mu_);
   if (first >= events_.size()) return {};
@@ -148,9 +153,8 @@ bool Estimator::addImu(sod_time_ns t, const Eigen::Vector3d& acc, const Eigen::V
   s.gyro = gyro;
   imu_.push_back(s);
   // Keep enough IMU for the window's span plus the history plugins may ask about.
-  const sod_time_ns keep_from =
-      std::min(initialized_ ? graph_->nodeTimes().front() : t, t - history_span_ns_) -
-      static_cast<sod_time_ns>(0.05e9);
+  const sod_time_ns keep_from = std::min(initialized_ ? oldest_node_t_ : t, t - history_span_ns_) -
+                                static_cast<sod_time_ns>(0.05e9);
   while (imu_.size() > 2 && imu_[1].t < keep_from) imu_.pop_front();
 
   if (!initialized_) {
@@ -271,6 +275,7 @@ void Estimator::tryInitialize() {
 void Estimator::initializeAt(const NavState& x0, const Matrix15d& prior, const std::string& how) {
   graph_->initialize(x0, prior);
   newest_node_t_ = x0.t;
+  oldest_node_t_ = x0.t;
   initialized_ = true;
   last_accepted_t_ = x0.t;
   addEvent(x0.t, "core", "ok", "initialised: " + how);
@@ -296,8 +301,13 @@ Matrix15d Estimator::imuCovariance() const {
 }
 
 std::optional<std::pair<double, Eigen::Vector3d>> Estimator::enuAlignment() const {
-  std::lock_guard<std::recursive_mutex> lk(mu_);
+  std::lock_guard<std::mutex> lk(solve_mu_);
   return graph_->enuAlignment();
+}
+
+void Estimator::setSolveHook(std::function<void()> hook) {
+  std::lock_guard<std::mutex> lk(solve_mu_);
+  solve_hook_ = std::move(hook);
 }
 
 // State and covariance at time t from the IMU-odometry history (interpolated between samples,
@@ -637,7 +647,7 @@ void Estimator::addToGraph(const std::string& plugin, const sod_factor& f,
   }
 }
 
-void Estimator::commitStaged(sod_time_ns horizon) {
+void Estimator::commitStaged(sod_time_ns horizon, std::unique_lock<std::recursive_mutex>& lk) {
   // Stage -> graph in time order of the factors' newest timestamp; ties keep submission order,
   // so replay is deterministic whatever order plugins ran in.
   std::vector<Staged> ready, later;
@@ -741,6 +751,7 @@ void Estimator::commitStaged(sod_time_ns horizon) {
     }
   }
   if (added == 0) return;
+  lk.unlock();
   solveAndSlide();
 }
 
@@ -782,10 +793,14 @@ Eigen::MatrixXd Estimator::sharedInformationDiscount(const std::string& plugin, 
 }
 
 void Estimator::solveAndSlide() {
+  // The graph belongs to the thread holding solve_mu_: the solve, the marginalisation and the
+  // covariance recovery run without mu_, and only their results are spliced in under it.
   if (graph_->size() < 2) return;
+  if (solve_hook_) solve_hook_();
   auto t0 = std::chrono::steady_clock::now();
   const auto report = graph_->solve();
-  timing_["window_solve"].add(
+  addTiming(
+      "window_solve",
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   if (!report.usable) addEvent(newest_node_t_, "core", "degraded", "window solve not usable");
   if (!deployment_.estimator.use_imu_for_bias_feedback) {
@@ -801,13 +816,16 @@ void Estimator::solveAndSlide() {
   const size_t window = static_cast<size_t>(deployment_.estimator.window_size);
   while (graph_->size() > window) {
     t0 = std::chrono::steady_clock::now();
-    keyframes_.push_back({graph_->state(0), timedCovariance(0)});
+    KeyframeRecord k{graph_->state(0), timedCovariance(0)};
     t0 = std::chrono::steady_clock::now();
     graph_->marginalizeOldest();
     // Reference links older than the window cannot be part of a new factor's chain.
     const sod_time_ns oldest = graph_->nodeTimes().front();
     for (auto& [name, refs] : reference_factors_)
       while (!refs.empty() && refs.front().t1 < oldest - node_snap_ns_) refs.pop_front();
+    std::lock_guard<std::recursive_mutex> lk(mu_);
+    keyframes_.push_back(std::move(k));
+    oldest_node_t_ = oldest;
     timing_["marginalization"].add(
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   }
@@ -819,43 +837,64 @@ void Estimator::solveAndSlide() {
 Matrix15d Estimator::timedCovariance(size_t i) {
   const auto t0 = std::chrono::steady_clock::now();
   Matrix15d P = graph_->covariance(i);
-  timing_["covariance"].add(
-      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+  // addTiming takes mu_: this runs during the solve, without it.
+  addTiming("covariance",
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   return P;
 }
 
 void Estimator::repropagateFromNewestNode() {
   // IMU odometry restarts from the newest optimised node and re-integrates every buffered
-  // sample after it, so predictions use the freshest bias and pose.
+  // sample after it, so predictions use the freshest bias and pose. The samples buffered when
+  // the solve ended are integrated without the lock; the few that arrived meanwhile (already
+  // integrated from the previous estimate and published) are integrated again under it. In
+  // replay nothing arrives meanwhile, and the sequence of operations is the one of a single
+  // pass: the same bytes.
   const NavState x = graph_->newest();
   const Matrix15d P = timedCovariance(graph_->size() - 1);
-  propagator_->reset(x, P);
-  while (!history_.empty() && history_.back().state.t >= x.t) history_.pop_back();
-  history_.push_back({x, P});
-  for (const auto& s : imu_) {
-    if (s.t <= x.t) continue;
-    propagator_->propagate(s.t, s.acc, s.gyro);
-    history_.push_back({propagator_->state(), propagator_->covariance()});
+  std::vector<ImuSample> samples;
+  {
+    std::lock_guard<std::recursive_mutex> lk(mu_);
+    for (const auto& s : imu_)
+      if (s.t > x.t) samples.push_back(s);
   }
+  ImuPropagator prop(noise_, gravity_);
+  prop.reset(x, P);
+  std::vector<HistoryEntry> fresh;
+  fresh.reserve(samples.size() + 1);
+  fresh.push_back({x, P});
+  for (const auto& s : samples) {
+    prop.propagate(s.t, s.acc, s.gyro);
+    fresh.push_back({prop.state(), prop.covariance()});
+  }
+  const sod_time_ns done = samples.empty() ? x.t : samples.back().t;
+  std::lock_guard<std::recursive_mutex> lk(mu_);
+  while (!history_.empty() && history_.back().state.t >= x.t) history_.pop_back();
+  history_.insert(history_.end(), fresh.begin(), fresh.end());
+  for (const auto& s : imu_) {
+    if (s.t <= done) continue;
+    prop.propagate(s.t, s.acc, s.gyro);
+    history_.push_back({prop.state(), prop.covariance()});
+  }
+  *propagator_ = prop;
 }
 
-void Estimator::update() {
-  std::lock_guard<std::recursive_mutex> lk(mu_);
-  if (!initialized_ || staged_.empty()) return;
-  commitStaged(last_imu_t_ - commit_lag_ns_);
-}
+void Estimator::update() { update(std::numeric_limits<sod_time_ns>::max()); }
 
 void Estimator::update(sod_time_ns horizon_cap) {
-  std::lock_guard<std::recursive_mutex> lk(mu_);
+  std::lock_guard<std::mutex> solving(solve_mu_);
+  std::unique_lock<std::recursive_mutex> lk(mu_);
   if (!initialized_ || staged_.empty()) return;
-  commitStaged(std::min(last_imu_t_ - commit_lag_ns_, horizon_cap));
+  commitStaged(std::min(last_imu_t_ - commit_lag_ns_, horizon_cap), lk);
 }
 
 void Estimator::finish() {
-  std::lock_guard<std::recursive_mutex> lk(mu_);
+  std::lock_guard<std::mutex> solving(solve_mu_);
+  std::unique_lock<std::recursive_mutex> lk(mu_);
   finished_ = true;
   if (!initialized_) return;
-  commitStaged(last_imu_t_);
+  commitStaged(last_imu_t_, lk);
+  if (!lk.owns_lock()) lk.lock();
   // What is still staged ends after the last IMU sample: no node can be predicted there. Each
   // such factor is counted as rejected, so submitted = accepted + rejected holds per plugin.
   for (const Staged& s : staged_)

@@ -19,7 +19,9 @@
 #include "core/imu/nav_state.h"
 #include "core/imu/preintegration.h"
 
+#include <atomic>
 #include <deque>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -67,7 +69,13 @@ class Estimator : public HostServices {
   explicit Estimator(const Deployment& deployment);
   ~Estimator() override;
 
-  // --- input (the runner's thread) -----------------------------------------------------------
+  // Threads: addImu, the HostServices and the state accessors may run on any threads at once;
+  // update()/finish() (the window solve) are serialised among themselves and hold the state lock
+  // only while they stage and place factors and while they splice their results in, never during
+  // the solve, the marginalisation or the covariance recovery, so IMU propagation, predictions
+  // and factor submission go on while the window is being solved.
+
+  // --- input ---------------------------------------------------------------------------------
   // One IMU sample. Out-of-order or non-finite samples are dropped and recorded as events.
   // Returns true when the sample advanced the IMU odometry (after initialisation).
   bool addImu(sod_time_ns t, const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro);
@@ -81,7 +89,8 @@ class Estimator : public HostServices {
 
   // --- state and outputs -----------------------------------------------------------------------
   bool initialized() const { return initialized_; }
-  sod_time_ns imuTime() const { return last_imu_t_; }
+  sod_time_ns imuTime() const { return last_imu_t_; }  // newest integrated sample (any thread)
+  sod_time_ns commitLagNs() const { return commit_lag_ns_; }
   NavState imuState() const;        // newest IMU-rate state
   Matrix15d imuCovariance() const;  // its covariance
   const std::vector<KeyframeRecord>& keyframes() const { return keyframes_; }
@@ -89,12 +98,17 @@ class Estimator : public HostServices {
   const std::vector<HealthEvent>& healthEvents() const { return events_; }
   // Copy of the events from index `first` on (thread-safe: plugins report from their threads).
   std::vector<HealthEvent> healthEventsFrom(size_t first) const;
+  // The reference: while no other thread uses the estimator (the end of a run, replay).
   const std::map<std::string, FactorCounts>& factorCounts() const { return counts_; }
+  std::map<std::string, FactorCounts> factorCountsCopy() const;  // any thread
   const std::map<std::string, TimingSeries>& timing() const { return timing_; }
   void addTiming(const std::string& module, double ms);
   void addEvent(sod_time_ns t, const std::string& module, const std::string& state,
                 const std::string& reason);
   uint64_t imuSamplesUsed() const { return imu_used_; }
+  // Tests: called on the solving thread just before each window solve, with no lock of the
+  // estimator's state held (a test holds a solve open to show what keeps running meanwhile).
+  void setSolveHook(std::function<void()> hook);
 
   // --- HostServices (any thread) --------------------------------------------------------------
   void log(const std::string& plugin, sod_log_level level, const std::string& message) override;
@@ -132,7 +146,9 @@ class Estimator : public HostServices {
   // Mahalanobis test against the IMU prediction. Returns false with the distance when gated.
   bool passesGate(const std::string& plugin, const sod_factor& f, const Eigen::MatrixXd& cov,
                   double* d2, double* bound);
-  void commitStaged(sod_time_ns horizon);
+  // Stages -> graph up to `horizon`; called with solve_mu_ and `lk` (on mu_) held. Solves when a
+  // factor went in, and then returns with `lk` released.
+  void commitStaged(sod_time_ns horizon, std::unique_lock<std::recursive_mutex>& lk);
   // weighting.shared_information: `cov` of `plugin`'s relative pose f discounted against the
   // reference plugin's accepted relative poses chained over [f.t0, f.t1] (within node_snap_ns
   // at every joint). Unchanged when no complete chain exists.
@@ -140,6 +156,7 @@ class Estimator : public HostServices {
                                             const Eigen::MatrixXd& cov);
   sod_time_ns nodeFor(sod_time_ns t, bool* created);
   void addToGraph(const std::string& plugin, const sod_factor& f, const Eigen::MatrixXd& cov);
+  // With solve_mu_ held and mu_ not held.
   void solveAndSlide();
   void repropagateFromNewestNode();
   Matrix15d timedCovariance(size_t i);  // graph_->covariance(i), timed as "covariance"
@@ -149,21 +166,26 @@ class Estimator : public HostServices {
   Deployment deployment_;
   ImuNoise noise_;
   double gravity_;
+  // mu_ guards everything below except what only the solving thread touches (graph_,
+  // reference_factors_), which solve_mu_ guards. Order: solve_mu_ before mu_.
   mutable std::recursive_mutex mu_;
+  mutable std::mutex solve_mu_;
+  std::function<void()> solve_hook_;
 
   // IMU buffer (for preintegration between arbitrary times) and IMU-odometry history.
   std::deque<ImuSample> imu_;
   std::deque<HistoryEntry> history_;
   std::unique_ptr<ImuPropagator> propagator_;
-  sod_time_ns last_imu_t_ = 0;
+  std::atomic<sod_time_ns> last_imu_t_{0};  // atomic: imuTime() is read without the lock
   bool have_imu_ = false;
   uint64_t imu_used_ = 0;
 
-  bool initialized_ = false;
+  std::atomic<bool> initialized_{false};
   bool finished_ = false;  // finish() ran: later factors cannot be placed
   sod_time_ns first_imu_t_ = 0;
   std::unique_ptr<SlidingWindowGraph> graph_;
   sod_time_ns newest_node_t_ = 0;
+  sod_time_ns oldest_node_t_ = 0;  // graph_->nodeTimes().front(), for addImu's IMU buffer
   std::map<std::string, sod_time_ns> last_node_by_plugin_;
 
   std::vector<Staged> staged_;

@@ -65,8 +65,10 @@ const std::string kFixType = "sensor_msgs/NavSatFix";
 const std::string kOdomType = "nav_msgs/Odometry";
 const std::string kTwistType = "geometry_msgs/TwistStamped";
 
-// Callback entry of the IMU sample being pushed on this thread (0: none), for the latency.
+// Arrival and callback entry of the IMU sample being pushed on this thread (0: none), for the
+// latency.
 thread_local int64_t t_imu_arrival_ns = 0;
+thread_local int64_t t_imu_callback_ns = 0;
 
 int64_t steadyNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch())
@@ -337,12 +339,16 @@ class LiveNode {
   InputQueue input_;
   std::thread worker_;
 
-  // Outputs and statistics.
+  // Outputs and statistics. The IMU thread takes only imu_stats_mu_ (after stats_mu_ where both
+  // are held), and only for the counters: nothing it waits for is held long.
   std::mutex stats_mu_;
-  LatencyHistogram latency_;
+  std::mutex imu_stats_mu_;
+  LatencyHistogram latency_;     // arrival -> odometry published
+  LatencyHistogram processing_;  // IMU callback entry -> odometry published
   uint64_t odometry_published_ = 0;
-  uint64_t keyframes_ = 0;
+  std::atomic<uint64_t> keyframes_{0};
   uint64_t resets_ = 0;
+  std::mutex path_mu_;  // the path is copied for each publication: not under stats_mu_
   std::deque<geometry_msgs::PoseStamped> path_;
   Clock::time_point last_path_publish_{};
   std::vector<rt::HealthEvent> events_;  // the node's own and the pipeline's, capped
@@ -501,6 +507,9 @@ void LiveNode::resetPipeline(const std::string& reason, int64_t new_t) {
   {
     std::lock_guard<std::mutex> sk(stats_mu_);
     ++resets_;
+  }
+  {
+    std::lock_guard<std::mutex> pk(path_mu_);
     path_.clear();
   }
   lk.unlock();
@@ -510,6 +519,7 @@ void LiveNode::resetPipeline(const std::string& reason, int64_t new_t) {
 }
 
 void LiveNode::onImuMessage(Topic* t, const ros::MessageEvent<const ShapeShifter>& ev) {
+  const int64_t callback = steadyNs();
   const int64_t arrival = imu_queue_.popArrival();
   ++t->received;
   if (!checkType(*t, ev)) return;
@@ -552,8 +562,10 @@ void LiveNode::onImuMessage(Topic* t, const ros::MessageEvent<const ShapeShifter
   {
     std::shared_lock<std::shared_mutex> lk(push_mu_);
     t_imu_arrival_ns = arrival;
+    t_imu_callback_ns = callback;
     pipeline_->pushImu(t->sensor, m.t, m.imu.gyro, m.imu.acc);
     t_imu_arrival_ns = 0;
+    t_imu_callback_ns = 0;
   }
   ++t->pushed;
 }
@@ -695,9 +707,11 @@ void LiveNode::publishState(const rt::ImuState& s) {
     tf_->sendTransform(tf);
   }
   const int64_t arrival = t_imu_arrival_ns > 0 ? t_imu_arrival_ns : s.arrival_steady_ns;
-  std::lock_guard<std::mutex> lk(stats_mu_);
+  const int64_t now = steadyNs();
+  std::lock_guard<std::mutex> lk(imu_stats_mu_);
   ++odometry_published_;
-  if (arrival > 0) latency_.add(steadyNs() - arrival);
+  if (arrival > 0) latency_.add(now - arrival);
+  if (t_imu_callback_ns > 0) processing_.add(now - t_imu_callback_ns);
 }
 
 void LiveNode::onKeyframe(const rt::Keyframe& k) {
@@ -712,9 +726,9 @@ void LiveNode::onKeyframe(const rt::Keyframe& k) {
   p.pose.orientation.z = k.state.q_WB[2];
   p.pose.orientation.w = k.state.q_WB[3];
   nav_msgs::Path path;
+  ++keyframes_;
   {
-    std::lock_guard<std::mutex> lk(stats_mu_);
-    ++keyframes_;
+    std::lock_guard<std::mutex> lk(path_mu_);
     path_.push_back(p);
     while (path_.size() > ros_.path_max_poses) path_.pop_front();
     // The whole path goes out at most twice a second: it grows with the run.
@@ -859,11 +873,14 @@ void LiveNode::publishDiagnostics() {
     kv(s, "imu_received", std::to_string(imu_topic_->received.load()));
     kv(s, "imu_dropped_duplicate", std::to_string(imu_duplicates_.load()));
     kv(s, "imu_dropped_out_of_order", std::to_string(imu_out_of_order_.load()));
-    kv(s, "odometry_published", std::to_string(odometry_published_));
     kv(s, "keyframes", std::to_string(keyframes_));
     kv(s, "resets", std::to_string(resets_));
-    kv(s, "latency_median_ms", fmt(latency_.quantileMs(0.5), 4));
-    kv(s, "latency_p99_ms", fmt(latency_.quantileMs(0.99), 4));
+    {
+      std::lock_guard<std::mutex> ik(imu_stats_mu_);
+      kv(s, "odometry_published", std::to_string(odometry_published_));
+      kv(s, "latency_median_ms", fmt(latency_.quantileMs(0.5), 4));
+      kv(s, "latency_p99_ms", fmt(latency_.quantileMs(0.99), 4));
+    }
     a.status.push_back(s);
   }
   for (auto& t : topics_) {
@@ -913,15 +930,24 @@ void LiveNode::publishDiagnostics() {
 std::string LiveNode::liveReport() {
   json live;
   std::lock_guard<std::mutex> lk(stats_mu_);
-  live["latency_ms"] = {{"from", "IMU message handed over by roscpp (arrival)"},
-                        {"to", "return of the odometry (and TF) publish"},
-                        {"samples", latency_.count()},
-                        {"median", latency_.quantileMs(0.5)},
-                        {"p99", latency_.quantileMs(0.99)},
-                        {"max", latency_.maxMs()},
-                        {"mean", latency_.meanMs()}};
-  live["odometry_published"] = odometry_published_;
-  live["keyframes_published"] = keyframes_;
+  {
+    std::lock_guard<std::mutex> ik(imu_stats_mu_);
+    live["latency_ms"] = {{"from", "IMU message handed over by roscpp (arrival)"},
+                          {"to", "return of the odometry (and TF) publish"},
+                          {"samples", latency_.count()},
+                          {"median", latency_.quantileMs(0.5)},
+                          {"p99", latency_.quantileMs(0.99)},
+                          {"max", latency_.maxMs()},
+                          {"mean", latency_.meanMs()}};
+    // The part of it spent in the IMU callback (the rest is the wait for the IMU thread).
+    live["imu_callback_ms"] = {
+        {"from", "entry of the IMU callback"}, {"to", "return of the odometry (and TF) publish"},
+        {"samples", processing_.count()},      {"median", processing_.quantileMs(0.5)},
+        {"p99", processing_.quantileMs(0.99)}, {"max", processing_.maxMs()},
+        {"mean", processing_.meanMs()}};
+    live["odometry_published"] = odometry_published_;
+  }
+  live["keyframes_published"] = keyframes_.load();
   live["products_published"] = products_published_.load();
   live["resets"] = resets_;
   live["imu"] = {{"topic", imu_topic_->name},
@@ -1065,6 +1091,7 @@ int LiveNode::run() {
   }
   {
     std::lock_guard<std::mutex> lk(stats_mu_);
+    std::lock_guard<std::mutex> ik(imu_stats_mu_);
     out_ << "superodom ros: " << imu_topic_->received.load() << " IMU messages ("
          << imu_duplicates_.load() << " duplicate, " << imu_out_of_order_.load()
          << " out of order dropped), " << odometry_published_ << " odometry published, "

@@ -19,11 +19,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-int64_t steadyNowNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch())
-      .count();
-}
-
 double msSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
@@ -215,11 +210,12 @@ struct Pipeline::Services : public HostServices {
 
 class Pipeline::Worker {
  public:
-  // `call` hands one measurement to the worker's plugin; `done` is called after each
-  // measurement with its stamp (the pipeline's in-flight count).
+  // `call` hands one measurement to the worker's plugin (Pipeline::callPlugin, contained);
+  // the worker tells `pipeline` after each measurement (its in-flight count) and asks it before
+  // each whether the plugin is too far behind to process it.
   Worker(std::function<void(const Measurement&)> call, Estimator* est, std::string name,
-         std::function<void(sod_time_ns)> done)
-      : call_(std::move(call)), est_(est), name_(std::move(name)), done_(std::move(done)) {
+         Pipeline* pipeline)
+      : call_(std::move(call)), est_(est), name_(std::move(name)), pipeline_(pipeline) {
     thread_ = std::thread([this] { loop(); });
   }
   ~Worker() { close(); }
@@ -258,21 +254,23 @@ class Pipeline::Worker {
       // Nothing may escape a worker thread (it would call std::terminate): a failure of the
       // plugin or of the bookkeeping becomes a health event.
       try {
-        call_(*m);
+        if (!pipeline_->skipBehind(name_, *m)) call_(*m);
       } catch (const std::exception& e) {
         est_->addEvent(m->t, name_, "failed", std::string("worker: ") + e.what());
       } catch (...) {
         est_->addEvent(m->t, name_, "failed", "worker: unknown exception");
       }
-      done_(m->t);
-      std::lock_guard<std::mutex> lk(mu_);
-      busy_ = false;
+      {
+        std::lock_guard<std::mutex> lk(mu_);
+        busy_ = false;
+      }
+      pipeline_->workerDone(m->t);
     }
   }
   std::function<void(const Measurement&)> call_;
   Estimator* est_;
   std::string name_;
-  std::function<void(sod_time_ns)> done_;
+  Pipeline* pipeline_;
   std::thread thread_;
   std::mutex mu_;
   std::condition_variable cv_;
@@ -339,6 +337,7 @@ std::string fmtS(sod_time_ns ns) {
 struct Pipeline::Pending {
   sod_time_ns release;
   uint64_t sequence;
+  uint64_t after_imu;  // IMU samples pushed before it (imu_count_ then)
   std::shared_ptr<const Measurement> m;
   bool operator>(const Pending& o) const {
     return release != o.release ? release > o.release : sequence > o.sequence;
@@ -356,6 +355,7 @@ Pipeline::Pipeline(const Deployment& deployment, const PipelineOptions& options)
 
 Pipeline::~Pipeline() {
   try {
+    stopCore();
     teardown();
   } catch (...) {
     // A plugin failing to stop during destruction has nobody left to tell.
@@ -425,7 +425,7 @@ void Pipeline::stopPlugins() {
 void Pipeline::startPlugins() {
   for (auto& p : plugins_) p->start();
   startWorkers();
-  last_solve_steady_ns_ = steadyNowNs();
+  startCore();
 }
 
 std::vector<std::string> Pipeline::inputSensors() const {
@@ -492,11 +492,145 @@ void Pipeline::startWorkers() {
   for (size_t i = 0; i < plugins_.size(); ++i)
     workers_.push_back(std::make_unique<Worker>(
         [this, i](const Measurement& m) { callPlugin(i, m); }, estimator_.get(),
-        plugins_[i]->name(), [this](sod_time_ns t) {
-          std::lock_guard<std::mutex> lk(in_flight_mu_);
-          auto it = in_flight_.find(t);
-          if (it != in_flight_.end()) in_flight_.erase(it);
-        }));
+        plugins_[i]->name(), this));
+}
+
+void Pipeline::workerDone(sod_time_ns t) {
+  std::lock_guard<std::mutex> lk(in_flight_mu_);
+  auto it = in_flight_.find(t);
+  if (it != in_flight_.end()) in_flight_.erase(it);
+  if (in_flight_.empty()) idle_cv_.notify_all();
+}
+
+bool Pipeline::skipBehind(const std::string& plugin, const Measurement& m) {
+  if (m.kind == SOD_MEAS_IMU) return false;
+  // A plugin slower than its input would otherwise fall further behind for good: what it gets
+  // this long after the IMU has passed is skipped (its factors could no longer hold the window
+  // back, kMaxCommitHoldNs) so that it gets back to the present. Counted, with a health event
+  // when it starts and when it ends.
+  const sod_time_ns imu = estimator_->imuTime();
+  const bool behind = imu - m.t > kMaxCommitHoldNs;
+  std::lock_guard<std::mutex> lk(stats_mu_);
+  bool& was = behind_[plugin];
+  if (behind) {
+    ++core_stats_.skipped_behind[plugin];
+    if (!was)
+      estimator_->addEvent(m.t, "pipeline", "degraded",
+                           "plugin " + plugin + " gets measurements more than " +
+                               std::to_string(kMaxCommitHoldNs / 1000000) +
+                               " ms behind the IMU (it cannot keep up, or they arrived late): "
+                               "skipped until it catches up");
+  } else if (was) {
+    estimator_->addEvent(m.t, "pipeline", "ok", "plugin " + plugin + " caught up");
+  }
+  was = behind;
+  return behind;
+}
+
+Pipeline::CoreStats Pipeline::coreStats() const {
+  std::lock_guard<std::mutex> lk(stats_mu_);
+  return core_stats_;
+}
+
+void Pipeline::startCore() {
+  if (!stepped() || core_.joinable()) return;
+  core_stop_ = false;
+  core_ = std::thread([this] { coreLoop(); });
+}
+
+void Pipeline::stopCore() {
+  if (!core_.joinable()) return;
+  {
+    std::lock_guard<std::mutex> lk(mu_);
+    core_stop_ = true;
+  }
+  core_cv_.notify_all();
+  core_.join();
+}
+
+void Pipeline::waitForWorkers() {
+  std::unique_lock<std::mutex> lk(in_flight_mu_);
+  while (!in_flight_.empty()) {
+    // A plugin this far behind the IMU no longer holds the core back (commitCap then commits
+    // without waiting for it, and its worker skips what is too old).
+    if (estimator_->imuTime() - *in_flight_.begin() > kMaxCommitHoldNs) return;
+    idle_cv_.wait_for(lk, std::chrono::milliseconds(10));
+  }
+}
+
+void Pipeline::coreLoop() {
+  // One step per integrated IMU sample, in order, as push() does in replay: the sample to the
+  // plugins that consume it, then the measurements its stamp releases among those pushed before
+  // it; the workers process them; then the window commits up to the step's horizon and solves.
+  // What a step releases therefore depends only on the order of the pushes, not on when the core
+  // gets to it. The pushing threads meanwhile integrate and emit newer samples: only the core
+  // waits for the plugins and the solve.
+  struct Work {
+    sod_time_ns t = 0;
+    std::vector<std::shared_ptr<const Measurement>> deliver;
+    sod_time_ns pending_cap = INT64_MAX;
+    size_t steps = 0;
+  };
+  for (;;) {
+    std::vector<Work> work;
+    {
+      std::unique_lock<std::mutex> lk(mu_);
+      core_cv_.wait(lk, [&] { return core_stop_ || !steps_.empty(); });
+      if (steps_.empty()) return;
+      std::deque<Step> steps;
+      steps.swap(steps_);
+      // Behind by more than kMaxCoreLagNs (a slow solve, a plugin that took long): the queued
+      // samples are stepped together, with one solve, so the core gets back to the present.
+      const sod_time_ns lag = steps.back().t - steps.front().t;
+      const bool merge = lag > kMaxCoreLagNs;
+      for (Step& st : steps) {
+        if (work.empty() || !merge) work.emplace_back();
+        Work& w = work.back();
+        w.t = st.t;
+        ++w.steps;
+        if (st.imu) w.deliver.push_back(std::move(st.imu));
+        // Released: pushed before this sample, and passed by it; in (release, push) order.
+        std::vector<Pending> out;
+        for (size_t i = 0; i < pending_.size();) {
+          if (pending_[i].after_imu < st.seq && pending_[i].release <= st.t) {
+            out.push_back(std::move(pending_[i]));
+            pending_[i] = std::move(pending_.back());
+            pending_.pop_back();
+          } else {
+            ++i;
+          }
+        }
+        std::sort(out.begin(), out.end(), [](const Pending& a, const Pending& b) { return b > a; });
+        for (auto& p : out) w.deliver.push_back(std::move(p.m));
+        w.pending_cap = INT64_MAX;
+        for (const auto& p : pending_)
+          if (p.after_imu < st.seq) w.pending_cap = std::min(w.pending_cap, p.m->t - 1);
+      }
+      std::make_heap(pending_.begin(), pending_.end(), std::greater<Pending>());
+      std::lock_guard<std::mutex> sl(stats_mu_);
+      core_stats_.max_lag_s = std::max(core_stats_.max_lag_s, static_cast<double>(lag) * 1e-9);
+      if (merge) core_stats_.merged_steps += steps.size();
+    }
+    for (Work& w : work) {
+      try {
+        step_t_ = w.t;
+        for (const auto& m : w.deliver) deliver(m);
+        if (!w.deliver.empty()) waitForWorkers();
+        estimator_->update(std::min(w.t - estimator_->commitLagNs(), commitCap(w.pending_cap)));
+        emitNewOutputs();
+      } catch (const std::exception& e) {
+        // Nothing may escape the core thread: the failure is a health event, the IMU odometry
+        // goes on.
+        estimator_->addEvent(w.t, "pipeline", "failed", std::string("core: ") + e.what());
+      }
+      std::lock_guard<std::mutex> sl(stats_mu_);
+      core_stats_.steps += w.steps;
+    }
+  }
+}
+
+sod_time_ns Pipeline::stepTime() const {
+  return stepped() ? step_t_.load() : estimator_->imuTime();
 }
 
 void Pipeline::callPlugin(size_t i, const Measurement& m) {
@@ -645,27 +779,32 @@ std::string Pipeline::pluginCallsJson() const {
 }
 
 void Pipeline::recordSubmissionLag(const std::string& plugin, sod_time_ns t1) {
-  const sod_time_ns lag = std::max<sod_time_ns>(0, estimator_->imuTime() - t1);
+  const sod_time_ns lag = std::max<sod_time_ns>(0, stepTime() - t1);
   std::lock_guard<std::mutex> lk(in_flight_mu_);
   auto& recent = submission_lags_[plugin];
   recent.push_back(lag);
   if (recent.size() > kLagMemory) recent.pop_front();
 }
 
-sod_time_ns Pipeline::commitCap() {
+sod_time_ns Pipeline::pendingCap() const {
   sod_time_ns cap = INT64_MAX;
+  for (const auto& p : pending_) cap = std::min(cap, p.m->t - 1);
+  return cap;
+}
+
+sod_time_ns Pipeline::commitCap(sod_time_ns pending_cap) {
+  sod_time_ns cap = pending_cap;
   {
     std::lock_guard<std::mutex> lk(in_flight_mu_);
-    if (!in_flight_.empty()) cap = *in_flight_.begin() - 1;
+    if (!in_flight_.empty()) cap = std::min(cap, *in_flight_.begin() - 1);
     // A plugin that hands its factors over some time after their stamp (a sliding-window
     // VIO emits a keyframe's factor frames later) holds the window back by the longest such
     // delay among its recent factors, plus a margin.
     for (const auto& [plugin, recent] : submission_lags_)
       if (!recent.empty())
-        cap = std::min(cap, estimator_->imuTime() -
-                                *std::max_element(recent.begin(), recent.end()) - kLagMarginNs);
+        cap = std::min(cap,
+                       stepTime() - *std::max_element(recent.begin(), recent.end()) - kLagMarginNs);
   }
-  for (const auto& p : pending_) cap = std::min(cap, p.m->t - 1);
   // A plugin that is this far behind the IMU no longer holds the window: its late factors are
   // rejected (counted as "late") rather than the estimate waiting for it without bound.
   const sod_time_ns floor = estimator_->imuTime() - kMaxCommitHoldNs;
@@ -737,6 +876,16 @@ void Pipeline::push(Measurement m, int64_t arrival_steady_ns) {
       callbacks_.imu_state(estimator_->imuState(), estimator_->imuCovariance(), gyro,
                            arrival_steady_ns);
     const sod_time_ns t = m.t;
+    if (stepped()) {
+      // The core thread takes it from here (coreLoop); estimator_->addImu dropped a sample
+      // that went backwards, and the core's steps only go forward.
+      if (!steps_.empty() && t <= steps_.back().t) return;
+      steps_.push_back(
+          {t, imu_count_,
+           routes_.count(m.sensor) ? std::make_shared<const Measurement>(std::move(m)) : nullptr});
+      core_cv_.notify_one();
+      return;
+    }
     if (routes_.count(m.sensor)) deliver(std::make_shared<const Measurement>(std::move(m)));
     releasePending(t);
     if (!realtime_) {
@@ -747,13 +896,7 @@ void Pipeline::push(Measurement m, int64_t arrival_steady_ns) {
       // updates per IMU sample, as wall time no longer paces anything.
       for (auto& w : workers_)
         while (w->backlog() > 0) std::this_thread::sleep_for(std::chrono::microseconds(20));
-      estimator_->update(commitCap());
-    } else if (steadyNowNs() - last_solve_steady_ns_ >= 20'000'000) {
-      // Real time: the core solves small batches at its own rate, whatever the plugins do,
-      // but never commits past a measurement a plugin is still working on (its factors would
-      // arrive late and be lost).
-      estimator_->update(commitCap());
-      last_solve_steady_ns_ = steadyNowNs();
+      estimator_->update(commitCap(pendingCap()));
     }
     emitNewOutputs();
     return;
@@ -768,14 +911,19 @@ void Pipeline::push(Measurement m, int64_t arrival_steady_ns) {
   const sod_time_ns lookahead =
       static_cast<sod_time_ns>(deployment_.estimator.imu_lookahead_s * 1e9);
   const sod_time_ns release = m.t + span + lookahead;
-  pending_.push_back({release, sequence_++, std::make_shared<const Measurement>(std::move(m))});
+  pending_.push_back(
+      {release, sequence_++, imu_count_, std::make_shared<const Measurement>(std::move(m))});
   std::push_heap(pending_.begin(), pending_.end(), std::greater<Pending>());
 }
 
 void Pipeline::finish() {
+  {
+    std::lock_guard<std::mutex> lk(mu_);
+    if (finished_ || !started_) return;
+    finished_ = true;  // later pushes are ignored
+  }
+  stopCore();  // steps what is queued first
   std::lock_guard<std::mutex> lk(mu_);
-  if (finished_ || !started_) return;
-  finished_ = true;
   releasePending(INT64_MAX);
   for (auto& w : workers_) w->close();
   estimator_->update();
@@ -786,9 +934,15 @@ void Pipeline::finish() {
 }
 
 void Pipeline::reset(const std::string& reason) {
+  {
+    std::lock_guard<std::mutex> lk(mu_);
+    steps_.clear();  // the previous run's: not stepped
+  }
+  stopCore();
   std::lock_guard<std::mutex> lk(mu_);
   teardown();
   pending_.clear();
+  steps_.clear();
   for (const auto& e : estimator_->healthEvents()) earlier_events_.push_back(e);
   ++resets_;
   HealthEvent ev{last_t_, "pipeline", "degraded", "reset: " + reason};

@@ -3,9 +3,12 @@
 // subscriptions, and the public embedding API (superodom/runtime.hpp) wraps it.
 //
 // Threads (docs/architecture.md, "Execution modes"): push() runs on the caller's thread and is
-// serialised by one mutex. In replay every plugin call and every solve happens inside push();
-// in real time each plugin instance has a worker thread with its own queue, and push() only
-// integrates the IMU, hands measurements to the workers and solves every 20 ms of wall time.
+// serialised by one mutex. In replay every plugin call and every solve happens inside push().
+// In real time each plugin instance has a worker thread with its own queue; paced (rate > 0),
+// push() only integrates the IMU sample and emits its state, and the core thread follows the IMU
+// one sample (step) at a time as replay does: it releases the measurements the IMU has passed to
+// the workers, waits for them, and solves; with backpressure (rate 0) push() does all of that
+// itself.
 #pragma once
 
 #include "core/config/deployment.h"
@@ -13,6 +16,8 @@
 #include "core/estimator/outputs.h"
 #include "core/io/measurement.h"
 
+#include <atomic>
+#include <condition_variable>
 #include <cstdint>
 #include <deque>
 #include <functional>
@@ -21,6 +26,7 @@
 #include <mutex>
 #include <set>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace superodom {
@@ -80,7 +86,17 @@ class Pipeline {
   void requireStreamKinds(const Source& source) const;
 
   void setCallbacks(PipelineCallbacks callbacks);  // before start()
-  void start();                                    // starts the plugins
+  // Real time: the core's counters (the core thread's steps behind the IMU).
+  struct CoreStats {
+    uint64_t steps = 0;         // IMU samples the core has stepped through (done)
+    uint64_t merged_steps = 0;  // of them, stepped together because the core was behind
+    double max_lag_s = 0;       // the most IMU time the core was behind the newest sample
+    // Measurements a plugin's worker skipped because they were more than kMaxCommitHoldNs
+    // behind the IMU (the plugin could not keep up), by plugin.
+    std::map<std::string, uint64_t> skipped_behind;
+  };
+  CoreStats coreStats() const;
+  void start();  // starts the plugins
   // One measurement on the host clock. Replay: time-ordered input expected.
   void push(Measurement m, int64_t arrival_steady_ns = 0);
   // End of input: deliver pending, commit, solve, flush the window, stop the plugins.
@@ -111,7 +127,7 @@ class Pipeline {
  private:
   struct Pending;
   struct PluginRun;  // one plugin instance's containment state (pipeline.cpp)
-  void build();     // estimator + plugins + routes (+ workers once started)
+  void build();         // estimator + plugins + routes (+ workers once started)
   void teardown();      // workers closed, plugins stopped and destroyed
   void stopPlugins();   // each plugin's stop(); a failure becomes a health event
   void startPlugins();  // each plugin's start(), then the real-time workers
@@ -127,8 +143,22 @@ class Pipeline {
   void releasePending(sod_time_ns up_to);
   void startWorkers();
   // Real time: the newest time the window may commit (just before the oldest measurement still
-  // pending or in a plugin's hands), but no further behind the IMU than kMaxCommitHoldNs.
-  sod_time_ns commitCap();
+  // pending, `pending_cap`, or in a plugin's hands), but no further behind the IMU than
+  // kMaxCommitHoldNs.
+  sod_time_ns commitCap(sod_time_ns pending_cap);
+  sod_time_ns pendingCap() const;  // with mu_ held
+  // Real time, paced: the core thread's loop; its start and stop (the queued steps are run
+  // first).
+  bool stepped() const { return realtime_ && options_.rate > 0; }
+  void coreLoop();
+  void startCore();
+  void stopCore();
+  // Until no measurement is in a plugin's hands, or the oldest is kMaxCommitHoldNs behind.
+  void waitForWorkers();
+  void workerDone(sod_time_ns t);
+  bool skipBehind(const std::string& plugin, const Measurement& m);  // a worker's check
+  // The core steps the queued samples together when it is this far behind the newest one.
+  static constexpr sod_time_ns kMaxCoreLagNs = 500'000'000;
   // Real time: how far behind the IMU each plugin's recent factors arrived.
   void recordSubmissionLag(const std::string& plugin, sod_time_ns t1);
   static constexpr sod_time_ns kMaxCommitHoldNs = 2'000'000'000;
@@ -140,6 +170,22 @@ class Pipeline {
   PipelineCallbacks callbacks_;
   bool realtime_ = false;
   std::mutex mu_;
+  struct Step {
+    sod_time_ns t;
+    uint64_t seq;                            // imu_count_ with this sample
+    std::shared_ptr<const Measurement> imu;  // the sample, when a plugin consumes the IMU
+  };
+  // The IMU time the plugins and the core work at: the core's step (stepped), else the newest
+  // sample.
+  sod_time_ns stepTime() const;
+  std::atomic<sod_time_ns> step_t_{0};
+  std::deque<Step> steps_;  // integrated samples the core has not stepped yet (mu_)
+  std::condition_variable core_cv_;
+  std::thread core_;
+  bool core_stop_ = false;
+  mutable std::mutex stats_mu_;
+  CoreStats core_stats_;
+  std::map<std::string, bool> behind_;  // by plugin: skipping (stats_mu_)
   std::unique_ptr<Services> services_;
   std::unique_ptr<Estimator> estimator_;
   std::vector<std::unique_ptr<PluginHandle>> plugins_;
@@ -153,9 +199,9 @@ class Pipeline {
   size_t events_emitted_ = 0;
   std::vector<HealthEvent> earlier_events_;
   sod_time_ns first_t_ = 0, last_t_ = 0;
-  int64_t last_solve_steady_ns_ = 0;
   bool started_ = false, finished_ = false;
   std::mutex in_flight_mu_;
+  std::condition_variable idle_cv_;       // in_flight_ became empty
   std::multiset<sod_time_ns> in_flight_;  // stamps handed to workers, not yet processed
   std::map<std::string, std::deque<sod_time_ns>> submission_lags_;
   bool holding_too_long_ = false;

@@ -335,7 +335,7 @@ uint64_t Pipeline::keyframeCount() const {
 
 std::vector<FactorCounts> Pipeline::factorCounts() const {
   std::vector<FactorCounts> out;
-  for (const auto& [name, c] : impl_->pipeline->estimator().factorCounts()) {
+  for (const auto& [name, c] : impl_->pipeline->estimator().factorCountsCopy()) {
     FactorCounts f;
     f.plugin = name;
     f.submitted = c.submitted;

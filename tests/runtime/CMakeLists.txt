@@ -2,3 +2,6 @@ superodom_add_test(test_runtime_api SOURCES test_runtime_api.cpp
   LIBS superodom::runtime superodom_io superodom_config LABELS integration TIMEOUT 600)
 add_dependencies(test_runtime_api superodom superodom_plugin_lidar superodom_plugin_visual)
 superodom_add_test(test_map_accumulator SOURCES test_map_accumulator.cpp LIBS superodom_pipeline)
+superodom_add_test(test_pipeline_realtime SOURCES test_pipeline_realtime.cpp
+  LIBS superodom_pipeline Threads::Threads)
+add_dependencies(test_pipeline_realtime superodom_plugin_wheel)

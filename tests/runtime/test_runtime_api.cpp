@@ -236,10 +236,10 @@ TEST_F(RuntimeApi, PollingDeliversTheSameOutputsInOrder) {
 
 // Real time, as a live node runs it: the IMU on one thread, the other sensors on another.
 // speedup 0: as fast as possible with backpressure (Options::rate 0); otherwise the input is
-// paced at `speedup` times real time and the core solves every 20 ms of wall time without
-// waiting for the plugins. lidar_latency_s: how long after its stamp (in IMU time) a sweep
-// arrives (a driver publishes a sweep after it has been recorded); camera frames arrive 30 ms
-// after theirs. Returns the factor counts.
+// paced at `speedup` times real time and the core thread steps behind the IMU.
+// lidar_latency_s: how long after its stamp (in IMU time) a sweep arrives (a driver publishes a
+// sweep after it has been recorded); camera frames arrive 30 ms after theirs. Returns the factor
+// counts.
 std::vector<runtime::FactorCounts> realTime(const std::string& config_name,
                                             const std::string& bag_path, double speedup,
                                             double lidar_latency_s) {
@@ -337,11 +337,14 @@ TEST_F(RuntimeApi, RealTimeWithBackpressureFromTwoThreads) {
 // arrive 0.45 s after their stamp (beyond the 0.3 s commit lag, while the camera's factors
 // already reach further) still get their factors in. (The VIO's own "late" rejections, one in
 // replay too, are image-time factors whose t0 fell between two nodes once its neighbour moved
-// onto the sweep stamps; no waiting helps those, so only the LiDAR's count is checked.)
+// onto the sweep stamps; no waiting helps those, so only the LiDAR's count is checked.) At 1x:
+// faster, the two plugins and the solves need more than this 2-core machine has under load
+// (sim_full replays at 0.7x real time there), and the core then steps behind the IMU in merged
+// steps and skips what is too old (test_pipeline_realtime), which is not what this test is about.
 TEST_F(RuntimeApi, RealTimePacedWithALateLidarLosesNoLidarFactor) {
   // Replay accepts 49 of the 59 LiDAR factors here.
   bool seen = false;
-  for (const auto& fc : realTime("sim_full", bag(), 4, 0.45)) {
+  for (const auto& fc : realTime("sim_full", bag(), 1, 0.45)) {
     if (fc.plugin != "lio") continue;
     seen = true;
     EXPECT_GE(fc.accepted, 45u) << describe(fc);

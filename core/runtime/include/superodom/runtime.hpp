@@ -20,12 +20,14 @@
 // Modes (the deployment's estimator.mode, or Options::mode):
 //  - "replay": every push is processed to completion on the pushing thread, plugins included;
 //    outputs are byte-identical run to run. Pushes must come in non-decreasing time.
-//  - "realtime": each plugin runs on its own worker thread; the core solves what has been
-//    submitted every 20 ms of wall time (or after every IMU sample when Options::rate is 0,
-//    with the input waiting for the plugins). IMU-rate states are emitted from the pushing
-//    thread as soon as the sample has been integrated.
-// Callbacks run on the thread that produced the output (the pushing thread, or a plugin's
-// worker for products); they must not call back into the pipeline and should return quickly.
+//  - "realtime": each plugin runs on its own worker thread. IMU-rate states are emitted from the
+//    pushing thread as soon as the sample has been integrated; a core thread follows the IMU
+//    sample by sample as replay does (releases the measurements the IMU has passed to the
+//    plugins, waits for them, solves), so a push never waits for a solve. With Options::rate 0
+//    the pushing thread does that work itself and the input waits for the plugins.
+// Callbacks run on the thread that produced the output (IMU states on the pushing thread,
+// keyframes and health events on the core thread in real time, products on a plugin's worker);
+// they must not call back into the pipeline and should return quickly.
 // Every push*() is thread-safe: the pipeline serialises them.
 #ifndef SUPERODOM_RUNTIME_HPP
 #define SUPERODOM_RUNTIME_HPP
