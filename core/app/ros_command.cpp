@@ -20,8 +20,8 @@ void registerRos(CLI::App& app, int* exit_code) {
   cmd->add_option("--mode", opt.mode, "realtime (default) or replay (every push to completion)")
       ->check(CLI::IsMember({"replay", "realtime"}));
   cmd->add_flag("--wait-for-plugins", opt.wait_for_plugins,
-                "Each IMU sample waits for the plugins and the core solves after every sample "
-                "(deterministic; latency includes the plugins' processing)");
+                "Each IMU sample waits for the plugins and the solve on the IMU thread "
+                "(latency includes the plugins' processing and the solve)");
   cmd->add_option("--master-timeout", opt.master_timeout_s,
                   "Seconds to wait for the ROS master (default: source.master_timeout_s)")
       ->check(CLI::NonNegativeNumber);

@@ -159,6 +159,7 @@ bool Estimator::addImu(sod_time_ns t, const Eigen::Vector3d& acc, const Eigen::V
 
   if (!initialized_) {
     tryInitialize();
+    if (initialized_) init_sample_t_ = t;
     return initialized_;
   }
   const auto t0 = std::chrono::steady_clock::now();
@@ -359,7 +360,12 @@ void Estimator::log(const std::string& plugin, sod_log_level level, const std::s
 }
 
 sod_status Estimator::predictState(const std::string&, sod_time_ns t, sod_imu_state* out) {
+  return predictStateAsOf(std::numeric_limits<sod_time_ns>::max(), t, out);
+}
+
+sod_status Estimator::predictStateAsOf(sod_time_ns as_of, sod_time_ns t, sod_imu_state* out) {
   std::lock_guard<std::recursive_mutex> lk(mu_);
+  if (!initializedAsOfLocked(as_of)) return SOD_UNAVAILABLE;
   NavState x;
   Matrix15d P;
   if (!predictLocked(t, &x, &P)) return SOD_UNAVAILABLE;
@@ -381,12 +387,18 @@ sod_status Estimator::predictState(const std::string&, sod_time_ns t, sod_imu_st
 
 sod_status Estimator::preintegrate(const std::string&, sod_time_ns t0, sod_time_ns t1,
                                    sod_imu_delta* out) {
+  return preintegrateAsOf(std::numeric_limits<sod_time_ns>::max(), t0, t1, out);
+}
+
+sod_status Estimator::preintegrateAsOf(sod_time_ns as_of, sod_time_ns t0, sod_time_ns t1,
+                                       sod_imu_delta* out) {
   std::lock_guard<std::recursive_mutex> lk(mu_);
   if (!(t0 < t1)) return SOD_INVALID_ARGUMENT;
   if (imu_.empty() || t0 < imu_.front().t || t1 > imu_.back().t) return SOD_UNAVAILABLE;
   const NavState x = propagator_->state();
-  const Eigen::Vector3d ba = initialized_ ? x.b_a : Eigen::Vector3d::Zero();
-  const Eigen::Vector3d bg = initialized_ ? x.b_g : Eigen::Vector3d::Zero();
+  const bool init = initializedAsOfLocked(as_of);
+  const Eigen::Vector3d ba = init ? x.b_a : Eigen::Vector3d::Zero();
+  const Eigen::Vector3d bg = init ? x.b_g : Eigen::Vector3d::Zero();
   try {
     const ImuPreintegration pre =
         ImuPreintegration::fromSamples(samplesCovering(t0, t1), t0, t1, ba, bg, noise_);
@@ -421,6 +433,11 @@ sod_status Estimator::preintegrate(const std::string&, sod_time_ns t0, sod_time_
 }
 
 sod_status Estimator::submitFactor(const std::string& plugin, const sod_factor& factor) {
+  return submitFactorAsOf(std::numeric_limits<sod_time_ns>::max(), plugin, factor);
+}
+
+sod_status Estimator::submitFactorAsOf(sod_time_ns as_of, const std::string& plugin,
+                                       const sod_factor& factor) {
   std::lock_guard<std::recursive_mutex> lk(mu_);
   auto& c = counts_[plugin];
   ++c.submitted;
@@ -428,7 +445,7 @@ sod_status Estimator::submitFactor(const std::string& plugin, const sod_factor& 
     rejectLocked(plugin, "after_input_end", factor.t1, "submitted after the end of the run");
     return SOD_UNAVAILABLE;
   }
-  if (!initialized_) {
+  if (!initializedAsOfLocked(as_of)) {
     rejectLocked(plugin, "before_init", factor.t1, "");
     return SOD_UNAVAILABLE;
   }

@@ -123,6 +123,15 @@ class Estimator : public HostServices {
   sod_status getExtrinsic(const std::string& plugin, const std::string& sensor,
                           sod_pose* T_B_S) override;
 
+  // The same three for a caller that works at IMU time `as_of` while the IMU odometry may be
+  // ahead of it (the real-time core's step): the estimator counts as initialised only from the
+  // sample it was initialised at on, as in replay at that step.
+  sod_status predictStateAsOf(sod_time_ns as_of, sod_time_ns t, sod_imu_state* out);
+  sod_status preintegrateAsOf(sod_time_ns as_of, sod_time_ns t0, sod_time_ns t1,
+                              sod_imu_delta* out);
+  sod_status submitFactorAsOf(sod_time_ns as_of, const std::string& plugin,
+                              const sod_factor& factor);
+
   // Registers a plugin instance name with its weighting (before any factor arrives).
   void registerPlugin(const std::string& name, const Weighting& weighting);
 
@@ -181,6 +190,10 @@ class Estimator : public HostServices {
   uint64_t imu_used_ = 0;
 
   std::atomic<bool> initialized_{false};
+  sod_time_ns init_sample_t_ = 0;  // the IMU sample whose arrival initialised the estimator
+  bool initializedAsOfLocked(sod_time_ns as_of) const {
+    return initialized_ && as_of >= init_sample_t_;
+  }
   bool finished_ = false;  // finish() ran: later factors cannot be placed
   sod_time_ns first_imu_t_ = 0;
   std::unique_ptr<SlidingWindowGraph> graph_;

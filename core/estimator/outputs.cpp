@@ -221,6 +221,14 @@ void OutputWriter::finish(const Estimator& est, const RunSummary& sum) {
                        {"modified_utc", p.modified_utc}});
   }
   report["plugins"] = plugins;
+  if (sum.core) {
+    json skipped = json::object();
+    for (const auto& [plugin, n] : sum.core->skipped_behind) skipped[plugin] = n;
+    report["core"] = {{"steps", sum.core->steps},
+                      {"merged_steps", sum.core->merged_steps},
+                      {"max_lag_s", sum.core->max_lag_s},
+                      {"skipped_behind", skipped}};
+  }
   const SourceStats& ss = sum.source_stats;
   json streams = json::object();
   for (const auto& [name, st] : ss.streams) {

@@ -17,7 +17,9 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -36,6 +38,16 @@ struct PluginProvenance {
   std::string modified_utc;  // ISO 8601, "" when the file system cannot tell
 };
 
+// Real time: how the core thread kept up with the IMU (report.json "core").
+struct CoreStats {
+  uint64_t steps = 0;         // IMU samples the core has stepped through
+  uint64_t merged_steps = 0;  // of them, stepped together because the core was > 0.5 s behind
+  double max_lag_s = 0;       // the most IMU time the core was behind the newest sample [s]
+  // Measurements a plugin's worker skipped because they reached it more than 2 s after the IMU
+  // had passed them (the plugin could not keep up, or they arrived late), by plugin.
+  std::map<std::string, uint64_t> skipped_behind;
+};
+
 struct RunSummary {
   std::string deployment, config, mode, input;
   double input_duration_s = 0, wall_time_s = 0;
@@ -47,6 +59,7 @@ struct RunSummary {
   sod_time_ns input_time_reached = 0;
   SourceStats source_stats;
   std::vector<PluginProvenance> plugins;
+  std::optional<CoreStats> core;  // real time only
   // A JSON object whose members are added to report.json's top level (a front end's own
   // figures, e.g. a live node's latency); its keys must not collide with the report's own.
   std::string extra_report_json;

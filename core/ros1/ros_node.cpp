@@ -2,15 +2,18 @@
 //  - IMU thread: its own callback queue with the IMU and /clock subscriptions. An IMU message is
 //    checked (type, order), pushed into the pipeline, and the pipeline's IMU-rate state comes
 //    back synchronously on this thread and is published (Odometry, TF) before the callback
-//    returns; the latency is measured from the callback's entry to the return of publish().
+//    returns; the latency is measured from the message's arrival (stamped by the IMU callback
+//    queue as roscpp hands it over) to the return of publish().
 //  - input thread: a second callback queue for every other topic; its callbacks only move the
 //    message into a bounded per-sensor queue (full: the oldest is dropped and counted), so that
 //    roscpp's own subscription queues never overflow silently.
 //  - input worker: converts queued messages (point clouds, images, ...) into measurements and
 //    pushes them into the pipeline.
 //  - main thread: signals, diagnostics, staleness, and at the end finish() + writeOutputs().
-//  - the pipeline's own threads (one worker per plugin in real-time mode); products arrive on
-//    them and are published from there (roscpp publishers are thread-safe).
+//  - the pipeline's own threads (one worker per plugin in real-time mode, and the core thread
+//    that steps behind the IMU and solves); products arrive on the workers, keyframes and health
+//    events on the core thread, and are published from there (roscpp publishers are
+//    thread-safe).
 #include "core/ros1/ros_node.h"
 
 #include <diagnostic_msgs/DiagnosticArray.h>
@@ -859,6 +862,7 @@ void LiveNode::publishDiagnostics() {
   // pipeline may hold its own lock.
   const bool init = pipeline_->initialized();
   const std::vector<rt::FactorCounts> counts = pipeline_->factorCounts();
+  const rt::CoreStats core = pipeline_->coreStats();
   std::map<std::string, rt::HealthEvent> health;
   {
     std::lock_guard<std::mutex> lk(stats_mu_);
@@ -875,6 +879,12 @@ void LiveNode::publishDiagnostics() {
     kv(s, "imu_dropped_out_of_order", std::to_string(imu_out_of_order_.load()));
     kv(s, "keyframes", std::to_string(keyframes_));
     kv(s, "resets", std::to_string(resets_));
+    // How the core keeps up with the IMU (report.json "core").
+    kv(s, "core_steps", std::to_string(core.steps));
+    kv(s, "core_merged_steps", std::to_string(core.merged_steps));
+    kv(s, "core_max_lag_s", fmt(core.max_lag_s, 3));
+    for (const auto& [plugin, n] : core.skipped_behind)
+      kv(s, "skipped_behind_" + plugin, std::to_string(n));
     {
       std::lock_guard<std::mutex> ik(imu_stats_mu_);
       kv(s, "odometry_published", std::to_string(odometry_published_));

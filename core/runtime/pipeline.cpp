@@ -8,9 +8,11 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <cstdio>
 #include <deque>
+#include <limits>
 #include <thread>
 
 namespace superodom {
@@ -145,16 +147,21 @@ struct Pipeline::Services : public HostServices {
     for (const auto& l : lines) pipeline->options_.log(l);
   }
 
-  sod_status predictState(const std::string& p, sod_time_ns t, sod_imu_state* out) override {
-    return est()->predictState(p, t, out);
+  // Stepped real time: the plugins work at the core's step, which the IMU odometry is ahead of;
+  // the estimator answers as it would in replay at that step (not initialised yet, if it was
+  // initialised by a later sample).
+  sod_time_ns asOf() const {
+    return pipeline->stepped() ? pipeline->stepTime() : std::numeric_limits<sod_time_ns>::max();
   }
-  sod_status preintegrate(const std::string& p, sod_time_ns t0, sod_time_ns t1,
+  sod_status predictState(const std::string&, sod_time_ns t, sod_imu_state* out) override {
+    return est()->predictStateAsOf(asOf(), t, out);
+  }
+  sod_status preintegrate(const std::string&, sod_time_ns t0, sod_time_ns t1,
                           sod_imu_delta* out) override {
-    return est()->preintegrate(p, t0, t1, out);
+    return est()->preintegrateAsOf(asOf(), t0, t1, out);
   }
   sod_status submitFactor(const std::string& p, const sod_factor& f) override {
-    if (pipeline->realtime_) pipeline->recordSubmissionLag(p, f.t1);
-    return est()->submitFactor(p, f);
+    return est()->submitFactorAsOf(asOf(), p, f);
   }
   void factorRejected(const std::string& p, const sod_factor& f, const std::string& why) override {
     log(p, SOD_LOG_WARN, "factor rejected: " + why);
@@ -337,7 +344,7 @@ std::string fmtS(sod_time_ns ns) {
 struct Pipeline::Pending {
   sod_time_ns release;
   uint64_t sequence;
-  uint64_t after_imu;  // IMU samples pushed before it (imu_count_ then)
+  sod_time_ns imu_at_push;  // the newest IMU sample pushed before it (0: none)
   std::shared_ptr<const Measurement> m;
   bool operator>(const Pending& o) const {
     return release != o.release ? release > o.release : sequence > o.sequence;
@@ -351,6 +358,18 @@ Pipeline::Pipeline(const Deployment& deployment, const PipelineOptions& options)
   realtime_ = deployment_.estimator.mode == "realtime";
   services_ = std::make_unique<Services>(this);
   build();
+  if (stepped()) {
+    // A sensor whose time offset is below the IMU's stamps its messages later than the IMU
+    // stamps the same moment, so they arrive that much later: the Husky's wheel twist (-0.3 s)
+    // comes 0.3 s of IMU after its host time. The core steps that far behind the IMU, so that
+    // it finds such a message pending where replay's time-sorted input has it.
+    for (const auto& [sensor, idx] : routes_) {
+      auto s = deployment_.sensors.find(sensor);
+      if (s == deployment_.sensors.end()) continue;
+      const double late_s = deployment_.imu.time_offset_s - s->second.time_offset_s;
+      hold_ns_ = std::max(hold_ns_, static_cast<sod_time_ns>(std::llround(late_s * 1e9)));
+    }
+  }
 }
 
 Pipeline::~Pipeline() {
@@ -406,7 +425,7 @@ void Pipeline::teardown() {
   {
     std::lock_guard<std::mutex> lk(in_flight_mu_);
     in_flight_.clear();
-    submission_lags_.clear();
+    arrival_lags_.clear();
   }
   stopPlugins();
   plugins_.clear();
@@ -508,8 +527,7 @@ bool Pipeline::skipBehind(const std::string& plugin, const Measurement& m) {
   // this long after the IMU has passed is skipped (its factors could no longer hold the window
   // back, kMaxCommitHoldNs) so that it gets back to the present. Counted, with a health event
   // when it starts and when it ends.
-  const sod_time_ns imu = estimator_->imuTime();
-  const bool behind = imu - m.t > kMaxCommitHoldNs;
+  const bool behind = presentNs() - m.t > kMaxCommitHoldNs;
   std::lock_guard<std::mutex> lk(stats_mu_);
   bool& was = behind_[plugin];
   if (behind) {
@@ -549,11 +567,14 @@ void Pipeline::stopCore() {
 }
 
 void Pipeline::waitForWorkers() {
+  const sod_time_ns start = presentNs();
   std::unique_lock<std::mutex> lk(in_flight_mu_);
   while (!in_flight_.empty()) {
-    // A plugin this far behind the IMU no longer holds the core back (commitCap then commits
-    // without waiting for it, and its worker skips what is too old).
-    if (estimator_->imuTime() - *in_flight_.begin() > kMaxCommitHoldNs) return;
+    // A plugin this far behind the IMU, and still busy after the IMU moved on by kMaxCoreLagNs,
+    // no longer holds the core back (commitCap then commits without waiting for it, and its
+    // worker skips what is too old). What merely arrived that late is skipped at once.
+    const sod_time_ns now = presentNs();
+    if (now - *in_flight_.begin() > kMaxCommitHoldNs && now - start > kMaxCoreLagNs) return;
     idle_cv_.wait_for(lk, std::chrono::milliseconds(10));
   }
 }
@@ -561,10 +582,12 @@ void Pipeline::waitForWorkers() {
 void Pipeline::coreLoop() {
   // One step per integrated IMU sample, in order, as push() does in replay: the sample to the
   // plugins that consume it, then the measurements its stamp releases among those pushed before
-  // it; the workers process them; then the window commits up to the step's horizon and solves.
-  // What a step releases therefore depends only on the order of the pushes, not on when the core
-  // gets to it. The pushing threads meanwhile integrate and emit newer samples: only the core
-  // waits for the plugins and the solve.
+  // the IMU was hold_ns_ past it; the workers process them; then the window commits up to the
+  // step's horizon and solves. A step is taken once the IMU is hold_ns_ past it (a sensor the
+  // deployment declares late by that much has then delivered what precedes it), so what a step
+  // releases depends only on the order of the pushes, not on when the core gets to it. The
+  // pushing threads meanwhile integrate and emit newer samples: only the core waits for the
+  // plugins and the solve.
   struct Work {
     sod_time_ns t = 0;
     std::vector<std::shared_ptr<const Measurement>> deliver;
@@ -575,13 +598,20 @@ void Pipeline::coreLoop() {
     std::vector<Work> work;
     {
       std::unique_lock<std::mutex> lk(mu_);
-      core_cv_.wait(lk, [&] { return core_stop_ || !steps_.empty(); });
+      auto due = [&] {
+        return !steps_.empty() && (core_stop_ || steps_.front().t + hold_ns_ <= newest_imu_push_t_);
+      };
+      core_cv_.wait(lk, [&] { return core_stop_ || due(); });
       if (steps_.empty()) return;
       std::deque<Step> steps;
-      steps.swap(steps_);
+      while (due()) {
+        steps.push_back(std::move(steps_.front()));
+        steps_.pop_front();
+      }
       // Behind by more than kMaxCoreLagNs (a slow solve, a plugin that took long): the queued
       // samples are stepped together, with one solve, so the core gets back to the present.
-      const sod_time_ns lag = steps.back().t - steps.front().t;
+      const sod_time_ns lag = std::max<sod_time_ns>(
+          0, std::min(newest_imu_push_t_ - hold_ns_, steps.back().t) - steps.front().t);
       const bool merge = lag > kMaxCoreLagNs;
       for (Step& st : steps) {
         if (work.empty() || !merge) work.emplace_back();
@@ -592,7 +622,7 @@ void Pipeline::coreLoop() {
         // Released: pushed before this sample, and passed by it; in (release, push) order.
         std::vector<Pending> out;
         for (size_t i = 0; i < pending_.size();) {
-          if (pending_[i].after_imu < st.seq && pending_[i].release <= st.t) {
+          if (pending_[i].imu_at_push < st.t + hold_ns_ && pending_[i].release <= st.t) {
             out.push_back(std::move(pending_[i]));
             pending_[i] = std::move(pending_.back());
             pending_.pop_back();
@@ -604,7 +634,7 @@ void Pipeline::coreLoop() {
         for (auto& p : out) w.deliver.push_back(std::move(p.m));
         w.pending_cap = INT64_MAX;
         for (const auto& p : pending_)
-          if (p.after_imu < st.seq) w.pending_cap = std::min(w.pending_cap, p.m->t - 1);
+          if (p.imu_at_push < st.t + hold_ns_) w.pending_cap = std::min(w.pending_cap, p.m->t - 1);
       }
       std::make_heap(pending_.begin(), pending_.end(), std::greater<Pending>());
       std::lock_guard<std::mutex> sl(stats_mu_);
@@ -778,10 +808,15 @@ std::string Pipeline::pluginCallsJson() const {
   return nlohmann::json{{"plugin_calls", j}}.dump();
 }
 
-void Pipeline::recordSubmissionLag(const std::string& plugin, sod_time_ns t1) {
-  const sod_time_ns lag = std::max<sod_time_ns>(0, stepTime() - t1);
+sod_time_ns Pipeline::presentNs() const { return estimator_->imuTime() - hold_ns_; }
+
+void Pipeline::recordArrivalLag(const std::string& sensor, sod_time_ns t) {
+  // How far past the stamp the core is, at the least, when it gets the measurement: the newest
+  // IMU sample when it arrived, minus the hold. Zero or less for a measurement in time (its
+  // step is still ahead of the core), so only lateness the deployment does not declare counts.
+  const sod_time_ns lag = newest_imu_push_t_ - hold_ns_ - t;
   std::lock_guard<std::mutex> lk(in_flight_mu_);
-  auto& recent = submission_lags_[plugin];
+  auto& recent = arrival_lags_[sensor];
   recent.push_back(lag);
   if (recent.size() > kLagMemory) recent.pop_front();
 }
@@ -797,17 +832,20 @@ sod_time_ns Pipeline::commitCap(sod_time_ns pending_cap) {
   {
     std::lock_guard<std::mutex> lk(in_flight_mu_);
     if (!in_flight_.empty()) cap = std::min(cap, *in_flight_.begin() - 1);
-    // A plugin that hands its factors over some time after their stamp (a sliding-window
-    // VIO emits a keyframe's factor frames later) holds the window back by the longest such
-    // delay among its recent factors, plus a margin.
-    for (const auto& [plugin, recent] : submission_lags_)
+    // A sensor whose messages reach the core after it has stepped past their stamps (more
+    // latency than the deployment declares: a LiDAR driver that publishes a sweep 0.45 s after
+    // its stamp) holds the window back by the longest such delay among its recent messages,
+    // plus a margin, so that the next one's factors still find their span uncommitted. A
+    // message in time does not bind (the commit lag is longer than the margin), and replay's
+    // time-ordered input never does.
+    for (const auto& [sensor, recent] : arrival_lags_)
       if (!recent.empty())
         cap = std::min(cap,
                        stepTime() - *std::max_element(recent.begin(), recent.end()) - kLagMarginNs);
   }
   // A plugin that is this far behind the IMU no longer holds the window: its late factors are
   // rejected (counted as "late") rather than the estimate waiting for it without bound.
-  const sod_time_ns floor = estimator_->imuTime() - kMaxCommitHoldNs;
+  const sod_time_ns floor = presentNs() - kMaxCommitHoldNs;
   if (cap < floor) {
     if (!holding_too_long_)
       estimator_->addEvent(estimator_->imuTime(), "pipeline", "degraded",
@@ -880,9 +918,10 @@ void Pipeline::push(Measurement m, int64_t arrival_steady_ns) {
       // The core thread takes it from here (coreLoop); estimator_->addImu dropped a sample
       // that went backwards, and the core's steps only go forward.
       if (!steps_.empty() && t <= steps_.back().t) return;
-      steps_.push_back(
-          {t, imu_count_,
-           routes_.count(m.sensor) ? std::make_shared<const Measurement>(std::move(m)) : nullptr});
+      newest_imu_push_t_ = t;
+      steps_.push_back({t, routes_.count(m.sensor)
+                               ? std::make_shared<const Measurement>(std::move(m))
+                               : nullptr});
       core_cv_.notify_one();
       return;
     }
@@ -911,8 +950,9 @@ void Pipeline::push(Measurement m, int64_t arrival_steady_ns) {
   const sod_time_ns lookahead =
       static_cast<sod_time_ns>(deployment_.estimator.imu_lookahead_s * 1e9);
   const sod_time_ns release = m.t + span + lookahead;
-  pending_.push_back(
-      {release, sequence_++, imu_count_, std::make_shared<const Measurement>(std::move(m))});
+  if (realtime_) recordArrivalLag(m.sensor, m.t);
+  pending_.push_back({release, sequence_++, newest_imu_push_t_,
+                      std::make_shared<const Measurement>(std::move(m))});
   std::push_heap(pending_.begin(), pending_.end(), std::greater<Pending>());
 }
 

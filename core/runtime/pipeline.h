@@ -86,15 +86,8 @@ class Pipeline {
   void requireStreamKinds(const Source& source) const;
 
   void setCallbacks(PipelineCallbacks callbacks);  // before start()
-  // Real time: the core's counters (the core thread's steps behind the IMU).
-  struct CoreStats {
-    uint64_t steps = 0;         // IMU samples the core has stepped through (done)
-    uint64_t merged_steps = 0;  // of them, stepped together because the core was behind
-    double max_lag_s = 0;       // the most IMU time the core was behind the newest sample
-    // Measurements a plugin's worker skipped because they were more than kMaxCommitHoldNs
-    // behind the IMU (the plugin could not keep up), by plugin.
-    std::map<std::string, uint64_t> skipped_behind;
-  };
+  // Real time: the core thread's counters (outputs.h; report.json "core").
+  using CoreStats = superodom::CoreStats;
   CoreStats coreStats() const;
   void start();  // starts the plugins
   // One measurement on the host clock. Replay: time-ordered input expected.
@@ -159,11 +152,12 @@ class Pipeline {
   bool skipBehind(const std::string& plugin, const Measurement& m);  // a worker's check
   // The core steps the queued samples together when it is this far behind the newest one.
   static constexpr sod_time_ns kMaxCoreLagNs = 500'000'000;
-  // Real time: how far behind the IMU each plugin's recent factors arrived.
-  void recordSubmissionLag(const std::string& plugin, sod_time_ns t1);
+  // Real time: how far behind its stamp the core is when a sensor's measurement reaches it (with
+  // mu_ held).
+  void recordArrivalLag(const std::string& sensor, sod_time_ns t);
   static constexpr sod_time_ns kMaxCommitHoldNs = 2'000'000'000;
   static constexpr sod_time_ns kLagMarginNs = 50'000'000;
-  static constexpr size_t kLagMemory = 50;  // factors per plugin
+  static constexpr size_t kLagMemory = 50;  // measurements per sensor
 
   Deployment deployment_;
   PipelineOptions options_;
@@ -172,9 +166,15 @@ class Pipeline {
   std::mutex mu_;
   struct Step {
     sod_time_ns t;
-    uint64_t seq;                            // imu_count_ with this sample
     std::shared_ptr<const Measurement> imu;  // the sample, when a plugin consumes the IMU
   };
+  // Stepped: how far behind the newest IMU sample the core steps [ns], the largest lateness the
+  // deployment declares for a plugin's input relative to the IMU (imu.time_offset_s minus the
+  // sensor's time_offset_s), as the bag source's reorder horizon does for `superodom run`.
+  sod_time_ns hold_ns_ = 0;
+  sod_time_ns newest_imu_push_t_ = 0;  // mu_
+  // The IMU time the core would step now: the newest sample minus hold_ns_.
+  sod_time_ns presentNs() const;
   // The IMU time the plugins and the core work at: the core's step (stepped), else the newest
   // sample.
   sod_time_ns stepTime() const;
@@ -203,7 +203,7 @@ class Pipeline {
   std::mutex in_flight_mu_;
   std::condition_variable idle_cv_;       // in_flight_ became empty
   std::multiset<sod_time_ns> in_flight_;  // stamps handed to workers, not yet processed
-  std::map<std::string, std::deque<sod_time_ns>> submission_lags_;
+  std::map<std::string, std::deque<sod_time_ns>> arrival_lags_;  // by sensor (in_flight_mu_)
   bool holding_too_long_ = false;
 };
 

@@ -155,6 +155,7 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
   summary.source_stats = source->stats();
   summary.plugins = pipeline.provenance();
   summary.extra_report_json = pipeline.pluginCallsJson();
+  if (pipeline.realtime()) summary.core = pipeline.coreStats();
   if (map) outputs.addFile("map.pcd", map->pcd());
   outputs.finish(est, summary);
 

@@ -347,6 +347,16 @@ std::vector<FactorCounts> Pipeline::factorCounts() const {
   return out;
 }
 
+CoreStats Pipeline::coreStats() const {
+  const superodom::Pipeline::CoreStats c = impl_->pipeline->coreStats();
+  CoreStats s;
+  s.steps = c.steps;
+  s.merged_steps = c.merged_steps;
+  s.max_lag_s = c.max_lag_s;
+  for (const auto& [plugin, n] : c.skipped_behind) s.skipped_behind.emplace_back(plugin, n);
+  return s;
+}
+
 std::vector<HealthEvent> Pipeline::healthEvents() const {
   std::vector<HealthEvent> out;
   for (const auto& e : impl_->pipeline->earlierEvents()) out.push_back(toPublic(e));
@@ -371,6 +381,7 @@ void Pipeline::writeOutputs(const std::string& extra_report_json) {
     summary.measurements = p.measurements();
     summary.imu_samples = p.imuSamples();
     summary.plugins = p.provenance();
+    if (p.realtime()) summary.core = p.coreStats();
     summary.extra_report_json = extra_report_json;
     if (I.map) I.outputs->addFile("map.pcd", I.map->pcd());
     I.outputs->finish(p.estimator(), summary);

@@ -263,6 +263,34 @@ TEST(Containment, ProcessIsolationCrashIsAFailedEventAndTheRunCarriesOn) {
   EXPECT_GT(report["keyframes"].get<int>(), 90);
 }
 
+// The same in real time, paced (the core thread steps behind the IMU, each plugin's calls on its
+// worker thread): the crash is contained on the worker and the run carries on.
+TEST(Containment, ProcessIsolationCrashInRealTimeIsAFailedEventAndTheRunCarriesOn) {
+  const std::string dir = tempDir("process_crash_realtime");
+  const std::string cfg =
+      writeFile(dir, "d.json",
+                twoPlugins(R"({"action": "segv", "after": 300})", R"("isolation": "process")", 6));
+  const Result r = run("run " + cfg + " --out " + dir + "/out --quiet --mode realtime --rate 1");
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_TRUE(contains(r.output, "[bad] error: failed: the plugin process (pid ")) << r.output;
+  const Json report = readJson(dir + "/out/report.json");
+  const auto ev = eventsOf(report, "bad");
+  ASSERT_GE(ev.size(), 1u) << report["health_events"].dump(1);
+  EXPECT_EQ(ev[0]["state"], "failed");
+  EXPECT_TRUE(contains(ev[0]["reason"], "killed by SIGSEGV (segmentation fault) during "
+                                        "on_measurement (sensor 'imu', t="))
+      << ev[0].dump();
+  EXPECT_EQ(report["plugin_calls"]["bad"]["state"], "failed");
+  EXPECT_EQ(report["plugin_calls"]["bad"]["failures"], 1);
+  // The plugin counts what reached it: the 300th measurement it got is the one it died in,
+  // whatever its worker skipped before (core.skipped_behind).
+  EXPECT_EQ(report["plugin_calls"]["bad"]["sensors"]["imu"]["calls"], 299);
+  EXPECT_EQ(report["plugin_calls"]["good"]["state"], "ok");
+  EXPECT_GT(report["factors"]["good"]["accepted"].get<int>(), 0) << report["factors"].dump();
+  EXPECT_GT(report["core"]["steps"].get<int>(), 1000) << report["core"].dump();
+  EXPECT_GT(report["keyframes"].get<int>(), 0);
+}
+
 // restart: true restarts the child after 1, 2, 4 ... s of input, max_restarts times.
 TEST(Containment, ProcessIsolationRestartsWithBackOffUpToTheLimit) {
   const std::string dir = tempDir("process_restart");

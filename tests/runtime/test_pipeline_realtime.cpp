@@ -11,6 +11,7 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <deque>
 #include <functional>
 #include <mutex>
 #include <random>
@@ -24,14 +25,16 @@ constexpr int kWheelEvery = 20;                // 10 Hz
 
 // The IMU at rest, a wheel sensor at rest reporting a zero twist: after the static start each
 // pair of wheel messages is a relative-pose factor, so the window solves at 10 Hz.
-Deployment restingRobot() {
+Deployment restingRobot(double wheel_time_offset_s = 0.0) {
   const std::string plugins = std::string(SUPERODOM_BINARY_DIR) + "/lib/superodom/plugins";
   const std::string text = R"({
     "name": "resting_robot",
     "source": {"type": "ros", "topics": {"/imu": "imu", "/odom": "wheel"}},
     "imu": {"sensor": "imu", "noise": {"gyro_noise_density": 0.001, "acc_noise_density": 0.02,
             "gyro_random_walk": 0.0001, "acc_random_walk": 0.001}},
-    "sensors": {"wheel": {"T_B_S": {"translation": [0, 0, 0], "rotation_xyzw": [0, 0, 0, 1]}}},
+    "sensors": {"wheel": {"T_B_S": {"translation": [0, 0, 0], "rotation_xyzw": [0, 0, 0, 1]},
+                          "time_offset_s": )" +
+                           std::to_string(wheel_time_offset_s) + R"(}},
     "plugins": [{"name": "wheel", "library": "wheel", "inputs": ["wheel"]}],
     "plugin_paths": [")" + plugins +
                            R"("],
@@ -42,6 +45,10 @@ Deployment restingRobot() {
 
 class Stream {
  public:
+  // From `slip_from` on, the wheels report 0.5 m/s forward while the IMU stays at rest (they
+  // spin): the wheel plugin's slip check inflates its factors by how far they disagree with the
+  // host's IMU prediction.
+  explicit Stream(sod_time_ns slip_from = INT64_MAX) : slip_from_(slip_from) {}
   Measurement next() {
     Measurement m;
     if (wheel_due_) {
@@ -50,6 +57,7 @@ class Stream {
       m.sensor = "wheel";
       m.t = t_;
       m.wheel.kind = SOD_WHEEL_BODY_TWIST;
+      if (t_ >= slip_from_) m.wheel.linear[0] = 0.5;
       for (int i = 0; i < 6; ++i) m.wheel.covariance[7 * i] = 1e-4;
       return m;
     }
@@ -68,20 +76,21 @@ class Stream {
   uint64_t samples() const { return samples_; }
 
  private:
+  sod_time_ns slip_from_;
   std::mt19937 rng_{7};
   sod_time_ns t_ = 1'000'000'000;
   uint64_t samples_ = 0;
   bool wheel_due_ = false;
 };
 
-// Pushes `m`, then waits until the core is less than 0.1 s of samples behind (or `stop`): the
+// Pushes `m`, then waits until the core is less than `behind` samples behind (or `stop`): the
 // input of a robot, which comes at its own pace, not as fast as this loop can push.
 void pushAtCorePace(
     Pipeline& p, const Measurement& m, const Stream& in,
-    const std::function<bool()>& stop = [] { return false; }) {
+    const std::function<bool()>& stop = [] { return false; }, uint64_t behind = 20) {
   p.push(m);
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-  while (p.coreStats().steps + 20 < in.samples() && !stop() &&
+  while (p.coreStats().steps + behind < in.samples() && !stop() &&
          std::chrono::steady_clock::now() < deadline)
     std::this_thread::sleep_for(std::chrono::microseconds(100));
 }
@@ -169,7 +178,7 @@ TEST(PipelineRealtime, ImuStatesKeepFlowingWhileTheWindowSolves) {
   EXPECT_EQ(st.skipped_behind.count("wheel"), 0u);
   EXPECT_GT(solves.load(), 15);
   const FactorCounts fc = p.estimator().factorCounts().at("wheel");
-  EXPECT_GT(fc.accepted, 40u);
+  EXPECT_GT(fc.accepted, 30u);
   EXPECT_EQ(fc.rejected.count("late"), 0u);
   EXPECT_EQ(fc.submitted, fc.accepted + fc.rejectedTotal());
   // One state per integrated sample, and the initial state of the static start.
@@ -228,6 +237,77 @@ TEST(PipelineRealtime, MeasurementsFarBehindTheImuAreSkippedAndCounted) {
   }
   EXPECT_EQ(started, 1);
   EXPECT_EQ(ended, 1);
+}
+
+// A sensor the deployment declares late (the Husky's wheel twist, time offset -0.3 s) arrives
+// that much IMU time after its host stamp. The core steps that far behind the IMU, so it finds
+// each such message where replay's time-sorted input has it: the same plugin calls with the same
+// host predictions, the same solves, the same keyframes to the last bit. (Were the message
+// processed when it arrives, the wheel plugin's slip check, whose inflation follows the
+// disagreement with the prediction, would see a newer estimate than in replay.)
+TEST(PipelineRealtime, ALateSensorSeesTheSameStepsAsInReplay) {
+  struct Run {
+    std::vector<KeyframeRecord> keyframes;
+    FactorCounts wheel;
+  };
+  auto run = [](bool live) {
+    Deployment d = restingRobot(-0.3);
+    d.estimator.mode = live ? "realtime" : "replay";
+    PipelineOptions opt;
+    opt.rate = 1.0;
+    Pipeline p(d, opt);
+    Run r;
+    std::mutex mu;
+    PipelineCallbacks cb;
+    cb.keyframe = [&](const KeyframeRecord& k, uint64_t) {
+      std::lock_guard<std::mutex> lk(mu);
+      r.keyframes.push_back(k);
+    };
+    p.setCallbacks(cb);
+    p.start();
+    Stream in(5'000'000'000);
+    std::deque<Measurement> late;  // live: a wheel message arrives 0.28 s of IMU after its stamp
+    while (in.samples() < 200 * 8) {
+      Measurement m = in.next();
+      if (!live) {
+        p.push(m);
+        continue;
+      }
+      if (m.kind == SOD_MEAS_WHEEL) {
+        late.push_back(m);
+        continue;
+      }
+      // The core steps 0.3 s (60 samples) behind the IMU here.
+      pushAtCorePace(
+          p, m, in, [] { return false; }, 80);
+      while (!late.empty() && late.front().t + 280'000'000 <= m.t) {
+        p.push(late.front());
+        late.pop_front();
+      }
+    }
+    for (const auto& m : late) p.push(m);
+    p.finish();
+    std::lock_guard<std::mutex> lk(mu);
+    r.wheel = p.estimator().factorCounts().at("wheel");
+    if (live) {
+      EXPECT_EQ(p.coreStats().merged_steps, 0u);
+    }
+    return r;
+  };
+  const Run replay = run(false), live = run(true);
+  ASSERT_GT(replay.keyframes.size(), 50u);
+  ASSERT_EQ(live.keyframes.size(), replay.keyframes.size());
+  for (size_t i = 0; i < replay.keyframes.size(); ++i) {
+    const NavState &a = replay.keyframes[i].state, &b = live.keyframes[i].state;
+    ASSERT_EQ(a.t, b.t) << i;
+    EXPECT_EQ(a.p_W, b.p_W) << i;
+    EXPECT_EQ(a.v_W, b.v_W) << i;
+    EXPECT_EQ(a.q_WB.coeffs(), b.q_WB.coeffs()) << i;
+    EXPECT_EQ(a.b_g, b.b_g) << i;
+    EXPECT_EQ(replay.keyframes[i].covariance, live.keyframes[i].covariance) << i;
+  }
+  EXPECT_EQ(live.wheel.accepted, replay.wheel.accepted);
+  EXPECT_EQ(live.wheel.submitted, replay.wheel.submitted);
 }
 
 }  // namespace

@@ -118,6 +118,16 @@ struct FactorCounts {
   std::vector<std::pair<std::string, uint64_t>> rejected_by_reason;
 };
 
+// Real time: how the core thread kept up with the IMU (all zero in replay).
+struct CoreStats {
+  uint64_t steps = 0;         // IMU samples the core has stepped through
+  uint64_t merged_steps = 0;  // of them, stepped together because the core was > 0.5 s behind
+  double max_lag_s = 0;       // the most IMU time the core was behind the newest sample [s]
+  // Measurements a plugin's worker skipped because they reached it more than 2 s after the IMU
+  // had passed them (the plugin could not keep up, or they arrived late), by plugin.
+  std::vector<std::pair<std::string, uint64_t>> skipped_behind;
+};
+
 class SUPERODOM_RUNTIME_API Pipeline {
  public:
   // Builds the pipeline (loads and creates the plugins) from a deployment file or JSON text.
@@ -179,6 +189,7 @@ class SUPERODOM_RUNTIME_API Pipeline {
   uint64_t keyframeCount() const;
   std::vector<FactorCounts> factorCounts() const;
   std::vector<HealthEvent> healthEvents() const;
+  CoreStats coreStats() const;
 
   // With Options::write_outputs: publishes trajectory.tum, trajectory_sd.csv, keyframes.tum,
   // keyframes.csv, report.json (and map.pcd with output.write_map) into the output directory
