@@ -116,6 +116,24 @@ void Estimator::addEvent(sod_time_ns t, const std::string& module, const std::st
 // ---------------------------------------------------------------------------------------------
 // IMU input and IMU odometry.
 
+void Estimator::keyframeLeftLocked(KeyframeRecord k) {
+  last_keyframe_ = k;
+  new_keyframes_.push_back(std::move(k));
+  ++keyframe_count_;
+}
+
+std::vector<KeyframeRecord> Estimator::takeKeyframes() {
+  std::lock_guard<std::recursive_mutex> lk(mu_);
+  std::vector<KeyframeRecord> out;
+  out.swap(new_keyframes_);
+  return out;
+}
+
+std::optional<KeyframeRecord> Estimator::lastKeyframe() const {
+  std::lock_guard<std::recursive_mutex> lk(mu_);
+  return last_keyframe_;
+}
+
 std::map<std::string, FactorCounts> Estimator::factorCountsCopy() const {
   std::lock_guard<std::recursive_mutex> lk(mu_);
   return counts_;
@@ -841,7 +859,7 @@ void Estimator::solveAndSlide() {
     for (auto& [name, refs] : reference_factors_)
       while (!refs.empty() && refs.front().t1 < oldest - node_snap_ns_) refs.pop_front();
     std::lock_guard<std::recursive_mutex> lk(mu_);
-    keyframes_.push_back(std::move(k));
+    keyframeLeftLocked(std::move(k));
     oldest_node_t_ = oldest;
     timing_["marginalization"].add(
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
@@ -920,7 +938,7 @@ void Estimator::finish() {
                      fmtTime(last_imu_t_) + " s");
   staged_.clear();
   for (size_t i = 0; i < graph_->size(); ++i)
-    keyframes_.push_back({graph_->state(i), graph_->covariance(i)});
+    keyframeLeftLocked({graph_->state(i), graph_->covariance(i)});
 }
 
 }  // namespace superodom

@@ -14,6 +14,7 @@
 
 #include "core/config/deployment.h"
 #include "core/estimator/shared_information.h"
+#include "core/estimator/timing_sketch.h"
 #include "core/host/plugin_host.h"
 #include "core/imu/imu_propagator.h"
 #include "core/imu/nav_state.h"
@@ -58,12 +59,6 @@ struct KeyframeRecord {
   Matrix15d covariance;
 };
 
-// Wall-clock durations of one module [ms].
-struct TimingSeries {
-  std::vector<double> samples_ms;
-  void add(double ms) { samples_ms.push_back(ms); }
-};
-
 class Estimator : public HostServices {
  public:
   explicit Estimator(const Deployment& deployment);
@@ -84,7 +79,7 @@ class Estimator : public HostServices {
   // The same, never committing past `horizon_cap` (real time: a measurement still being
   // processed by a plugin may yet produce factors from its stamp on).
   void update(sod_time_ns horizon_cap);
-  // End of input: commits every staged factor, solves, and flushes the window into keyframes().
+  // End of input: commits every staged factor, solves, and flushes the window (takeKeyframes).
   void finish();
 
   // --- state and outputs -----------------------------------------------------------------------
@@ -93,7 +88,12 @@ class Estimator : public HostServices {
   sod_time_ns commitLagNs() const { return commit_lag_ns_; }
   NavState imuState() const;        // newest IMU-rate state
   Matrix15d imuCovariance() const;  // its covariance
-  const std::vector<KeyframeRecord>& keyframes() const { return keyframes_; }
+  // The keyframes that left the window since the last call, in order (any thread). The estimator
+  // keeps no other copy: whoever writes or publishes them takes them as they come, so a run of
+  // any length holds only the window.
+  std::vector<KeyframeRecord> takeKeyframes();
+  uint64_t keyframeCount() const { return keyframe_count_; }  // every keyframe so far
+  std::optional<KeyframeRecord> lastKeyframe() const;
   std::optional<std::pair<double, Eigen::Vector3d>> enuAlignment() const;  // yaw, t of T_E_W
   const std::vector<HealthEvent>& healthEvents() const { return events_; }
   // Copy of the events from index `first` on (thread-safe: plugins report from their threads).
@@ -101,7 +101,9 @@ class Estimator : public HostServices {
   // The reference: while no other thread uses the estimator (the end of a run, replay).
   const std::map<std::string, FactorCounts>& factorCounts() const { return counts_; }
   std::map<std::string, FactorCounts> factorCountsCopy() const;  // any thread
-  const std::map<std::string, TimingSeries>& timing() const { return timing_; }
+  // Wall-clock durations by module (bounded: timing_sketch.h); the reference, while no other
+  // thread uses the estimator.
+  const std::map<std::string, TimingSketch>& timing() const { return timing_; }
   void addTiming(const std::string& module, double ms);
   void addEvent(sod_time_ns t, const std::string& module, const std::string& state,
                 const std::string& reason);
@@ -215,8 +217,11 @@ class Estimator : public HostServices {
   std::map<std::string, int> consecutive_gated_;  // per plugin, for gate_reset_after
   std::vector<HealthEvent> events_;
   std::map<std::string, int> health_state_;
-  std::map<std::string, TimingSeries> timing_;
-  std::vector<KeyframeRecord> keyframes_;
+  std::map<std::string, TimingSketch> timing_;
+  std::vector<KeyframeRecord> new_keyframes_;  // not taken yet
+  std::atomic<uint64_t> keyframe_count_{0};
+  std::optional<KeyframeRecord> last_keyframe_;
+  void keyframeLeftLocked(KeyframeRecord k);
 
   sod_time_ns last_accepted_t_ = 0;
   bool imu_only_ = false;

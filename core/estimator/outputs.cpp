@@ -5,8 +5,10 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <ctime>
 #include <filesystem>
 #include <system_error>
@@ -46,20 +48,15 @@ std::string tumLine(sod_time_ns t, const Eigen::Vector3d& p, const Eigen::Quater
   return formatNsAsSeconds(t) + buf;
 }
 
-TimingStats timingStats(std::vector<double> s) {
-  TimingStats st;
-  st.count = s.size();
-  if (s.empty()) return st;
-  std::sort(s.begin(), s.end());
-  auto rank = [&](double q) {
-    const size_t k = static_cast<size_t>(std::ceil(q * static_cast<double>(s.size())));
-    return s[std::min(s.size() - 1, k == 0 ? 0 : k - 1)];
-  };
-  st.median = rank(0.5);
-  st.p95 = rank(0.95);
-  st.max = s.back();
-  return st;
-}
+namespace {
+
+// One record of the keyframe pose file: t [ns], p_W [m], q_WB (x, y, z, w).
+struct PoseRecord {
+  int64_t t;
+  double p[3], q[4];
+};
+
+}  // namespace
 
 const std::vector<std::string>& OutputWriter::memberNames() {
   static const std::vector<std::string> names = {
@@ -78,6 +75,68 @@ OutputWriter::OutputWriter(const std::string& directory, bool imu_rate_trajector
         "# standard deviations of the IMU-rate state in trajectory.tum: position in W [m], "
         "rotation (right perturbation, in B) [rad], velocity in W [m/s]\n"
         "t,sd_px,sd_py,sd_pz,sd_rx,sd_ry,sd_rz,sd_vx,sd_vy,sd_vz\n";
+  }
+  kf_tum_ = &set_->open("keyframes.tum");
+  kf_csv_ = &set_->open("keyframes.csv");
+  kf_tum_buffer_ = "# keyframes: t[s] x y z qx qy qz qw (T_W_B, final smoothed estimate)\n";
+  kf_csv_buffer_ =
+      "# superodom keyframes v1. Frames: W world (z up), B body (IMU). Units: s, m, rad, m/s, "
+      "m/s^2, rad/s.\n"
+      "# sd_* are marginal standard deviations of the error state [dp_W, dtheta_B, dv_W, db_a, "
+      "db_g]; cov_pose_ij is the 6x6 pose covariance (upper triangle, row-major) over "
+      "[dp_W, dtheta_B].\n";
+  kf_csv_buffer_ +=
+      "t,px,py,pz,qx,qy,qz,qw,vx,vy,vz,bax,bay,baz,bgx,bgy,bgz,"
+      "sd_px,sd_py,sd_pz,sd_rx,sd_ry,sd_rz,sd_vx,sd_vy,sd_vz,sd_bax,sd_bay,sd_baz,sd_bgx,sd_bgy,"
+      "sd_bgz";
+  for (int r = 0; r < 6; ++r)
+    for (int c = r; c < 6; ++c)
+      kf_csv_buffer_ += ",cov_pose_" + std::to_string(r) + std::to_string(c);
+  kf_csv_buffer_ += "\n";
+  // The poses again, binary, for trajectory_enu.tum (its alignment is known only at the end).
+  // Anonymous (unlinked at once): nothing is left behind whatever ends the run.
+  kf_poses_ = std::tmpfile();
+  if (!kf_poses_)
+    throw FileWriteError(std::string("cannot create a temporary file for the keyframe poses: ") +
+                         std::strerror(errno));
+}
+
+OutputWriter::~OutputWriter() {
+  if (kf_poses_) std::fclose(kf_poses_);
+}
+
+void OutputWriter::keyframe(const KeyframeRecord& k) {
+  const NavState& x = k.state;
+  kf_tum_buffer_ += tumLine(x.t, x.p_W, x.q_WB);
+  std::string line = tumLine(x.t, x.p_W, x.q_WB);
+  line.pop_back();
+  std::replace(line.begin(), line.end(), ' ', ',');
+  kf_csv_buffer_ += line;
+  char buf[64];
+  auto add = [&](double v) {
+    std::snprintf(buf, sizeof(buf), ",%.9g", v);
+    kf_csv_buffer_ += buf;
+  };
+  for (int i = 0; i < 3; ++i) add(x.v_W[i]);
+  for (int i = 0; i < 3; ++i) add(x.b_a[i]);
+  for (int i = 0; i < 3; ++i) add(x.b_g[i]);
+  for (int i = 0; i < 15; ++i) add(std::sqrt(std::max(0.0, k.covariance(i, i))));
+  for (int r = 0; r < 6; ++r)
+    for (int c = r; c < 6; ++c) add(k.covariance(r, c));
+  kf_csv_buffer_ += "\n";
+  const PoseRecord rec{x.t,
+                       {x.p_W.x(), x.p_W.y(), x.p_W.z()},
+                       {x.q_WB.x(), x.q_WB.y(), x.q_WB.z(), x.q_WB.w()}};
+  if (std::fwrite(&rec, sizeof(rec), 1, kf_poses_) != 1)
+    throw FileWriteError(std::string("cannot write the keyframe pose file: ") +
+                         std::strerror(errno));
+  ++keyframes_;
+  last_keyframe_ = x;
+  if (kf_csv_buffer_.size() > (1u << 16)) {
+    kf_tum_->write(kf_tum_buffer_);
+    kf_csv_->write(kf_csv_buffer_);
+    kf_tum_buffer_.clear();
+    kf_csv_buffer_.clear();
   }
 }
 
@@ -111,51 +170,25 @@ std::string OutputWriter::fileList() const {
 
 void OutputWriter::finish(const Estimator& est, const RunSummary& sum) {
   using nlohmann::json;
-  // Prepare every file's content first, then commit them all.
-  std::string kf_tum = "# keyframes: t[s] x y z qx qy qz qw (T_W_B, final smoothed estimate)\n";
-  std::string kf_csv =
-      "# superodom keyframes v1. Frames: W world (z up), B body (IMU). Units: s, m, rad, m/s, "
-      "m/s^2, rad/s.\n"
-      "# sd_* are marginal standard deviations of the error state [dp_W, dtheta_B, dv_W, db_a, "
-      "db_g]; cov_pose_ij is the 6x6 pose covariance (upper triangle, row-major) over "
-      "[dp_W, dtheta_B].\n";
-  kf_csv +=
-      "t,px,py,pz,qx,qy,qz,qw,vx,vy,vz,bax,bay,baz,bgx,bgy,bgz,"
-      "sd_px,sd_py,sd_pz,sd_rx,sd_ry,sd_rz,sd_vx,sd_vy,sd_vz,sd_bax,sd_bay,sd_baz,sd_bgx,sd_bgy,"
-      "sd_bgz";
-  for (int r = 0; r < 6; ++r)
-    for (int c = r; c < 6; ++c) kf_csv += ",cov_pose_" + std::to_string(r) + std::to_string(c);
-  kf_csv += "\n";
-  char buf[64];
-  for (const auto& k : est.keyframes()) {
-    const NavState& x = k.state;
-    kf_tum += tumLine(x.t, x.p_W, x.q_WB);
-    std::string line = tumLine(x.t, x.p_W, x.q_WB);
-    line.pop_back();
-    std::replace(line.begin(), line.end(), ' ', ',');
-    kf_csv += line;
-    auto add = [&](double v) {
-      std::snprintf(buf, sizeof(buf), ",%.9g", v);
-      kf_csv += buf;
-    };
-    for (int i = 0; i < 3; ++i) add(x.v_W[i]);
-    for (int i = 0; i < 3; ++i) add(x.b_a[i]);
-    for (int i = 0; i < 3; ++i) add(x.b_g[i]);
-    for (int i = 0; i < 15; ++i) add(std::sqrt(std::max(0.0, k.covariance(i, i))));
-    for (int r = 0; r < 6; ++r)
-      for (int c = r; c < 6; ++c) add(k.covariance(r, c));
-    kf_csv += "\n";
-  }
+  // The keyframes are in (streamed by keyframe()); the remaining files, then the set.
   std::string enu;
   const auto align = est.enuAlignment();
   if (align) {
     enu = "# keyframes in the GNSS ENU frame E: T_E_B = T_E_W * T_W_B (yaw " +
           std::to_string(align->first) + " rad)\n";
     const Eigen::AngleAxisd yaw(align->first, Eigen::Vector3d::UnitZ());
-    for (const auto& k : est.keyframes()) {
-      const Eigen::Vector3d p = yaw * k.state.p_W + align->second;
-      const Eigen::Quaterniond q = Eigen::Quaterniond(yaw) * k.state.q_WB;
-      enu += tumLine(k.state.t, p, q);
+    if (std::fflush(kf_poses_) != 0 || std::fseek(kf_poses_, 0, SEEK_SET) != 0)
+      throw FileWriteError(std::string("cannot read back the keyframe pose file: ") +
+                           std::strerror(errno));
+    PoseRecord rec;
+    for (uint64_t i = 0; i < keyframes_; ++i) {
+      if (std::fread(&rec, sizeof(rec), 1, kf_poses_) != 1)
+        throw FileWriteError("cannot read back the keyframe pose file: it is short");
+      const Eigen::Vector3d p_W(rec.p[0], rec.p[1], rec.p[2]);
+      const Eigen::Quaterniond q_WB(rec.q[3], rec.q[0], rec.q[1], rec.q[2]);
+      const Eigen::Vector3d p = yaw * p_W + align->second;
+      const Eigen::Quaterniond q = Eigen::Quaterniond(yaw) * q_WB;
+      enu += tumLine(rec.t, p, q);
     }
   }
 
@@ -176,10 +209,10 @@ void OutputWriter::finish(const Estimator& est, const RunSummary& sum) {
     report["input_time_reached_s"] = static_cast<double>(sum.input_time_reached) * 1e-9;
   }
   report["initialized"] = est.initialized();
-  report["keyframes"] = est.keyframes().size();
+  report["keyframes"] = keyframes_;
   json timing = json::object();
   for (const auto& [module, series] : est.timing()) {
-    const TimingStats st = timingStats(series.samples_ms);
+    const TimingStats st = series.stats();
     timing[module] = {{"median", st.median}, {"p95", st.p95}, {"max", st.max}, {"count", st.count}};
   }
   report["timing_ms"] = timing;
@@ -248,8 +281,8 @@ void OutputWriter::finish(const Estimator& est, const RunSummary& sum) {
                       {"time_resets", ss.time_resets},
                       {"streams", streams},
                       {"events", ss.events}};
-  if (!est.keyframes().empty()) {
-    const NavState& x = est.keyframes().back().state;
+  if (last_keyframe_) {
+    const NavState& x = *last_keyframe_;
     report["final_state"] = {{"t", static_cast<double>(x.t) * 1e-9},
                              {"p_W", {x.p_W.x(), x.p_W.y(), x.p_W.z()}},
                              {"q_WB_xyzw", {x.q_WB.x(), x.q_WB.y(), x.q_WB.z(), x.q_WB.w()}},
@@ -280,8 +313,10 @@ void OutputWriter::finish(const Estimator& est, const RunSummary& sum) {
     trajectory_sd_->write(sd_buffer_);
     sd_buffer_.clear();
   }
-  set_->add("keyframes.tum", kf_tum);
-  set_->add("keyframes.csv", kf_csv);
+  kf_tum_->write(kf_tum_buffer_);
+  kf_tum_buffer_.clear();
+  kf_csv_->write(kf_csv_buffer_);
+  kf_csv_buffer_.clear();
   if (align) set_->add("trajectory_enu.tum", enu);
   for (const auto& [name, content] : extra_files_) set_->add(name, content);
   extra_files_.clear();

@@ -7,7 +7,10 @@
 //   report.json         timing, factor counts, health events, summary
 // They are one OutputSet (core/io/output_set.h): written into a hidden partial directory and
 // published together at the end, report.json last; a run that fails or is killed leaves the
-// previous run's outputs as they were.
+// previous run's outputs as they were. The IMU-rate trajectory and the keyframes stream into
+// their files in the partial directory as they come, so memory does not grow with the run (the
+// keyframe poses also wait in an anonymous temporary file for trajectory_enu.tum, whose
+// alignment is known only at the end).
 #pragma once
 
 #include "core/estimator/estimator.h"
@@ -16,6 +19,7 @@
 #include "core/io/source.h"
 
 #include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -74,11 +78,17 @@ class OutputWriter {
  public:
   // Recovers what dead runs left in `directory` (one `log` line each; OutputSet).
   OutputWriter(const std::string& directory, bool imu_rate_trajectory, OutputSet::Log log = {});
+  ~OutputWriter();
+  OutputWriter(const OutputWriter&) = delete;
+  OutputWriter& operator=(const OutputWriter&) = delete;
   // One IMU-rate state with its covariance (appended to trajectory.tum / trajectory_sd.csv).
   void imuState(const NavState& x, const Matrix15d& covariance);
+  // One keyframe as it left the window, in order (appended to keyframes.tum / keyframes.csv).
+  void keyframe(const KeyframeRecord& k);
   // One more file of the set (e.g. map.pcd), committed with the others by finish().
   void addFile(const std::string& name, std::string content);
-  // Writes the remaining files and publishes the set.
+  // Writes the remaining files and publishes the set; the keyframes are those passed to
+  // keyframe().
   void finish(const Estimator& estimator, const RunSummary& summary);
   std::string fileList() const;
   // Every file name a run's output set may hold.
@@ -87,18 +97,15 @@ class OutputWriter {
  private:
   std::unique_ptr<OutputSet> set_;
   OutputSet::File *trajectory_ = nullptr, *trajectory_sd_ = nullptr;
-  std::string buffer_, sd_buffer_;
+  OutputSet::File *kf_tum_ = nullptr, *kf_csv_ = nullptr;
+  std::string buffer_, sd_buffer_, kf_tum_buffer_, kf_csv_buffer_;
+  std::FILE* kf_poses_ = nullptr;  // t, p_W, q_WB (xyzw) of every keyframe, binary
+  uint64_t keyframes_ = 0;
+  std::optional<NavState> last_keyframe_;
   std::vector<std::pair<std::string, std::string>> extra_files_;
 };
 
 // One TUM line "t x y z qx qy qz qw" (seconds with nanosecond digits).
 std::string tumLine(sod_time_ns t, const Eigen::Vector3d& p, const Eigen::Quaterniond& q);
-
-// Median, 95th percentile, max of a series [ms] (nearest-rank).
-struct TimingStats {
-  double median = 0, p95 = 0, max = 0;
-  size_t count = 0;
-};
-TimingStats timingStats(std::vector<double> samples);
 
 }  // namespace superodom

@@ -887,9 +887,8 @@ void Pipeline::releasePending(sod_time_ns up_to) {
 }
 
 void Pipeline::emitNewOutputs() {
-  const auto& kfs = estimator_->keyframes();
-  while (keyframes_emitted_ < kfs.size()) {
-    if (callbacks_.keyframe) callbacks_.keyframe(kfs[keyframes_emitted_], keyframes_emitted_);
+  for (const KeyframeRecord& k : estimator_->takeKeyframes()) {
+    if (callbacks_.keyframe) callbacks_.keyframe(k, keyframes_emitted_);
     ++keyframes_emitted_;
   }
   if (callbacks_.health) {

@@ -83,10 +83,13 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
                             int64_t) {
     outputs.imuState(x, P);
   };
+  callbacks.keyframe = [&](const KeyframeRecord& k, uint64_t) {
+    outputs.keyframe(k);
+    if (map) map->addKeyframe(k);
+  };
   if (map) {
     callbacks.wants_product = [](const std::string& name) { return name == "registered_scan"; };
     callbacks.product = [&](const ProductRecord& p) { map->add(p); };
-    callbacks.keyframe = [&](const KeyframeRecord& k, uint64_t) { map->addKeyframe(k); };
   }
   pipeline.setCallbacks(std::move(callbacks));
   pipeline.start();
@@ -162,7 +165,7 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
   out << "superodom run: " << (d.name.empty() ? opt.config : d.name) << ": " << std::fixed
       << std::setprecision(1) << input_s << " s of input in " << wall_s << " s ("
       << (wall_s > 0 ? input_s / wall_s : 0.0) << "x real time, " << d.estimator.mode << ")\n";
-  out << "  imu: " << pipeline.imuSamples() << " samples, " << est.keyframes().size()
+  out << "  imu: " << pipeline.imuSamples() << " samples, " << est.keyframeCount()
       << " keyframes";
   if (!est.initialized()) out << " (NOT initialised: no usable IMU start)";
   out << "\n";
@@ -178,8 +181,8 @@ int runDeployment(const RunOptions& opt, std::ostream& out, std::ostream& err) {
     out << "\n";
   }
   out << "  health events: " << est.healthEvents().size() << "\n";
-  if (!est.keyframes().empty()) {
-    const NavState& x = est.keyframes().back().state;
+  if (const auto last = est.lastKeyframe()) {
+    const NavState& x = last->state;
     out << "  final position p_W = (" << std::setprecision(2) << x.p_W.x() << ", " << x.p_W.y()
         << ", " << x.p_W.z() << ") m; b_g = (" << std::setprecision(4) << x.b_g.x() << ", "
         << x.b_g.y() << ", " << x.b_g.z() << ") rad/s; b_a = (" << x.b_a.x() << ", " << x.b_a.y()

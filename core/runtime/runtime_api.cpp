@@ -225,6 +225,7 @@ void Pipeline::start() {
       if (I.polling) I.imu_q.push(s);
     };
     cb.keyframe = [&I](const KeyframeRecord& k, uint64_t index) {
+      if (I.outputs) I.outputs->keyframe(k);
       if (I.map) I.map->addKeyframe(k);
       if (!I.on_keyframe && !I.polling) return;
       Keyframe kf;
@@ -330,7 +331,7 @@ void Pipeline::reset(const std::string& reason) {
 bool Pipeline::initialized() const { return impl_->pipeline->estimator().initialized(); }
 uint64_t Pipeline::imuSamples() const { return impl_->pipeline->imuSamples(); }
 uint64_t Pipeline::keyframeCount() const {
-  return impl_->pipeline->estimator().keyframes().size();
+  return impl_->pipeline->estimator().keyframeCount();
 }
 
 std::vector<FactorCounts> Pipeline::factorCounts() const {

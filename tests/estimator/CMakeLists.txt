@@ -1,3 +1,4 @@
 superodom_add_test(test_estimator SOURCES test_estimator.cpp LIBS superodom_estimator)
 superodom_add_test(test_shared_information SOURCES test_shared_information.cpp
   LIBS superodom_estimator)
+superodom_add_test(test_timing_sketch SOURCES test_timing_sketch.cpp LIBS superodom_estimator)

@@ -99,6 +99,8 @@ struct Scenario {
 
 struct Outcome {
   std::unique_ptr<Estimator> est;
+  std::vector<KeyframeRecord> keyframes;  // every keyframe, in order
+  size_t taken_before_finish = 0;         // of them, taken while the input ran
   double max_error_after_init = 0;
   double cov_trace_at_silence_start = 0, cov_trace_at_silence_end = 0;
 };
@@ -133,10 +135,15 @@ Outcome simulate(const Scenario& sc, Sim sim = Sim{}) {
         o.cov_trace_at_silence_end = trace;
     }
     o.est->update();
+    // As a front end does: each keyframe is taken as it leaves the window.
+    for (auto& k : o.est->takeKeyframes()) o.keyframes.push_back(std::move(k));
   }
+  o.taken_before_finish = o.keyframes.size();
   o.est->finish();
+  for (auto& k : o.est->takeKeyframes()) o.keyframes.push_back(std::move(k));
+  EXPECT_EQ(o.keyframes.size(), o.est->keyframeCount());
   // Error of the keyframes (the estimator's W has yaw 0 at start, as the truth does).
-  for (const auto& k : o.est->keyframes()) {
+  for (const auto& k : o.keyframes) {
     const double e = (k.state.p_W - sim.truth.p(sec(k.state.t))).norm();
     o.max_error_after_init = std::max(o.max_error_after_init, e);
   }
@@ -150,8 +157,28 @@ TEST(Estimator, TracksSimulatedMotionAndEstimatesBiases) {
   EXPECT_GT(c.accepted, 150u);
   EXPECT_EQ(c.rejectedTotal(), 0u);
   EXPECT_LT(o.max_error_after_init, 0.05) << "keyframe position error [m]";
-  const NavState& x = o.est->keyframes().back().state;
+  const NavState& x = o.keyframes.back().state;
   EXPECT_LT((x.b_g - Sim{}.b_g).norm(), 1e-3) << x.b_g.transpose();
+}
+
+// The estimator keeps no keyframe once it has been taken (memory stays flat over a run of any
+// length): each is handed over once, in order, as it leaves the window, and finish() hands over
+// the window.
+TEST(Estimator, KeyframesAreHandedOverOnceAsTheyLeaveTheWindow) {
+  Scenario sc;
+  sc.duration_s = 20.0;
+  Outcome o = simulate(sc);
+  ASSERT_TRUE(o.est->initialized());
+  const size_t window = static_cast<size_t>(makeDeployment().estimator.window_size);
+  ASSERT_GT(o.keyframes.size(), window + 100);
+  // Everything but the window (and what finish() commits last) left it while the input ran.
+  EXPECT_GE(o.keyframes.size() - o.taken_before_finish, window);
+  EXPECT_LE(o.keyframes.size() - o.taken_before_finish, window + 5);
+  for (size_t i = 1; i < o.keyframes.size(); ++i)
+    ASSERT_GT(o.keyframes[i].state.t, o.keyframes[i - 1].state.t) << i;
+  EXPECT_TRUE(o.est->takeKeyframes().empty());
+  ASSERT_TRUE(o.est->lastKeyframe().has_value());
+  EXPECT_EQ(o.est->lastKeyframe()->state.t, o.keyframes.back().state.t);
 }
 
 // The bound follows gate_sigmas beyond 8 sigmas (it used to be capped there) and matches the
@@ -202,7 +229,7 @@ TEST(Estimator, SilentPluginGivesImuOnlyStretchWithGrowingCovarianceAndRecovers)
   EXPECT_TRUE(resumed);
   // After the return, relative poses fix the drift's rate again; the position error stays
   // bounded by the IMU-only drift (about 0.5 m over 10 s here).
-  const auto& last = o.est->keyframes().back().state;
+  const auto& last = o.keyframes.back().state;
   Sim s;
   EXPECT_LT((last.p_W - s.truth.p(sec(last.t))).norm(), 1.0);
 }
@@ -215,7 +242,7 @@ TEST(Estimator, TiltedStaticStartInitialisesRollAndPitch) {
   sc.duration_s = 6.0;
   Outcome o = simulate(sc, sim);
   ASSERT_TRUE(o.est->initialized());
-  const auto& k = o.est->keyframes().front().state;
+  const auto& k = o.keyframes.front().state;
   const Eigen::Vector3d up_est = k.q_WB.inverse() * Eigen::Vector3d::UnitZ();
   const Eigen::Vector3d up_true = sim.truth.q_tilt.inverse() * Eigen::Vector3d::UnitZ();
   EXPECT_LT(std::acos(std::min(1.0, up_est.dot(up_true))), 0.01);
