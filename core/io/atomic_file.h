@@ -52,4 +52,23 @@ std::string atomicTempPath(const std::string& path);
 // fsyncs `temp_path` and renames it onto `path`. Throws FileWriteError (and removes the temp).
 void commitTempFile(const std::string& temp_path, const std::string& path);
 
+// The temporary files of this process not yet committed or removed: AtomicFileWriter keeps its
+// own there; code producing a file under atomicTempPath() registers it while it writes
+// (commitTempFile() unregisters it). A process ended by a signal would leave them behind:
+// removeUncommittedTempFiles() is async-signal-safe, for a handler that then ends the process.
+void registerTempFile(const std::string& temp_path);
+// A temporary directory (a ROS 2 bag directory being built): its entries and itself removed.
+void registerTempDirectory(const std::string& temp_dir);
+void unregisterTempFile(const std::string& temp_path);
+void removeUncommittedTempFiles() noexcept;
+
+// Async-signal-safe (getdents64 + unlinkat, no allocation): removes the entries of the open
+// directory `fd` (not its subdirectories' contents).
+void removeDirectoryEntriesNoAlloc(int fd) noexcept;
+
+// What SIGKILL or a crash leaves while `path` is written: "<path>.tmp.<pid>" (a file or a
+// directory) of a process that no longer exists. Removed by the next writer of `path` (AtomicFileWriter, the bag writers);
+// returns how many. A temporary of a live process (another run writing the same file) stays.
+int removeDeadTempFiles(const std::string& path) noexcept;
+
 }  // namespace superodom

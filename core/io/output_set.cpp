@@ -5,7 +5,6 @@
 #include <signal.h>
 #include <sys/file.h>
 #include <sys/stat.h>
-#include <sys/syscall.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -42,6 +41,7 @@ struct Slot {
   std::atomic<bool> used{false};    // claimed by an OutputSet
   std::atomic<bool> active{false};  // fields below valid
   std::atomic<bool> publishing{false};
+  pid_t owner = 0;  // a child forked without exec must not discard its parent's sets
   int parent_fd = -1, dir_fd = -1;
   char name[64] = {0};
 };
@@ -54,6 +54,7 @@ int claimSlot(int parent_fd, int dir_fd, const std::string& name) {
     bool expected = false;
     if (!g_slots[i].used.compare_exchange_strong(expected, true)) continue;
     Slot& s = g_slots[i];
+    s.owner = ::getpid();
     s.parent_fd = parent_fd;
     s.dir_fd = dir_fd;
     std::memcpy(s.name, name.c_str(), name.size() + 1);
@@ -68,35 +69,6 @@ void releaseSlot(int i) {
   if (i < 0) return;
   g_slots[i].active.store(false, std::memory_order_release);
   g_slots[i].used.store(false, std::memory_order_release);
-}
-
-// The kernel's directory entry layout for getdents64 (glibc's readdir allocates: not
-// async-signal-safe).
-struct LinuxDirent64 {
-  uint64_t d_ino;
-  int64_t d_off;
-  unsigned short d_reclen;
-  unsigned char d_type;
-  char d_name[1];
-};
-
-void emptyDirectoryRaw(int fd) {
-  alignas(8) static char buf[4096];
-  // Unlinking while reading moves entries: read from the start until nothing is left.
-  for (int round = 0; round < 64; ++round) {
-    if (::lseek(fd, 0, SEEK_SET) < 0) return;
-    const long n = ::syscall(SYS_getdents64, fd, buf, sizeof(buf));
-    if (n <= 0) return;
-    bool removed = false;
-    for (long off = 0; off < n;) {
-      const auto* d = reinterpret_cast<const LinuxDirent64*>(buf + off);
-      off += d->d_reclen;
-      const char* nm = d->d_name;
-      if (nm[0] == '.' && (nm[1] == 0 || (nm[1] == '.' && nm[2] == 0))) continue;
-      removed |= ::unlinkat(fd, nm, 0) == 0;
-    }
-    if (!removed) return;
-  }
 }
 
 // ------------------------------------------------------------------ directory helpers
@@ -484,9 +456,11 @@ std::string outputSetProblem(const std::string& directory) {
 }
 
 void discardUnpublishedOutputSets() noexcept {
+  const pid_t self = ::getpid();
   for (auto& s : g_slots) {
-    if (!s.active.load(std::memory_order_acquire) || s.publishing.load()) continue;
-    emptyDirectoryRaw(s.dir_fd);
+    if (!s.active.load(std::memory_order_acquire) || s.publishing.load() || s.owner != self)
+      continue;
+    removeDirectoryEntriesNoAlloc(s.dir_fd);
     ::unlinkat(s.parent_fd, s.name, AT_REMOVEDIR);
   }
 }

@@ -53,6 +53,7 @@ struct RosbagWriter::Impl {
     } catch (...) {
     }
     std::remove(temp.c_str());
+    unregisterTempFile(temp);
     open = false;
   }
 };
@@ -67,9 +68,13 @@ void RosbagWriter::open(const std::string& path) {
   if (impl_->open) throw BagWriteError("RosbagWriter: '" + impl_->path + "' is still open");
   impl_->path = path;
   impl_->temp = atomicTempPath(path);
+  removeDeadTempFiles(path);
+  registerTempFile(impl_->temp);  // removed if a signal ends the process
   try {
     impl_->bag.open(impl_->temp, rosbag::bagmode::Write);
   } catch (const std::exception& e) {
+    std::remove(impl_->temp.c_str());
+    unregisterTempFile(impl_->temp);
     throw BagWriteError(path + ": cannot create bag: " + e.what());
   }
   impl_->open = true;

@@ -120,6 +120,7 @@ struct Rosbag2Writer::Impl {
     storage.reset();
     std::error_code ec;
     if (!temp.empty()) fs::remove_all(temp, ec);
+    if (!temp.empty()) unregisterTempFile(temp);
   }
 };
 
@@ -134,17 +135,32 @@ Rosbag2Writer::Rosbag2Writer(const std::string& path, const Rosbag2WriteOptions&
   }
   if (m.opt.directory) {
     // The bag directory is built beside its final place and renamed into it by close().
-    m.temp = path + ".tmp." + std::to_string(static_cast<long>(::getpid()));
+    m.temp = atomicTempPath(path);
     std::error_code ec;
     fs::remove_all(m.temp, ec);
+    removeDeadTempFiles(path);  // what a writer killed while writing `path` left
+    registerTempDirectory(m.temp);  // removed if a signal ends the process
     if (!fs::create_directories(m.temp, ec) || ec) {
+      unregisterTempFile(m.temp);
       throw BagWriteError(path + ": cannot create the bag directory " + m.temp + ": " +
                           ec.message());
     }
-    m.openSplit();
+    try {
+      m.openSplit();
+    } catch (...) {
+      m.abandon();
+      throw;
+    }
   } else {
     m.temp = atomicTempPath(path);
-    m.storage = m.create(m.temp);
+    removeDeadTempFiles(path);
+    registerTempFile(m.temp);
+    try {
+      m.storage = m.create(m.temp);
+    } catch (...) {
+      m.abandon();
+      throw;
+    }
   }
 }
 
@@ -212,6 +228,7 @@ void Rosbag2Writer::close() {
       }
       fs::rename(m.temp, m.path, ec);
       if (ec) throw BagWriteError(m.path + ": cannot move the bag into place: " + ec.message());
+      unregisterTempFile(m.temp);
       if (!old.empty()) fs::remove_all(old, ec);
     }
   } catch (const FileWriteError& e) {

@@ -392,7 +392,10 @@ void Pipeline::writeOutputs(const std::string& extra_report_json) {
   I.written = true;
 }
 
-void discardUnpublishedOutputs() noexcept { discardUnpublishedOutputSets(); }
+void discardUnpublishedOutputs() noexcept {
+  discardUnpublishedOutputSets();
+  removeUncommittedTempFiles();
+}
 
 std::string abiVersion() {
   return std::to_string(SOD_ABI_VERSION_MAJOR) + "." + std::to_string(SOD_ABI_VERSION_MINOR);

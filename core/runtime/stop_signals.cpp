@@ -11,6 +11,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "core/io/atomic_file.h"
 #include "core/io/output_set.h"
 
 namespace superodom {
@@ -29,6 +30,7 @@ void onStopSignal(int sig) {
     // The second signal: stop now. The signal stays blocked until this handler returns, and is
     // then delivered with the default action.
     discardUnpublishedOutputSets();
+    removeUncommittedTempFiles();
     ::signal(sig, SIG_DFL);
     ::raise(sig);
     errno = saved_errno;

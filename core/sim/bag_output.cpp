@@ -1,5 +1,7 @@
 #include "core/sim/bag_output.h"
 
+#include "core/io/atomic_file.h"
+
 #include <geometry_msgs/PoseStamped.h>
 #include <nav_msgs/Odometry.h>
 #include <rosbag/bag.h>
@@ -131,10 +133,14 @@ BagSink::BagSink(const std::string& path, const BagFormat& format)
     impl_->open = true;
     return;
   }
-  impl_->tmp = path + ".tmp." + std::to_string(::getpid());
+  impl_->tmp = atomicTempPath(path);
+  removeDeadTempFiles(path);     // what a simulator killed while writing `path` left
+  registerTempFile(impl_->tmp);  // removed if a signal ends the process
   try {
     impl_->bag.open(impl_->tmp, rosbag::bagmode::Write);
   } catch (const std::exception& e) {
+    std::remove(impl_->tmp.c_str());
+    unregisterTempFile(impl_->tmp);
     throw std::runtime_error("cannot create bag '" + path + "': " + e.what());
   }
   impl_->open = true;
@@ -147,6 +153,7 @@ BagSink::~BagSink() {
     } catch (...) {
     }
     std::remove(impl_->tmp.c_str());
+    unregisterTempFile(impl_->tmp);
   }
   // A ROS 2 writer destroyed without close() removes its own temporaries.
 }
@@ -300,11 +307,7 @@ void BagSink::close() {
   }
   impl_->bag.close();
   impl_->open = false;
-  if (std::rename(impl_->tmp.c_str(), impl_->path.c_str()) != 0) {
-    const std::string why = std::strerror(errno);
-    std::remove(impl_->tmp.c_str());
-    throw std::runtime_error("cannot rename bag onto '" + impl_->path + "': " + why);
-  }
+  commitTempFile(impl_->tmp, impl_->path);  // fsync, rename; the temporary leaves the registry
 }
 
 }  // namespace superodom::sim

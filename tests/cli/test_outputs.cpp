@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -172,6 +173,8 @@ class OutputsCli : public ::testing::Test {
   // The report of an interrupted run into `out`, checked: complete set, counts add up.
   Json interruptedReport(const fs::path& out, const std::string& signal_name) const {
     EXPECT_EQ(hiddenEntries(out), 0u);
+    for (const auto& e : fs::directory_iterator(out))
+      EXPECT_EQ(e.path().filename().string().find(".tmp."), std::string::npos) << e.path();
     for (const char* f : {"trajectory.tum", "trajectory_sd.csv", "keyframes.tum", "keyframes.csv"})
       EXPECT_TRUE(fs::exists(out / f)) << f;
     const Json report = superodom::test::readReport((out / "report.json").string());
@@ -340,6 +343,91 @@ TEST_F(OutputsCli, EvalRefusesAnIncompleteSet) {
   ASSERT_EQ(next.status, 0) << next.output;
   EXPECT_NE(next.output.find("finished publishing"), std::string::npos) << next.output;
   EXPECT_EQ(hiddenEntries(out), 0u);
+}
+
+// Any other command ended by a signal removes its temporary files: `superodom simulate` writes
+// its bag as <bag>.tmp.<pid> and renames it when done. SIGINT, SIGTERM and SIGHUP end it with the
+// previous bag and ground truth as they were and nothing else left (before: the temporary
+// stayed); a SIGHUP that the parent ignores (nohup) stays ignored.
+TEST_F(OutputsCli, SimulateEndedBySignalLeavesThePreviousBagAndNoTemporaryFile) {
+  const fs::path bag = dir_ / "sim.bag", gt = dir_ / "gt.tum";
+  const std::string args = " --scenario courtyard --seed 1 --out " + bag.string() + " --gt " +
+                           gt.string();
+  const auto r = sh(kBin + " simulate --duration 2" + args + " 2>&1");
+  ASSERT_EQ(r.status, 0) << r.output;
+  const auto before = listing(dir_);
+  ASSERT_EQ(before.size(), 2u);
+  for (const int sig : {SIGINT, SIGTERM, SIGHUP, 0}) {
+    // 0: SIGHUP ignored by the parent, then SIGINT.
+    SCOPED_TRACE(sig == 0 ? "nohup" : strsignal(sig));
+    const fs::path log = root_ / ("simulate_signal_" + std::to_string(sig) + ".log");
+    Child c(std::string(sig == 0 ? "nohup " : "") + kBin + " simulate --duration 600" + args, log);
+    const fs::path temp = bag.string() + ".tmp." + std::to_string(c.pid());
+    ASSERT_TRUE(waitFor([&] { return fs::exists(temp) && fs::file_size(temp) > 0; }, 60))
+        << slurp(log);
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    if (sig == 0) {
+      c.signal(SIGHUP);
+      EXPECT_EQ(c.wait(1.0), -1000) << "SIGHUP ignored: still running";
+      c.signal(SIGINT);
+      EXPECT_EQ(c.wait(60), -SIGINT) << slurp(log);
+    } else {
+      c.signal(sig);
+      EXPECT_EQ(c.wait(60), -sig) << slurp(log);
+    }
+    EXPECT_EQ(listing(dir_), before);
+  }
+}
+
+// The same for ROS 2 bags: an MCAP file and a bag directory (built as <dir>.tmp.<pid>/, whose
+// files the handler removes with it).
+TEST_F(OutputsCli, SimulateOfARos2BagEndedBySigtermLeavesThePreviousBagAndNoTemporary) {
+  for (const std::string form : {"sim.mcap", "simdir --format mcap"}) {
+    SCOPED_TRACE(form);
+    const fs::path d = dir_ / (form == "sim.mcap" ? "file" : "dir");
+    fs::create_directories(d);
+    const std::string args = " --scenario courtyard --seed 1 --no-camera --out " +
+                             (d / form).string() + " --gt " + (d / "gt.tum").string();
+    const auto r = sh(kBin + " simulate --duration 2" + args + " 2>&1");
+    ASSERT_EQ(r.status, 0) << r.output;
+    const auto before = listing(d);
+    const std::string bag_name = form.substr(0, form.find(' '));
+    const auto bag_dir_before = form == "sim.mcap" ? before : listing(d / bag_name);
+    const fs::path log = root_ / ("simulate_ros2_" + bag_name + ".log");
+    Child c(kBin + " simulate --duration 600" + args, log);
+    const fs::path temp = d / (bag_name + ".tmp." + std::to_string(c.pid()));
+    ASSERT_TRUE(waitFor([&] { return fs::exists(temp); }, 60)) << slurp(log);
+    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+    c.signal(SIGTERM);
+    EXPECT_EQ(c.wait(60), -SIGTERM) << slurp(log);
+    EXPECT_EQ(listing(d), before);
+    if (form != "sim.mcap") {
+      EXPECT_EQ(listing(d / bag_name), bag_dir_before);
+    }
+  }
+}
+
+// SIGKILL runs no handler: the temporary stays, but never under the bag's name (the previous
+// bag is intact), and the next `simulate` of that bag removes it.
+TEST_F(OutputsCli, SimulateKilledLeavesThePreviousBagAndTheNextSimulateRemovesItsTemporary) {
+  const fs::path bag = dir_ / "sim.bag", gt = dir_ / "gt.tum";
+  const std::string args = " --scenario courtyard --seed 1 --out " + bag.string() + " --gt " +
+                           gt.string();
+  auto r = sh(kBin + " simulate --duration 2" + args + " 2>&1");
+  ASSERT_EQ(r.status, 0) << r.output;
+  const auto before = listing(dir_);
+  Child c(kBin + " simulate --duration 600" + args, dir_.string() + ".log");
+  const fs::path temp = bag.string() + ".tmp." + std::to_string(c.pid());
+  ASSERT_TRUE(waitFor([&] { return fs::exists(temp) && fs::file_size(temp) > 0; }, 60));
+  c.signal(SIGKILL);
+  ASSERT_EQ(c.wait(30), -SIGKILL);
+  auto now = listing(dir_);
+  ASSERT_EQ(now.count(temp.filename().string()), 1u);
+  now.erase(temp.filename().string());
+  EXPECT_EQ(now, before);
+  r = sh(kBin + " simulate --duration 2" + args + " 2>&1");
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(listing(dir_), before);  // the same seed and duration: the same bytes
 }
 
 }  // namespace

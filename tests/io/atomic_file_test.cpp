@@ -1,7 +1,10 @@
 #include "core/io/atomic_file.h"
 
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -85,4 +88,82 @@ TEST(AtomicTempFile, CommitTempFileRenames) {
   EXPECT_FALSE(fs::exists(tmp));
   EXPECT_EQ(slurp(path), "payload");
   EXPECT_THROW(commitTempFile((dir / "missing").string(), path), FileWriteError);
+}
+
+// What a signal handler calls before the process ends: every uncommitted temporary file goes,
+// committed files and the previous content stay.
+TEST(AtomicFileWriter, UncommittedTemporariesAreRemovedForASignalHandler) {
+  const auto dir = test::scratchDir("atomic_signal");
+  const std::string path = (dir / "out.txt").string();
+  writeFileAtomically(path, "old");
+  const std::string other = (dir / "bag").string();
+  const pid_t pid = fork();
+  if (pid == 0) {
+    AtomicFileWriter w(path);
+    w.write("new partial content");
+    const std::string temp = atomicTempPath(other);  // a file another library produces
+    registerTempFile(temp);
+    std::FILE* f = std::fopen(temp.c_str(), "wb");
+    if (f) std::fclose(f);
+    removeUncommittedTempFiles();
+    _exit(0);  // as the handler's re-raise would end it: no destructor runs
+  }
+  int st = 0;
+  waitpid(pid, &st, 0);
+  ASSERT_TRUE(WIFEXITED(st));
+  EXPECT_EQ(slurp(path), "old");
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 1);
+}
+
+// A child forked without exec (e.g. an out-of-process plugin host) inherits the registry; its
+// cleanup must not remove the parent's temporaries.
+TEST(AtomicFileWriter, AForkedChildDoesNotRemoveItsParentsTemporaries) {
+  const auto dir = test::scratchDir("atomic_fork");
+  const std::string path = (dir / "out.txt").string();
+  AtomicFileWriter w(path);
+  w.write("parent's content");
+  const pid_t pid = fork();
+  if (pid == 0) {
+    removeUncommittedTempFiles();
+    _exit(0);
+  }
+  int st = 0;
+  waitpid(pid, &st, 0);
+  ASSERT_TRUE(WIFEXITED(st));
+  EXPECT_TRUE(fs::exists(w.tempPath()));
+  w.commit();
+  EXPECT_EQ(slurp(path), "parent's content");
+}
+
+// SIGKILL while a file is written leaves "<path>.tmp.<pid>" (no handler runs); the next writer of
+// that path removes it. Temporaries of live processes, of other files, and names that only look
+// alike stay.
+TEST(AtomicFileWriter, TheNextWriterRemovesTheTemporaryOfAKilledOne) {
+  const auto dir = test::scratchDir("atomic_dead");
+  const std::string path = (dir / "out.txt").string();
+  writeFileAtomically(path, "old");
+  const pid_t pid = fork();
+  if (pid == 0) {
+    AtomicFileWriter w(path);
+    w.write("half of it");
+    std::fflush(nullptr);
+    ::raise(SIGKILL);
+    _exit(1);
+  }
+  int st = 0;
+  waitpid(pid, &st, 0);
+  ASSERT_TRUE(WIFSIGNALED(st) && WTERMSIG(st) == SIGKILL);
+  const std::string dead = path + ".tmp." + std::to_string(pid);
+  ASSERT_TRUE(fs::exists(dead));
+  EXPECT_EQ(slurp(path), "old");
+  // A live process's temporary (this test's parent), another file's, a non-numeric suffix.
+  const std::string live = path + ".tmp." + std::to_string(static_cast<long>(getppid()));
+  const std::string other = (dir / "other.txt").string() + ".tmp." + std::to_string(pid);
+  const std::string alike = path + ".tmp." + std::to_string(pid) + "x";
+  for (const auto& f : {live, other, alike}) std::ofstream(f) << "x";
+  writeFileAtomically(path, "new");
+  EXPECT_EQ(slurp(path), "new");
+  EXPECT_FALSE(fs::exists(dead));
+  for (const auto& f : {live, other, alike}) EXPECT_TRUE(fs::exists(f)) << f;
+  EXPECT_EQ(removeDeadTempFiles(path), 0);
 }

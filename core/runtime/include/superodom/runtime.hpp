@@ -208,8 +208,9 @@ class SUPERODOM_RUNTIME_API Pipeline {
 SUPERODOM_RUNTIME_API std::string abiVersion();
 
 // Async-signal-safe: removes the unpublished output files of every pipeline of this process
-// that is not publishing them right now, for a signal handler that then ends the process
-// (e.g. on a second SIGINT). A set being published is completed by the next run instead.
+// that is not publishing them right now, and the process's other uncommitted temporary files
+// ("<file>.tmp.<pid>"), for a signal handler that then ends the process (e.g. on a second
+// SIGINT). A set being published is completed by the next run instead.
 SUPERODOM_RUNTIME_API void discardUnpublishedOutputs() noexcept;
 
 }  // namespace runtime
