@@ -175,4 +175,97 @@ std::vector<BagTransform> readRos2Transforms(const std::string& bag,
   return out;
 }
 
+namespace {
+
+// Every message of `topic` decoded as Msg (the topic's type must be `kind`).
+template <typename Msg, typename Fn>
+void forEachDecoded(const std::string& bag, const std::string& topic, Fn fn) {
+  const auto r = openBag(bag);
+  const int idx = r->topicIndex(topic);
+  r->select({static_cast<size_t>(idx)}, INT64_MIN, INT64_MAX);
+  StorageMessage m;
+  uint64_t index = 0;
+  while (true) {
+    try {
+      if (!r->next(m)) break;
+    } catch (const BagFormatError& e) {
+      throw SourceError(e.what());
+    }
+    Msg msg;
+    try {
+      decode(m.data, m.size, msg);
+    } catch (const CdrError& e) {
+      throw SourceError(r->lastPosition() + ": message " + std::to_string(index) + " on " + topic +
+                        " does not decode: " + e.what());
+    }
+    fn(msg, index++);
+  }
+}
+
+// The type of `topic`, checked to be a ROS 2 name; SourceError when the bag does not have it.
+std::string topicType(const std::string& bag, const std::string& topic) {
+  const auto r = openBag(bag);
+  const int idx = r->topicIndex(topic);
+  if (idx < 0) {
+    throw SourceError(bag + ": topic " + topic + " is not in the bag; it has: " + topicList(*r));
+  }
+  const std::string& type = r->topics()[idx].type;
+  const std::string bad = checkTypeName(type);
+  if (!bad.empty()) throw SourceError(bag + ": topic " + topic + ": type " + bad);
+  return type;
+}
+
+}  // namespace
+
+std::vector<StampedPose> readPoseTrajectory(const std::string& bag, const std::string& topic) {
+  const MsgKind kind = kindOfType(topicType(bag, topic));
+  std::vector<StampedPose> out;
+  StampedPose sp;
+  std::string why;
+  auto add = [&](bool ok, uint64_t index) {
+    if (!ok) {
+      throw SourceError(bag + ": message " + std::to_string(index) + " on " + topic +
+                        " is not a usable pose: " + why);
+    }
+    out.push_back(sp);
+  };
+  if (kind == MsgKind::kPoseStamped) {
+    forEachDecoded<geometry_msgs::PoseStamped>(bag, topic, [&](const auto& m, uint64_t i) {
+      add(rosmsg::fromPoseStamped(m, sp, why), i);
+    });
+  } else if (kind == MsgKind::kPoseWithCovarianceStamped) {
+    forEachDecoded<geometry_msgs::PoseWithCovarianceStamped>(
+        bag, topic, [&](const auto& m, uint64_t i) {
+          add(rosmsg::fromPoseWithCovarianceStamped(m, sp, why), i);
+        });
+  } else if (kind == MsgKind::kOdometry) {
+    forEachDecoded<nav_msgs::Odometry>(bag, topic, [&](const auto& m, uint64_t i) {
+      add(rosmsg::fromOdometryPose(m, sp, why), i);
+    });
+  } else {
+    throw SourceError(bag + ": topic " + topic + " has type " + topicType(bag, topic) +
+                      "; a trajectory needs geometry_msgs/msg/PoseStamped, "
+                      "geometry_msgs/msg/PoseWithCovarianceStamped or nav_msgs/msg/Odometry (or "
+                      "a TF chain, TOPIC:PARENT.CHILD)");
+  }
+  return out;
+}
+
+std::vector<StampedTransform> readTransforms(const std::string& bag, const std::string& topic) {
+  const std::string type = topicType(bag, topic);
+  if (kindOfType(type) != MsgKind::kTFMessage) {
+    throw SourceError(bag + ": topic " + topic + " has type " + type +
+                      ", expected tf2_msgs/msg/TFMessage");
+  }
+  std::vector<StampedTransform> out;
+  std::string why;
+  forEachDecoded<tf2_msgs::TFMessage>(bag, topic, [&](const tf2_msgs::TFMessage& m, uint64_t i) {
+    if (!rosmsg::fromTfMessage(m, out, why)) {
+      throw SourceError(bag + ": message " + std::to_string(i) + " on " + topic +
+                        " is not usable: " + why);
+    }
+  });
+  return out;
+}
+
 }  // namespace superodom::ros2

@@ -13,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include "core/io/trajectory_io.h"
+
 namespace superodom::ros2 {
 
 struct BagTopicSummary {
@@ -63,5 +65,13 @@ std::vector<BagPose> readRos2Poses(const std::string& bag, const std::string& to
 std::vector<BagTransform> readRos2Transforms(const std::string& bag,
                                              const std::vector<std::string>& topics = {
                                                  "/tf", "/tf_static"});
+
+// The ROS 2 forms of readPoseTrajectory / readTransforms of core/io/rosbag_source.h, through the
+// same conversions (rosmsg::fromPoseStamped, fromPoseWithCovarianceStamped, fromOdometryPose,
+// fromTfMessage), so a trajectory reads the same from either bag kind:
+// the poses of a PoseStamped / PoseWithCovarianceStamped / Odometry topic (header.stamp, the
+// pose, quaternion normalised), and every transform of a TFMessage topic, in log-time order.
+std::vector<StampedPose> readPoseTrajectory(const std::string& bag, const std::string& topic);
+std::vector<StampedTransform> readTransforms(const std::string& bag, const std::string& topic);
 
 }  // namespace superodom::ros2

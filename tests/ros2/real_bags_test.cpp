@@ -14,6 +14,7 @@
 #include <iterator>
 
 #include "../io/test_paths.h"
+#include "core/io/rosbag_source.h"
 #include "core/io/source.h"
 #include "core/ros2/mcap.h"
 #include "core/ros2/ros2_messages.h"
@@ -227,5 +228,39 @@ TEST(RealRos2Bags, FlippedByteInTheNav2ZstdChunkIsNamed) {
                   bad + ": corrupt MCAP at byte 58: cannot decompress the zstd chunk", 0),
               0u)
         << e.what();
+  }
+}
+
+TEST(RealRos2Bags, EvalReadersGiveTheRos1ResultsOnTheRos2Recording) {
+  // readTransforms: the same conversion on both bag kinds, identical to the last bit.
+  const auto t1 = superodom::readTransforms(kTf1, "/tf");
+  const auto t2 = ros2::readTransforms(kTf2, "/tf");
+  ASSERT_EQ(t1.size(), 517u);
+  ASSERT_EQ(t1.size(), t2.size());
+  for (size_t k = 0; k < t1.size(); ++k) {
+    EXPECT_EQ(t1[k].t, t2[k].t) << k;
+    EXPECT_EQ(t1[k].parent, t2[k].parent) << k;
+    EXPECT_EQ(t1[k].child, t2[k].child) << k;
+    EXPECT_EQ(t1[k].p, t2[k].p) << k;
+    EXPECT_EQ(t1[k].q.coeffs(), t2[k].q.coeffs()) << k;
+  }
+  EXPECT_EQ(ros2::readTransforms(kTf2, "/tf_static").size(), 1u);
+  // Pose trajectories of nav2: Odometry and PoseWithCovarianceStamped.
+  const auto odom = ros2::readPoseTrajectory(kNav2, "/odom");
+  ASSERT_EQ(odom.size(), 2639u);
+  EXPECT_NEAR(odom[100].q.norm(), 1.0, 1e-12);
+  EXPECT_EQ(ros2::readPoseTrajectory(kNav2, "/amcl_pose").size(), 135u);
+  try {
+    ros2::readPoseTrajectory(kNav2, "/tf");
+    ADD_FAILURE();
+  } catch (const SourceError& e) {
+    EXPECT_NE(std::string(e.what()).find("a trajectory needs"), std::string::npos);
+  }
+  try {
+    ros2::readTransforms(kNav2, "/nope");
+    ADD_FAILURE();
+  } catch (const SourceError& e) {
+    EXPECT_NE(std::string(e.what()).find("topic /nope is not in the bag; it has: "),
+              std::string::npos);
   }
 }
