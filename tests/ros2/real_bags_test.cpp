@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <map>
 
 #include "../io/test_paths.h"
 #include "core/io/rosbag_source.h"
@@ -38,6 +39,70 @@ const StorageTopic& topic(const Rosbag2Reader& r, const std::string& name) {
 }
 
 }  // namespace
+
+TEST(RealRos2Bags, EveryFileHasTheReadmeCountsAndSpans) {
+  // The README's table, file by file: messages per topic and the span of receive times, which
+  // it gives to 0.01 s (1 ms for nav2's Statistics record).
+  struct Expect {
+    std::string file;
+    std::map<std::string, uint64_t> counts;
+    double first_s, last_s, tolerance_s;
+  };
+  const std::vector<Expect> readme = {
+      {"nav2_turtlebot.mcap",
+       {{"/odom", 2639}, {"/tf", 5422}, {"/tf_static", 1}, {"/amcl_pose", 135}},
+       1778234353.382747,
+       1778234450.738043,
+       1e-6},
+      {"tf_example", {{"/tf", 517}, {"/tf_static", 1}}, 1714741164.11, 1714741215.80, 0.005},
+      {"tf_example.bag", {{"/tf", 517}, {"/tf_static", 1}}, 1714741164.11, 1714741215.80, 0.005},
+      // The README's end, 1502793310.83, is the last S-PTAM message (checked below); groundtruth
+      // goes on to 1502793459.30 (rosbag_storage and this reader agree), so the bag's span ends
+      // there.
+      {"ROS_example.bag",
+       {{"groundtruth", 12765}, {"ORB-SLAM", 8362}, {"S-PTAM", 5439}},
+       1502792570.28,
+       1502793459.30,
+       0.005},
+  };
+  for (const Expect& e : readme) {
+    const std::string path = kDir + "/" + e.file;
+    std::map<std::string, uint64_t> counts;
+    int64_t first = INT64_MAX, last = INT64_MIN;
+    if (e.file.size() > 4 && e.file.substr(e.file.size() - 4) == ".bag") {
+      // ROS 1: counted by reading every message through rosbag_storage.
+      rosbag::Bag bag(path, rosbag::bagmode::Read);
+      int64_t last_sptam = INT64_MIN;
+      for (const rosbag::MessageInstance& m : rosbag::View(bag)) {
+        ++counts[m.getTopic()];
+        const auto t = static_cast<int64_t>(m.getTime().toNSec());
+        first = std::min(first, t);
+        last = std::max(last, t);
+        if (m.getTopic() == "S-PTAM") last_sptam = std::max(last_sptam, t);
+      }
+      if (e.file == "ROS_example.bag") {
+        EXPECT_NEAR(static_cast<double>(last_sptam) * 1e-9, 1502793310.83, 0.005);
+      }
+    } else {
+      // ROS 2: counted by reading every message (decompressing), not from the summary.
+      Rosbag2Reader r(path);
+      StorageMessage m;
+      while (r.next(m)) {
+        ++counts[r.topics()[m.topic].name];
+        first = std::min(first, m.log_time);
+        last = std::max(last, m.log_time);
+      }
+      uint64_t total = 0;
+      for (const auto& [t, n] : e.counts) total += n;
+      uint64_t summary_total = 0;
+      for (const auto& t : r.topics()) summary_total += t.messages;
+      EXPECT_EQ(summary_total, total) << e.file;
+    }
+    EXPECT_EQ(counts, e.counts) << e.file;
+    EXPECT_NEAR(static_cast<double>(first) * 1e-9, e.first_s, e.tolerance_s) << e.file;
+    EXPECT_NEAR(static_cast<double>(last) * 1e-9, e.last_s, e.tolerance_s) << e.file;
+  }
+}
 
 TEST(RealRos2Bags, Nav2TurtlebotMcapCountsAndSpan) {
   const auto mcap = McapReader::open(kNav2);
