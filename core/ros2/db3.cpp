@@ -146,6 +146,7 @@ void Db3Reader::load() {
           const int64_t id = sqlite3_column_int64(s, 0);
           t.name = text(s, 1);
           t.type = text(s, 2);
+          t.type_origin = "the 'topics' row with id " + std::to_string(id);
           t.serialization_format = text(s, 3);
           if (qos) t.offered_qos_profiles = text(s, 4);
           for (const auto& o : topics_) {

@@ -32,6 +32,7 @@ namespace superodom::ros2 {
 struct McapSchema {
   uint16_t id = 0;
   std::string name, encoding, data;
+  std::string origin;  // "the Schema record at byte N" (inside a chunk: its offset in the chunk)
 };
 
 struct McapChannel {

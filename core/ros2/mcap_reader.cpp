@@ -40,6 +40,8 @@ class Fields {
                          what);
   }
   size_t pos() const { return pos_; }
+  // Where the record holding these fields starts (its opcode), as fail() words offsets.
+  std::string recordStart() const { return where_ + std::to_string(base_ - 9); }
   size_t left() const { return n_ - pos_; }
   const uint8_t* here() const { return p_ + pos_; }
   void need(size_t k, const char* what) const {
@@ -221,6 +223,7 @@ struct McapReader::Impl {
     s.name = f.str("schema name");
     s.encoding = f.str("schema encoding");
     s.data = f.str("schema data");
+    s.origin = "the Schema record " + f.recordStart();
     if (s.id == 0) return;  // invalid by the spec: ignored
     auto [it, fresh] = schemas.emplace(s.id, s);
     if (!fresh && (it->second.name != s.name || it->second.encoding != s.encoding ||
@@ -247,7 +250,7 @@ struct McapReader::Impl {
   }
 
   void registerTopic(const McapChannel& c, Fields& f) {
-    std::string type;
+    std::string type, origin;
     if (c.schema_id != 0) {
       const auto s = schemas.find(c.schema_id);
       if (s == schemas.end()) {
@@ -258,6 +261,7 @@ struct McapReader::Impl {
         }
       } else {
         type = s->second.name;
+        origin = s->second.origin;
       }
     }
     int idx = -1;
@@ -268,6 +272,7 @@ struct McapReader::Impl {
       StorageTopic t;
       t.name = c.topic;
       t.type = type;
+      t.type_origin = origin;
       t.serialization_format = c.message_encoding;
       const auto q = c.metadata.find("offered_qos_profiles");
       if (q != c.metadata.end()) t.offered_qos_profiles = q->second;
@@ -295,6 +300,7 @@ struct McapReader::Impl {
       }
       if (topics[idx].type.empty()) {
         topics[idx].type = s->second.name;
+        topics[idx].type_origin = s->second.origin;
       } else if (topics[idx].type != s->second.name) {
         fail(summary_start_, "topic " + c.topic + " has channels of different types ('" +
                                  topics[idx].type + "' and '" + s->second.name + "')");

@@ -12,6 +12,7 @@
 #include "core/ros2/compression.h"
 #include "core/ros2/db3.h"
 #include "core/ros2/mcap.h"
+#include "core/ros2/ros2_messages.h"
 
 namespace superodom::ros2 {
 namespace {
@@ -190,6 +191,9 @@ struct Rosbag2Reader::Impl {
       }
       if (idx == topics.size()) {
         StorageTopic m = t;
+        if (has_metadata && !m.type_origin.empty()) {
+          m.type_origin += " of " + fs::path(file).filename().string();
+        }
         m.messages = 0;
         m.first_log_time = m.last_log_time = kNoTime;
         topics.push_back(m);
@@ -235,6 +239,12 @@ struct Rosbag2Reader::Impl {
     }
   }
 };
+
+std::string checkTopicType(const StorageTopic& t) {
+  const std::string bad = checkTypeName(t.type);
+  if (bad.empty()) return "";
+  return "type " + bad + (t.type_origin.empty() ? "" : "; read from " + t.type_origin);
+}
 
 Rosbag2Reader::Rosbag2Reader(const std::string& path) : impl_(std::make_unique<Impl>()) {
   Impl& m = *impl_;

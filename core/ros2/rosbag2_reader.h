@@ -22,6 +22,10 @@ namespace superodom::ros2 {
 // SQLite header (no error: false when it is neither, or cannot be read).
 bool isRos2Bag(const std::string& path);
 
+// "" when `t`'s type is a well-formed ROS 2 message type name (ros2_messages.h checkTypeName),
+// else "type <what is wrong>; read from <where it is stored>", for "<bag>: topic <name>: " + that.
+std::string checkTopicType(const StorageTopic& t);
+
 class Rosbag2Reader {
  public:
   // Throws BagFormatError (what() names the file and the problem).

@@ -45,8 +45,8 @@ class Rosbag2Source : public OrderedSource {
                           " is not in the bag; it has: " + topicList(topics));
       }
       const ros2::StorageTopic& t = topics[idx];
-      const std::string bad = ros2::checkTypeName(t.type);
-      if (!bad.empty()) throw SourceError(path_ + ": topic " + topic + ": type " + bad);
+      const std::string bad = ros2::checkTopicType(t);
+      if (!bad.empty()) throw SourceError(path_ + ": topic " + topic + ": " + bad);
       if (t.serialization_format != "cdr") {
         throw SourceError(path_ + ": topic " + topic + " is serialized as '" +
                           t.serialization_format + "', not cdr");

@@ -57,8 +57,8 @@ void forEachRos2Message(const std::string& bag, const std::vector<std::string>& 
     if (idx < 0) {
       throw SourceError(bag + ": topic " + name + " is not in the bag; it has: " + topicList(*r));
     }
-    const std::string bad = checkTypeName(r->topics()[idx].type);
-    if (!bad.empty()) throw SourceError(bag + ": topic " + name + ": type " + bad);
+    const std::string bad = checkTopicType(r->topics()[idx]);
+    if (!bad.empty()) throw SourceError(bag + ": topic " + name + ": " + bad);
     sel.push_back(static_cast<size_t>(idx));
   }
   r->select(sel, INT64_MIN, INT64_MAX);
@@ -210,8 +210,8 @@ std::string topicType(const std::string& bag, const std::string& topic) {
     throw SourceError(bag + ": topic " + topic + " is not in the bag; it has: " + topicList(*r));
   }
   const std::string& type = r->topics()[idx].type;
-  const std::string bad = checkTypeName(type);
-  if (!bad.empty()) throw SourceError(bag + ": topic " + topic + ": type " + bad);
+  const std::string bad = checkTopicType(r->topics()[idx]);
+  if (!bad.empty()) throw SourceError(bag + ": topic " + topic + ": " + bad);
   return type;
 }
 

@@ -49,6 +49,9 @@ struct StorageTopic {
   std::string type;                  // "sensor_msgs/msg/Imu" (MCAP: the schema name)
   std::string serialization_format;  // "cdr"
   std::string offered_qos_profiles;  // YAML text as rosbag2 stores it, may be empty
+  // Where `type` is stored, for messages: "the Schema record at byte N" (MCAP), "the 'topics' row
+  // with id N" (sqlite3); a bag directory adds "of <split>".
+  std::string type_origin;
   uint64_t messages = 0;
   int64_t first_log_time = kNoTime, last_log_time = kNoTime;  // [ns]
 };

@@ -116,6 +116,28 @@ TEST(Db3, WithoutAMessagesTableIsNotABag) {
   EXPECT_NE(errorOf([&] { Db3Reader r(junk); }).find(junk + ": "), std::string::npos);
 }
 
+TEST(Db3, TypeNamesAreCheckedWithTheirTopicsRow) {
+  const fs::path dir = scratchDir("db3_type");
+  auto topics = fixtureTopics();
+  topics[1].type = "nav_msgs/Odometry";  // a ROS 1 name, in the 'topics' row with id 2
+  {
+    Db3Writer w((dir / "t_0.db3").string());
+    writeFixture(w, fixtureMessages(20), topics);
+  }
+  SourceConfig cfg;
+  cfg.type = "rosbag2";
+  cfg.path = (dir / "t_0.db3").string();
+  cfg.topics = {{"/imu", "imu"}, {"/odom", "wheel"}};
+  const std::string why =
+      ": topic /odom: type 'nav_msgs/Odometry' is a ROS 1 type name; a ROS 2 bag names it "
+      "'nav_msgs/msg/Odometry'; read from the 'topics' row with id 2";
+  EXPECT_EQ(errorOf([&] { makeSource(cfg, {}); }), cfg.path + why);
+  // In a bag directory the split is named as well.
+  writeText(dir / "metadata.yaml", metadata("sqlite3", {"t_0.db3"}, "", "sensor_msgs/msg/Imu", 20));
+  cfg.path = dir.string();
+  EXPECT_EQ(errorOf([&] { makeSource(cfg, {}); }), cfg.path + why + " of t_0.db3");
+}
+
 TEST(Rosbag2Bag, DirectoryWithSeveralSplits) {
   const fs::path dir = scratchDir("bag2_splits");
   const auto all = fixtureMessages(200);

@@ -332,6 +332,19 @@ TEST(Mcap, SchemaNamesMustBeTheRos2TypeNames) {
     McapWriter writer(path);
     writeFixture(writer, fixtureMessages(20), topics);
   }
+  // The chunks hold the Schema records, and so does the summary, where the indexed reader
+  // takes them from: the one top-level Schema record named sensor_msgs/Imu.
+  uint64_t summary_schema = 0;
+  size_t schema_records = 0;
+  const auto bytes = readFile(path);
+  for (const auto& r : records(bytes)) {
+    const uint64_t name_at = r.offset + 9 + 2 + 4;
+    if (r.op == 0x03 &&
+        std::string(bytes.begin() + name_at, bytes.begin() + name_at + 15) == "sensor_msgs/Imu") {
+      ++schema_records, summary_schema = r.offset;
+    }
+  }
+  ASSERT_EQ(schema_records, 1u);
   SourceConfig cfg;
   cfg.type = "rosbag2";
   cfg.path = path;
@@ -339,7 +352,8 @@ TEST(Mcap, SchemaNamesMustBeTheRos2TypeNames) {
   EXPECT_EQ(errorOf([&] { makeSource(cfg, {}); }),
             path +
                 ": topic /imu: type 'sensor_msgs/Imu' is a ROS 1 type name; a ROS 2 bag names "
-                "it 'sensor_msgs/msg/Imu'");
+                "it 'sensor_msgs/msg/Imu'; read from the Schema record at byte " +
+                std::to_string(summary_schema));
   topics[0].type = "sensor_msgs/msg/IMU";
   const std::string path2 = (dir / "case.mcap").string();
   {
@@ -347,10 +361,30 @@ TEST(Mcap, SchemaNamesMustBeTheRos2TypeNames) {
     writeFixture(writer, fixtureMessages(20), topics);
   }
   cfg.path = path2;
+  EXPECT_NE(
+      errorOf([&] { makeSource(cfg, {}); })
+          .rfind(path2 + ": topic /imu: type 'sensor_msgs/msg/IMU' is not "
+                         "'sensor_msgs/msg/Imu' (letter case); read from the Schema record at "
+                         "byte ",
+                 0),
+      std::string::npos);
+  // Without a summary the Schema record is found inside the first chunk.
+  topics[0].type = "sensor_msgs::msg::Imu";
+  const std::string path3 = (dir / "linear.mcap").string();
+  {
+    McapWriterOptions opt;
+    opt.summary = false;
+    McapWriter writer(path3, opt);
+    writeFixture(writer, fixtureMessages(20), topics);
+  }
+  const auto chunks = chunksOf(readFile(path3));
+  ASSERT_FALSE(chunks.empty());
+  cfg.path = path3;
   EXPECT_EQ(errorOf([&] { makeSource(cfg, {}); }),
-            path2 +
-                ": topic /imu: type 'sensor_msgs/msg/IMU' is not 'sensor_msgs/msg/Imu' "
-                "(letter case)");
+            path3 +
+                ": topic /imu: type 'sensor_msgs::msg::Imu' is not a ROS 2 message type name "
+                "(package/msg/Name); read from the Schema record in the chunk at byte " +
+                std::to_string(chunks[0].offset) + ", at uncompressed offset 0");
 }
 
 TEST(Mcap, NoByteFlipOrCutCrashesTheReader) {
