@@ -13,8 +13,13 @@ bool fromLivoxCustomMsg(const LivoxCustomMsg& msg, Measurement& out, std::string
           std::to_string(msg.points.size()) + " points carried";
     return false;
   }
-  // Offset of offset_time's origin from the stamp [ns].
-  const int64_t base = msg.timebase == 0 ? 0 : static_cast<int64_t>(msg.timebase) - msg.stamp;
+  // Offset of offset_time's origin from the stamp [ns]: timebase - stamp when both are on one
+  // clock (the drivers stamp the header with timebase, up to the rounding of a double); a
+  // timebase further than kSameClockNs from the stamp is on the LiDAR's own clock (no time
+  // sync: seconds since power-on) and offset_time is taken from the stamp, as FAST-LIO does.
+  constexpr int64_t kSameClockNs = 1000000000;
+  const int64_t d = static_cast<int64_t>(msg.timebase) - msg.stamp;
+  const int64_t base = msg.timebase == 0 || d > kSameClockNs || d < -kSameClockNs ? 0 : d;
   PointCloudData& c = out.cloud;
   const size_t n = msg.points.size();
   c.xyz.reserve(3 * n);

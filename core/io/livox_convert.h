@@ -1,8 +1,9 @@
 // Livox's own point cloud message (livox_ros_driver2/CustomMsg, same fields in the ROS 1
-// livox_ros_driver/CustomMsg), ROS-free so that every reader of it (ROS 2 CDR today) shares the
-// conversion to a Measurement:
+// livox_ros_driver/CustomMsg, livox_ros1_msg.h), ROS-free so that every reader of it (ROS 2 CDR,
+// ROS 1 bags) shares the conversion to a Measurement:
 //   point i's time offset from the stamp [ns] = timebase + offset_time_i - stamp (timebase is the
-//     time of the first point [ns]; a timebase of 0 means offset_time is relative to the stamp),
+//     time of the first point [ns]; a timebase of 0, or one more than 1 s from the stamp (on the
+//     LiDAR's own clock), means offset_time is relative to the stamp),
 //   ring = line (the laser number), intensity = reflectivity, x/y/z in the LiDAR frame [m];
 //   points with a non-finite coordinate are dropped, as for PointCloud2.
 #pragma once

@@ -15,6 +15,7 @@
 #include <fstream>
 #include <set>
 
+#include "core/io/livox_ros1_msg.h"
 #include "core/io/ros_message_convert.h"
 
 namespace superodom {
@@ -419,6 +420,9 @@ class RosbagSource : public OrderedSource {
     } else if (type == kTwist) {
       ok =
           rosmsg::fromTwistStamped(*decode<geometry_msgs::TwistStamped>(m, path_, index), out, why);
+    } else if (livox_ros_driver::isCustomMsgType(type)) {
+      ok = fromLivoxCustomMsg(fromRos1(*decode<livox_ros_driver::CustomMsg>(m, path_, index)), out,
+                              why);
     } else {
       out.kind = SOD_MEAS_GENERIC;
       out.t = stampNs(m.getTime());
