@@ -222,7 +222,10 @@ void registerSimulate(CLI::App& app) {
   cmd->add_option("--camera-size", opt.camera_width, "Image width (height scales 5:4)");
   cmd->add_option("--lidar", opt.lidar_model,
                   "LiDAR model: vlp16 (default) | hdl64 (64 beams, ~130k points per sweep) | "
-                  "os128 (128 beams, ~260k points per sweep, ouster_ros point layout)");
+                  "os128 (128 beams, ~260k points per sweep, ouster_ros point layout) | "
+                  "mid360 (Livox MID-360-like non-repetitive 360 x 59 deg pattern, 20k points "
+                  "per frame as livox_ros_driver2/CustomMsg on /livox/lidar, with its own "
+                  "200 Hz IMU on /livox/imu)");
   cmd->add_flag("--no-lidar", no_lidar, "Leave the LiDAR out");
   cmd->add_flag("--no-camera", no_camera, "Leave the camera out");
   cmd->add_flag("--no-wheel", no_wheel, "Leave the wheel encoders out");

@@ -51,6 +51,15 @@ inline bool isCustomMsgType(const std::string& type) {
 
 }  // namespace livox_ros_driver
 
+// The same message under livox_ros_driver2's name, as a ROS 1 build of the MID-360's driver
+// records it.
+namespace livox_ros_driver2 {
+struct CustomMsg : livox_ros_driver::CustomMsg {
+  CustomMsg() = default;
+  explicit CustomMsg(const livox_ros_driver::CustomMsg& m) : livox_ros_driver::CustomMsg(m) {}
+};
+}  // namespace livox_ros_driver2
+
 namespace ros {
 namespace message_traits {
 
@@ -124,6 +133,31 @@ struct Definition<livox_ros_driver::CustomMsg> {
   static const char* value(const livox_ros_driver::CustomMsg&) { return value(); }
 };
 
+template <>
+struct IsMessage<livox_ros_driver2::CustomMsg> : TrueType {};
+template <>
+struct HasHeader<livox_ros_driver2::CustomMsg> : TrueType {};
+template <>
+struct MD5Sum<livox_ros_driver2::CustomMsg> : MD5Sum<livox_ros_driver::CustomMsg> {};
+template <>
+struct DataType<livox_ros_driver2::CustomMsg> {
+  static const char* value() { return "livox_ros_driver2/CustomMsg"; }
+  static const char* value(const livox_ros_driver2::CustomMsg&) { return value(); }
+};
+template <>
+struct Definition<livox_ros_driver2::CustomMsg> {
+  static const char* value() {
+    static const std::string text = [] {
+      std::string t = Definition<livox_ros_driver::CustomMsg>::value();
+      const std::string from = "MSG: livox_ros_driver/", to = "MSG: livox_ros_driver2/";
+      t.replace(t.find(from), from.size(), to);
+      return t;
+    }();
+    return text.c_str();
+  }
+  static const char* value(const livox_ros_driver2::CustomMsg&) { return value(); }
+};
+
 }  // namespace message_traits
 
 namespace serialization {
@@ -156,6 +190,9 @@ struct Serializer<livox_ros_driver::CustomMsg> {
   }
   ROS_DECLARE_ALLINONE_SERIALIZER
 };
+
+template <>
+struct Serializer<livox_ros_driver2::CustomMsg> : Serializer<livox_ros_driver::CustomMsg> {};
 
 }  // namespace serialization
 }  // namespace ros

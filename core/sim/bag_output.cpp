@@ -11,11 +11,13 @@
 #include <sensor_msgs/PointCloud2.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <stdexcept>
 
+#include "core/io/livox_ros1_msg.h"
 #include "core/ros2/rosbag2_writer.h"
 
 namespace superodom::sim {
@@ -108,12 +110,22 @@ struct BagSink::Impl {
   uint32_t seq[6] = {0, 0, 0, 0, 0, 0};
   std::string lidar_frame = "velodyne";
   bool ouster_layout = false;
+  // A Livox LiDAR (cloud_layout "livox"): its driver's topics, the IMU being the LiDAR's own.
+  bool livox = false;
+  std::string imu_topic = topicFor("imu"), imu_frame = "imu", lidar_topic = topicFor("lidar");
   Writer writer() { return bag2 ? Writer{nullptr, bag2.get()} : Writer{&bag, nullptr}; }
 };
 
 void BagSink::onStart(const SimulationInfo& info) {
   impl_->lidar_frame = info.rig.lidar.frame_id;
   impl_->ouster_layout = info.rig.lidar.cloud_layout == "ouster";
+  impl_->livox = info.rig.lidar.cloud_layout == "livox";
+  if (impl_->livox) {
+    // livox_ros_driver2's defaults: both on frame livox_frame.
+    impl_->imu_topic = "/livox/imu";
+    impl_->imu_frame = impl_->lidar_frame;
+    impl_->lidar_topic = "/livox/lidar";
+  }
 }
 
 BagSink::BagSink(const std::string& path, const BagFormat& format)
@@ -164,7 +176,7 @@ void BagSink::onMeasurement(const Measurement& m, sod_time_ns arrival) {
   switch (m.kind) {
     case SOD_MEAS_IMU: {
       sensor_msgs::Imu msg;
-      msg.header = header(m.t, "imu", impl_->seq[0]++);
+      msg.header = header(m.t, impl_->imu_frame, impl_->seq[0]++);
       msg.orientation_covariance[0] = -1.0;  // no orientation estimate
       msg.angular_velocity.x = m.imu.gyro[0];
       msg.angular_velocity.y = m.imu.gyro[1];
@@ -172,10 +184,37 @@ void BagSink::onMeasurement(const Measurement& m, sod_time_ns arrival) {
       msg.linear_acceleration.x = m.imu.acc[0];
       msg.linear_acceleration.y = m.imu.acc[1];
       msg.linear_acceleration.z = m.imu.acc[2];
-      bag.write(topicFor("imu"), rec, msg);
+      bag.write(impl_->imu_topic, rec, msg);
       break;
     }
     case SOD_MEAS_POINT_CLOUD: {
+      if (impl_->livox) {
+        // livox_ros_driver2/CustomMsg: timebase = the stamp (the first point), offset_time [ns]
+        // after it, line = the laser, reflectivity = the intensity, tag 0 (a normal return).
+        const uint32_t seq = impl_->seq[1]++;
+        LivoxCustomMsg lm;
+        lm.stamp = m.t;
+        lm.frame_id = impl_->lidar_frame;
+        lm.timebase = static_cast<uint64_t>(m.t);
+        const size_t n = m.cloud.size();
+        lm.point_num = static_cast<uint32_t>(n);
+        lm.points.resize(n);
+        for (size_t i = 0; i < n; ++i) {
+          LivoxCustomPoint& p = lm.points[i];
+          p.offset_time = static_cast<uint32_t>(m.cloud.time_offset[i]);
+          p.x = m.cloud.xyz[3 * i];
+          p.y = m.cloud.xyz[3 * i + 1];
+          p.z = m.cloud.xyz[3 * i + 2];
+          p.reflectivity = static_cast<uint8_t>(std::clamp(m.cloud.intensity[i], 0.0f, 255.0f));
+          p.line = static_cast<uint8_t>(m.cloud.ring[i]);
+        }
+        if (bag.ros1) {
+          bag.ros1->write(impl_->lidar_topic, rec, livox_ros_driver2::CustomMsg(toRos1(lm, seq)));
+        } else {
+          bag.ros2->write(impl_->lidar_topic, static_cast<int64_t>(rec.toNSec()), lm);
+        }
+        break;
+      }
       sensor_msgs::PointCloud2 msg;
       msg.header = header(m.t, impl_->lidar_frame, impl_->seq[1]++);
       const uint32_t n = static_cast<uint32_t>(m.cloud.size());
@@ -231,7 +270,7 @@ void BagSink::onMeasurement(const Measurement& m, sod_time_ns arrival) {
           std::memcpy(p + 32, &range_mm, 4);
         }
       }
-      bag.write(topicFor("lidar"), rec, msg);
+      bag.write(impl_->lidar_topic, rec, msg);
       break;
     }
     case SOD_MEAS_IMAGE: {

@@ -94,7 +94,7 @@ Measurement ImuModel::sample(const Trajectory& traj, int64_t k, ImuTruth* truth)
 }
 
 const std::vector<std::string>& lidarModelNames() {
-  static const std::vector<std::string> names = {"vlp16", "hdl64", "os128"};
+  static const std::vector<std::string> names = {"vlp16", "hdl64", "os128", "mid360"};
   return names;
 }
 
@@ -116,6 +116,10 @@ LidarParams lidarModel(const std::string& name, const LidarParams& base) {
     p.min_range = m.min_range;
     p.max_range = m.max_range;
     p.cloud_layout = m.cloud_layout;
+    p.scan_pattern = m.scan_pattern;
+    p.point_rate_hz = m.point_rate_hz;
+    p.spin_hz = m.spin_hz;
+    p.nod_hz = m.nod_hz;
   };
   if (name == "vlp16") {
     optics(vlp16);
@@ -152,12 +156,47 @@ LidarParams lidarModel(const std::string& name, const LidarParams& base) {
     m.max_range = 120.0;
     m.cloud_layout = "ouster";
     optics(m);
+  } else if (name == "mid360") {
+    LidarParams m;
+    m.model = "mid360";
+    m.frame_id = "livox_frame";  // livox_ros_driver2's default frame
+    m.rings = 4;
+    m.min_elevation_deg = -7.0;
+    m.max_elevation_deg = 52.0;
+    m.scan_pattern = "livox";
+    m.point_rate_hz = 200000.0;  // 20000 points per 10 Hz frame
+    m.columns = 1;               // unused by the pattern
+    m.laser_firing_dt_s = 1.0 / m.point_rate_hz;
+    m.range_noise_sigma = 0.02;
+    m.min_range = 0.1;
+    m.max_range = 40.0;  // at 10 % reflectivity
+    m.cloud_layout = "livox";
+    optics(m);
   } else {
     std::string known;
     for (const auto& n : lidarModelNames()) known += (known.empty() ? "" : ", ") + n;
     throw std::invalid_argument("unknown LiDAR model '" + name + "' (valid: " + known + ")");
   }
   return p;
+}
+
+ImuParams mid360Imu(double gravity) {
+  ImuParams p;
+  p.rate_hz = 200.0;
+  p.gyro_noise_density = 4.5e-3 * kDeg;    // 4.5 mdeg/s/sqrt(Hz) [rad/s/sqrt(Hz)]
+  p.acc_noise_density = 100e-6 * 9.80665;  // 100 ug/sqrt(Hz) [m/s^2/sqrt(Hz)]
+  p.gyro_random_walk = 5.0e-5;             // [rad/s^2/sqrt(Hz)]
+  p.acc_random_walk = 3.0e-4;              // [m/s^3/sqrt(Hz)]
+  p.gyro_bias_sigma = 5.0e-3;              // ~0.3 deg/s
+  p.acc_bias_sigma = 0.05;
+  p.gravity = gravity;
+  return p;
+}
+
+Extrinsic mid360ImuToLidar() {
+  Extrinsic e;
+  e.translation = Eigen::Vector3d(-0.011, -0.02329, 0.04412);
+  return e;
 }
 
 LidarModel::LidarModel(const LidarParams& p, uint64_t seed) : p_(p), rng_(seed, "lidar") {
@@ -168,8 +207,17 @@ LidarModel::LidarModel(const LidarParams& p, uint64_t seed) : p_(p), rng_(seed, 
   if (!p.elevations_deg.empty() && static_cast<int>(p.elevations_deg.size()) != p.rings) {
     throw std::invalid_argument("LidarModel: elevations_deg must list one angle per ring");
   }
-  if (p.cloud_layout != "velodyne" && p.cloud_layout != "ouster") {
-    throw std::invalid_argument("LidarModel: cloud_layout must be velodyne or ouster");
+  if (p.cloud_layout != "velodyne" && p.cloud_layout != "ouster" && p.cloud_layout != "livox") {
+    throw std::invalid_argument("LidarModel: cloud_layout must be velodyne, ouster or livox");
+  }
+  if (p.scan_pattern != "spinning" && p.scan_pattern != "livox") {
+    throw std::invalid_argument("LidarModel: scan_pattern must be spinning or livox");
+  }
+  if (p.scan_pattern == "livox" &&
+      !(p.point_rate_hz >= p.rate_hz && p.spin_hz > 0.0 && p.nod_hz > 0.0)) {
+    throw std::invalid_argument(
+        "LidarModel: a livox pattern needs point_rate_hz >= rate_hz and positive spin_hz, "
+        "nod_hz");
   }
   // The firing order interleaves low and high lasers (VLP-16: -15, 1, -13, 3, ...; as rings
   // sorted by elevation 0, 8, 1, 9, ...; HDL-64E: lower laser k with upper laser k).
@@ -186,6 +234,7 @@ double LidarModel::elevationRad(int ring) const {
 }
 
 Measurement LidarModel::sweep(const Trajectory& traj, const World& world, double t_start) {
+  if (p_.scan_pattern == "livox") return sweepNonRepetitive(traj, world, t_start);
   Measurement m;
   m.kind = SOD_MEAS_POINT_CLOUD;
   m.sensor = "lidar";
@@ -199,7 +248,6 @@ Measurement LidarModel::sweep(const Trajectory& traj, const World& world, double
   }
   auto& cl = m.cloud;
   cl.xyz.reserve(3 * p_.columns * p_.rings);
-  RayHit hit;
   Eigen::Matrix3d R_W_L;
   Eigen::Vector3d o_W;
   for (int c = 0; c < p_.columns; ++c) {
@@ -228,33 +276,89 @@ Measurement LidarModel::sweep(const Trajectory& traj, const World& world, double
         o_W = p_W_B + R_W_B * p_.T_B_L.translation;
       }
       const Eigen::Vector3d d_L(cos_el[ring] * ca, cos_el[ring] * sa, sin_el[ring]);
-      const Eigen::Vector3d d_W = R_W_L * d_L;
-      double range = std::numeric_limits<double>::infinity();
-      double intensity = 0.0;
-      if (world.cast(o_W, d_W, 1e-4, p_.max_range, hit)) {
-        const double cos_inc = std::abs(hit.normal_W.dot(d_W));
-        if (cos_inc >= p_.grazing_cos_min) {
-          range = hit.distance + rng_.normal(p_.range_noise_sigma);
-          const double refl = world.material(hit.material).lidar_reflectivity;
-          intensity =
-              std::clamp(255.0 * refl * (0.5 + 0.5 * cos_inc) + rng_.normal(2.0), 0.0, 255.0);
-        }
-      }
-      // Obscurants return from the near field before the beam reaches the wall.
-      if (p_.dust_return_probability > 0.0 && rng_.bernoulli(p_.dust_return_probability)) {
-        const double rd = rng_.uniform(p_.dust_min_range, p_.dust_max_range);
-        if (rd < range) {
-          range = rd;
-          intensity = rng_.uniform(1.0, 15.0);
-        }
-      }
-      if (rng_.bernoulli(p_.dropout_probability)) continue;
-      if (!(range >= p_.min_range && range <= p_.max_range)) continue;
-      for (int a = 0; a < 3; ++a) cl.xyz.push_back(static_cast<float>(range * d_L[a]));
-      cl.time_offset.push_back(std::llround((t_col + dt_fire - t_start) * 1e9));
-      cl.ring.push_back(static_cast<uint16_t>(ring));
-      cl.intensity.push_back(static_cast<float>(std::round(intensity)));
+      castPoint(world, o_W, R_W_L, d_L, ring, std::llround((t_col + dt_fire - t_start) * 1e9), cl);
     }
+  }
+  return m;
+}
+
+void LidarModel::castPoint(const World& world, const Eigen::Vector3d& o_W,
+                           const Eigen::Matrix3d& R_W_L, const Eigen::Vector3d& d_L, int ring,
+                           int64_t time_offset_ns, PointCloudData& cl) {
+  RayHit hit;
+  const Eigen::Vector3d d_W = R_W_L * d_L;
+  double range = std::numeric_limits<double>::infinity();
+  double intensity = 0.0;
+  if (world.cast(o_W, d_W, 1e-4, p_.max_range, hit)) {
+    const double cos_inc = std::abs(hit.normal_W.dot(d_W));
+    if (cos_inc >= p_.grazing_cos_min) {
+      range = hit.distance + rng_.normal(p_.range_noise_sigma);
+      const double refl = world.material(hit.material).lidar_reflectivity;
+      intensity = std::clamp(255.0 * refl * (0.5 + 0.5 * cos_inc) + rng_.normal(2.0), 0.0, 255.0);
+    }
+  }
+  // Obscurants return from the near field before the beam reaches the wall.
+  if (p_.dust_return_probability > 0.0 && rng_.bernoulli(p_.dust_return_probability)) {
+    const double rd = rng_.uniform(p_.dust_min_range, p_.dust_max_range);
+    if (rd < range) {
+      range = rd;
+      intensity = rng_.uniform(1.0, 15.0);
+    }
+  }
+  if (rng_.bernoulli(p_.dropout_probability)) return;
+  if (!(range >= p_.min_range && range <= p_.max_range)) return;
+  for (int a = 0; a < 3; ++a) cl.xyz.push_back(static_cast<float>(range * d_L[a]));
+  cl.time_offset.push_back(time_offset_ns);
+  cl.ring.push_back(static_cast<uint16_t>(ring));
+  cl.intensity.push_back(static_cast<float>(std::round(intensity)));
+}
+
+Measurement LidarModel::sweepNonRepetitive(const Trajectory& traj, const World& world,
+                                           double t_start) {
+  Measurement m;
+  m.kind = SOD_MEAS_POINT_CLOUD;
+  m.sensor = "lidar";
+  m.t = toNs(t_start - p_.time_offset_s);
+  const double period = 1.0 / p_.rate_hz, dt = 1.0 / p_.point_rate_hz;
+  const int64_t n = std::llround(period * p_.point_rate_hz);
+  const Eigen::Matrix3d R_B_L = p_.T_B_L.rotation.toRotationMatrix();
+  const double kTwoPi = 2.0 * 3.14159265358979323846;
+  const double el0 = p_.min_elevation_deg * kDeg,
+               el_span = (p_.max_elevation_deg - p_.min_elevation_deg) * kDeg;
+  auto& cl = m.cloud;
+  cl.xyz.reserve(3 * static_cast<size_t>(n));
+  // The pose is evaluated every `step` points (100 us) and propagated to first order in between
+  // (as for the spinning models' firing groups: exact to ~1e-9 m over that time).
+  const int step = std::max(1, static_cast<int>(std::llround(1e-4 * p_.point_rate_hz)));
+  TrajectoryState s;
+  double t_pose = 0.0;
+  for (int64_t i = 0; i < n; ++i) {
+    // The pattern runs on the sensor's own time, continuous over sweeps: the true time of point
+    // i, not its index in the sweep, sets where it looks.
+    const double t = t_start + i * dt;
+    if (i % step == 0) {
+      s = traj.evaluate(t);
+      t_pose = t;
+    }
+    const int ring = static_cast<int>(i % p_.rings);
+    const double az =
+        kTwoPi * std::fmod(p_.spin_hz * t + static_cast<double>(ring) / p_.rings, 1.0);
+    // Triangle wave in [0, 1]; laser r is r / rings of a turn and r / (4 rings) of a nod after
+    // laser 0, so that the lasers' traces interleave instead of crossing at the same places.
+    const double ph = std::fmod(p_.nod_hz * t + 0.25 * ring / p_.rings, 1.0);
+    const double el = el0 + el_span * (ph < 0.5 ? 2.0 * ph : 2.0 - 2.0 * ph);
+    const double tau = t - t_pose;
+    const double w = s.omega_B.norm();
+    const Eigen::Matrix3d R_W_B =
+        tau == 0.0 || w == 0.0
+            ? s.R_W_B
+            : Eigen::Matrix3d(s.R_W_B *
+                              Eigen::AngleAxisd(w * tau, s.omega_B / w).toRotationMatrix());
+    const Eigen::Vector3d p_W_B = s.p_W + s.v_W * tau;
+    const Eigen::Vector3d d_L(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az),
+                              std::sin(el));
+    castPoint(world, p_W_B + R_W_B * p_.T_B_L.translation, R_W_B * R_B_L, d_L, ring,
+              std::llround(i * dt * 1e9), cl);
   }
   return m;
 }

@@ -90,10 +90,20 @@ struct LidarParams {
   // Airborne obscurants (dust scenario): spurious near returns in [dust_min, dust_max] [m].
   double dust_return_probability = 0.0;
   double dust_min_range = 0.5, dust_max_range = 2.0;
-  // PointCloud2 layout in the bag: "velodyne" (velodyne_pointcloud's x y z intensity ring time,
-  // time float32 [s]) or "ouster" (ouster_ros's x y z intensity t reflectivity ring ambient
-  // range, t uint32 [ns]).
+  // Cloud message in the bag: "velodyne" (PointCloud2, velodyne_pointcloud's x y z intensity
+  // ring time, time float32 [s]), "ouster" (PointCloud2, ouster_ros's x y z intensity t
+  // reflectivity ring ambient range, t uint32 [ns]) or "livox" (livox_ros_driver2/CustomMsg:
+  // offset_time [ns], line, reflectivity).
   std::string cloud_layout = "velodyne";
+  // "spinning": `columns` firing columns per revolution of `rings` lasers (above). "livox": a
+  // non-repetitive pattern of `rings` lasers firing in turn at point_rate_hz (ring = i mod
+  // rings); each sweeps azimuth at spin_hz and nods between min_elevation_deg and
+  // max_elevation_deg as a triangle wave at nod_hz (laser r r/rings of a turn and r/(4 rings) of
+  // a nod after laser 0). The rates are incommensurate with rate_hz and with each other, so the
+  // traces move from one sweep to the next: at 0.5 deg resolution a MID-360 frame covers ~22 %
+  // of the field of view, ten frames ~94 % (and any 2 deg cell is hit in ~90 % of frames).
+  std::string scan_pattern = "spinning";
+  double point_rate_hz = 200000.0, spin_hz = 10.37, nod_hz = 463.71;
   Extrinsic T_B_L;
   double time_offset_s = 0.0;
 };
@@ -103,12 +113,22 @@ struct LidarParams {
 // and lower block at ~1/2 deg spacing, 2083 columns at 10 Hz (0.173 deg), an upper and a lower
 // laser firing together every 1.44 us, 120 m, sigma 2 cm: ~130k returns per sweep indoors),
 // "os128" (Ouster OS1-128-like: 128 beams evenly over 45 deg, 2048 columns at 10 Hz, all beams
-// of a column at once, 0.5-120 m, sigma 2.5 cm, ouster_ros layout: ~260k returns indoors).
+// of a column at once, 0.5-120 m, sigma 2.5 cm, ouster_ros layout: ~260k returns indoors),
+// "mid360" (Livox MID-360-like: 360 x 59 deg (-7 to +52 deg) non-repetitive pattern of 4
+// lasers, 200k points/s in 10 Hz frames of 20000, 0.1-40 m, sigma 2 cm, written as
+// livox_ros_driver2/CustomMsg; with its own IMU, mid360Imu()).
 // Returns `base` with the model's optics, scan pattern and layout; the mounting (T_B_L, time
 // offset) and the scenario's obscurants are kept. Throws std::invalid_argument on an unknown
 // name, listing the known ones.
 LidarParams lidarModel(const std::string& name, const LidarParams& base);
 const std::vector<std::string>& lidarModelNames();
+
+// The MID-360's built-in IMU (a TDK ICM-40609-D, 200 Hz; datasheet noise 4.5 mdeg/s/sqrt(Hz)
+// and 100 ug/sqrt(Hz); random walks and initial biases of a consumer MEMS part) and its place:
+// B = that IMU, the LiDAR at t_B_L = (-0.011, -0.02329, 0.04412) m, axes aligned (the MID-360
+// user manual gives the IMU at (11.0, 23.29, -44.12) mm in the point cloud frame).
+ImuParams mid360Imu(double gravity);
+Extrinsic mid360ImuToLidar();
 
 // One sweep: rays cast from the pose at each firing time (motion distortion), points expressed
 // in L at their own firing time, per-point time offset (ns since the sweep stamp) and ring
@@ -121,6 +141,12 @@ class LidarModel {
   double elevationRad(int ring) const;
 
  private:
+  // The return of the ray d_L (unit, in L) from L at origin o_W with rotation R_W_L, if any:
+  // range noise, intensity, obscurants, dropouts and the range limits; appended to `cloud`.
+  void castPoint(const World& world, const Eigen::Vector3d& o_W, const Eigen::Matrix3d& R_W_L,
+                 const Eigen::Vector3d& d_L, int ring, int64_t time_offset_ns,
+                 PointCloudData& cloud);
+  Measurement sweepNonRepetitive(const Trajectory& traj, const World& world, double t_start);
   LidarParams p_;
   Rng rng_;
   std::vector<int> firing_order_;  // ring of the i-th laser fired in a column

@@ -159,6 +159,11 @@ static void applyOptions(const SimulateOptions& o, Scenario& s, SimulationInfo& 
   info.seed = o.seed;
   SensorRig& rig = s.rig;
   if (!o.lidar_model.empty()) rig.lidar = lidarModel(o.lidar_model, rig.lidar);
+  if (o.lidar_model == "mid360") {
+    // The MID-360 carries its own IMU: B becomes that IMU, the LiDAR sits on it.
+    rig.imu = mid360Imu(rig.imu.gravity);
+    rig.lidar.T_B_L = mid360ImuToLidar();
+  }
   CameraParams& cam = rig.camera;
   if (o.camera_model == "fisheye") {
     cam.model = CameraParams::Model::kFisheyeEquidistant;

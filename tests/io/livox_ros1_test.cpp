@@ -17,28 +17,6 @@
 
 using namespace superodom;
 
-// The same message under livox_ros_driver2's name (a ROS 1 build of the MID-360 driver).
-struct CustomMsg2 : livox_ros_driver::CustomMsg {};
-namespace ros::message_traits {
-template <>
-struct IsMessage<CustomMsg2> : TrueType {};
-template <>
-struct HasHeader<CustomMsg2> : TrueType {};
-template <>
-struct MD5Sum<CustomMsg2> : MD5Sum<livox_ros_driver::CustomMsg> {};
-template <>
-struct DataType<CustomMsg2> {
-  static const char* value() { return "livox_ros_driver2/CustomMsg"; }
-  static const char* value(const CustomMsg2&) { return value(); }
-};
-template <>
-struct Definition<CustomMsg2> : Definition<livox_ros_driver::CustomMsg> {};
-}  // namespace ros::message_traits
-namespace ros::serialization {
-template <>
-struct Serializer<CustomMsg2> : Serializer<livox_ros_driver::CustomMsg> {};
-}  // namespace ros::serialization
-
 namespace {
 
 constexpr int64_t kT0 = 1700000000000000000LL;
@@ -84,6 +62,11 @@ TEST(LivoxRos1, WireLayoutAndMd5AreThoseOfThePublicDefinition) {
   EXPECT_EQ(def.rfind("Header header\nuint64 timebase\n", 0), 0u);
   EXPECT_NE(def.find("\nMSG: std_msgs/Header\n"), std::string::npos);
   EXPECT_NE(def.find("\nMSG: livox_ros_driver/CustomPoint\nuint32 offset_time\n"),
+            std::string::npos);
+  EXPECT_STREQ(ros::message_traits::MD5Sum<livox_ros_driver2::CustomMsg>::value(),
+               "e4d6829bdfe657cb6c21a746c86b21a6");
+  const std::string def2 = ros::message_traits::Definition<livox_ros_driver2::CustomMsg>::value();
+  EXPECT_NE(def2.find("\nMSG: livox_ros_driver2/CustomPoint\nuint32 offset_time\n"),
             std::string::npos);
 
   livox_ros_driver::CustomMsg m = sweep(2, 9);
@@ -139,8 +122,7 @@ TEST(LivoxRos1, BagsOfBothDriversDecodeThroughTheSource) {
       imu.linear_acceleration.z = 9.81;
       bag.write("/livox/imu", imu.header.stamp, imu);
       livox_ros_driver::CustomMsg a = sweep(k, static_cast<uint32_t>(k));
-      CustomMsg2 b;
-      static_cast<livox_ros_driver::CustomMsg&>(b) = sweep(k, static_cast<uint32_t>(k));
+      livox_ros_driver2::CustomMsg b(sweep(k, static_cast<uint32_t>(k)));
       if (k == 5) b.point_num = 3;  // disagrees with the points carried: skipped, counted
       const ros::Time rec = a.header.stamp + ros::Duration(0.1);
       bag.write("/livox/lidar", rec, a);

@@ -241,7 +241,8 @@ TEST(Lidar, DenseModelsScanPatternAndCounts) {
   try {
     lidarModel("hdl32", s.rig.lidar);
   } catch (const std::invalid_argument& ex) {
-    EXPECT_NE(std::string(ex.what()).find("vlp16, hdl64, os128"), std::string::npos) << ex.what();
+    EXPECT_NE(std::string(ex.what()).find("vlp16, hdl64, os128, mid360"), std::string::npos)
+        << ex.what();
   }
 }
 
@@ -253,4 +254,90 @@ TEST(Lidar, Vlp16ModelIsTheDefault) {
   const auto ma = a.sweep(traj, s.world, 5.0), mb = b.sweep(traj, s.world, 5.0);
   EXPECT_EQ(ma.cloud.xyz, mb.cloud.xyz);
   EXPECT_EQ(ma.cloud.time_offset, mb.cloud.time_offset);
+}
+
+// `simulate --lidar mid360`: 4 lasers firing in turn at 200 kHz, 20000 points per 10 Hz frame
+// inside 360 x [-7, 52] deg; the pattern is non-repetitive (each frame looks elsewhere, the
+// covered share of the field of view grows with integration time), and a moving sensor's points
+// placed at their own times lie on the wall they hit.
+TEST(Lidar, Mid360PatternIsNonRepetitiveOverItsFieldOfView) {
+  const Scenario s = makeScenario("corridor");
+  const Trajectory traj = makeScenarioTrajectory(s, "walk", 10.0);
+  LidarParams p = lidarModel("mid360", s.rig.lidar);
+  EXPECT_EQ(p.rings, 4);
+  EXPECT_EQ(p.cloud_layout, "livox");
+  EXPECT_EQ(p.scan_pattern, "livox");
+  p.dropout_probability = 0.0;
+  LidarModel lidar(p, 3);
+  // Direction cells of 0.5 x 0.5 deg over the field of view (720 x 118 cells: a frame's 20000
+  // points can fill at most 24 % of them).
+  constexpr int kAz = 720, kEl = 118;
+  std::vector<int> hits_first(kAz * kEl, 0), covered(kAz * kEl, 0);
+  size_t covered_1 = 0, covered_10 = 0, in_first_too = 0, cells_second = 0;
+  for (int k = 0; k < 10; ++k) {
+    const auto m = lidar.sweep(traj, s.world, 3.0 + 0.1 * k);
+    ASSERT_LE(m.cloud.size(), 20000u);
+    EXPECT_GT(m.cloud.size(), 15000u);  // indoors nearly every ray returns
+    std::vector<int> per_line(4, 0);
+    std::vector<char> cell(kAz * kEl, 0);
+    for (size_t i = 0; i < m.cloud.size(); ++i) {
+      const double x = m.cloud.xyz[3 * i], y = m.cloud.xyz[3 * i + 1], z = m.cloud.xyz[3 * i + 2];
+      const double el = std::atan2(z, std::hypot(x, y)) * 180.0 / M_PI;
+      const double az = std::atan2(y, x) * 180.0 / M_PI + 180.0;
+      ASSERT_GE(el, -7.0 - 1e-3);
+      ASSERT_LE(el, 52.0 + 1e-3);
+      ASSERT_LT(m.cloud.ring[i], 4);
+      ++per_line[m.cloud.ring[i]];
+      // Point j of the frame fires j * 5 us after the first; line = j mod 4.
+      ASSERT_EQ(m.cloud.time_offset[i] % 5000, 0);
+      ASSERT_EQ((m.cloud.time_offset[i] / 5000) % 4, m.cloud.ring[i]);
+      ASSERT_LT(m.cloud.time_offset[i], 100'000'000);
+      if (i > 0) {
+        ASSERT_GT(m.cloud.time_offset[i], m.cloud.time_offset[i - 1]);
+      }
+      const int a = std::min(kAz - 1, static_cast<int>(az / 0.5));
+      const int e = std::min(kEl - 1, std::max(0, static_cast<int>((el + 7.0) / 0.5)));
+      cell[a * kEl + e] = 1;
+    }
+    for (int l = 0; l < 4; ++l) EXPECT_GT(per_line[l], 3500) << "line " << l;
+    for (int c = 0; c < kAz * kEl; ++c) {
+      if (k == 0) hits_first[c] = cell[c];
+      if (k == 1 && cell[c]) ++cells_second, in_first_too += hits_first[c];
+      covered[c] |= cell[c];
+    }
+    size_t n = 0;
+    for (int c = 0; c < kAz * kEl; ++c) n += covered[c];
+    if (k == 0) covered_1 = n;
+    covered_10 = n;
+  }
+  // One frame leaves most cells empty; ten frames fill nearly all of them.
+  EXPECT_LT(covered_1, 0.25 * kAz * kEl) << covered_1;
+  EXPECT_GT(covered_10, 0.85 * kAz * kEl) << covered_10;
+  // The second frame mostly looks where the first did not.
+  EXPECT_LT(in_first_too, 0.3 * cells_second) << in_first_too << " of " << cells_second;
+
+  // Motion distortion under a fast yaw (~3 rad/s): each point re-projected with the pose at its
+  // own time is on the wall exactly; one pose for the whole frame is not.
+  const World w = wallWorld(8.0);
+  LidarParams q = lidarModel("mid360", LidarParams{});
+  q.dropout_probability = 0.0;
+  q.range_noise_sigma = 0.0;
+  LidarModel fast(q, 1);
+  RouteBuilder b(0.5, V3(0, 0, 0), 0.0, 0.0);
+  b.turnBy(3.0, 3.0).hold(1.0);
+  const Trajectory spin(UniformCubicBSpline(0.5, b.finish()), {}, 0.0, 1.0);
+  const double t0 = 0.6;
+  const auto m = fast.sweep(spin, w, t0);
+  const auto pts = sweepInWorld(m, spin, q, t0);
+  ASSERT_GT(pts.size(), 2000u);
+  double worst_exact = 0, worst_single = 0;
+  const TrajectoryState s0 = spin.evaluate(t0);
+  for (size_t i = 0; i < pts.size(); ++i) {
+    worst_exact = std::max(worst_exact, std::abs(pts[i].x() - 8.0));
+    const V3 x_L(m.cloud.xyz[3 * i], m.cloud.xyz[3 * i + 1], m.cloud.xyz[3 * i + 2]);
+    const V3 single = s0.p_W + s0.R_W_B * (q.T_B_L.translation + x_L);
+    worst_single = std::max(worst_single, std::abs(single.x() - 8.0));
+  }
+  EXPECT_LT(worst_exact, 1e-4);
+  EXPECT_GT(worst_single, 0.5);
 }

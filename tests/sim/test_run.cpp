@@ -15,6 +15,7 @@
 #include <sstream>
 
 #include "core/io/ros_message_convert.h"
+#include "core/io/source.h"
 #include "core/sim/random.h"
 #include "core/sim/simulator.h"
 
@@ -296,4 +297,69 @@ TEST(Run, OusterLayoutDecodesToTheSimulatedSweeps) {
   EXPECT_EQ(k, 3u);
   bag.close();
   std::remove(o.out_bag.c_str());
+}
+
+// `--lidar mid360` writes livox_ros_driver2/CustomMsg on /livox/lidar and the LiDAR's own
+// 200 Hz IMU on /livox/imu; the ROS 1 bag and the MCAP read back through the sources to exactly
+// the simulated measurements.
+TEST(Run, Mid360WritesCustomMsgThatDecodesToTheSimulatedSweeps) {
+  SimulateOptions o = shortRun("corridor", 4, 0.55);
+  o.enable_camera = o.enable_wheel = o.enable_gnss = false;
+  o.lidar_model = "mid360";
+  const SimulatedRun run = simulateInMemory(o);
+  EXPECT_EQ(run.info.rig.imu.rate_hz, 200.0);
+  EXPECT_TRUE(run.info.rig.lidar.T_B_L.translation.isApprox(mid360ImuToLidar().translation));
+  std::vector<const Measurement*> sweeps, imu;
+  for (const auto& m : run.measurements) {
+    if (m.kind == SOD_MEAS_POINT_CLOUD) sweeps.push_back(&m);
+    if (m.kind == SOD_MEAS_IMU) imu.push_back(&m);
+  }
+  ASSERT_EQ(sweeps.size(), 5u);
+  EXPECT_EQ(imu.size(), 111u);  // 0 .. 0.55 s at 200 Hz
+
+  for (const std::string name : {"mid360.bag", "mid360.mcap"}) {
+    SCOPED_TRACE(name);
+    o.out_bag = tmpPath(name);
+    std::ostringstream log, err;
+    ASSERT_EQ(runSimulate(o, log, err), 0) << err.str();
+    if (name == "mid360.bag") {
+      rosbag::Bag bag(o.out_bag, rosbag::bagmode::Read);
+      std::map<std::string, std::string> types;
+      for (const rosbag::MessageInstance& mi : rosbag::View(bag)) {
+        types[mi.getTopic()] = mi.getDataType() + " " + mi.getMD5Sum();
+      }
+      EXPECT_EQ(types["/livox/lidar"],
+                "livox_ros_driver2/CustomMsg e4d6829bdfe657cb6c21a746c86b21a6");
+      EXPECT_EQ(types["/livox/imu"].rfind("sensor_msgs/Imu ", 0), 0u);
+    }
+    superodom::SourceConfig cfg;
+    cfg.type = name == "mid360.bag" ? "rosbag" : "rosbag2";
+    cfg.path = o.out_bag;
+    cfg.topics = {{"/livox/imu", "imu"}, {"/livox/lidar", "lidar"}};
+    auto src = superodom::makeSource(cfg, {});
+    size_t k = 0, n_imu = 0;
+    Measurement m;
+    while (src->next(m)) {
+      if (m.kind == SOD_MEAS_IMU) {
+        ASSERT_LT(n_imu, imu.size());
+        EXPECT_EQ(m.t, imu[n_imu]->t);
+        EXPECT_EQ(std::memcmp(m.imu.acc, imu[n_imu]->imu.acc, sizeof(m.imu.acc)), 0);
+        ++n_imu;
+        continue;
+      }
+      ASSERT_EQ(m.kind, SOD_MEAS_POINT_CLOUD);
+      ASSERT_LT(k, sweeps.size());
+      const auto& truth = sweeps[k]->cloud;
+      EXPECT_GT(truth.size(), 15000u);
+      EXPECT_EQ(m.t, sweeps[k]->t);
+      EXPECT_EQ(m.cloud.xyz, truth.xyz);
+      EXPECT_EQ(m.cloud.time_offset, truth.time_offset);
+      EXPECT_EQ(m.cloud.ring, truth.ring);
+      EXPECT_EQ(m.cloud.intensity, truth.intensity);
+      ++k;
+    }
+    EXPECT_EQ(k, 5u);
+    EXPECT_EQ(n_imu, imu.size());
+    std::filesystem::remove_all(o.out_bag);
+  }
 }
