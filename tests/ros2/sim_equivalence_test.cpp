@@ -268,6 +268,48 @@ TEST(SimulateRos2, SimLioOnSqliteAndOnABagDirectory) {
   expectIdenticalOutputs("sim_lio", "dir");
 }
 
+// The Livox MID-360 form (`simulate --lidar mid360`: livox_ros_driver2/CustomMsg and the
+// LiDAR's own 200 Hz IMU): configs/sim_mid360.json runs the LIO on it, byte-identically on the
+// ROS 1 bag and the MCAP, within 1 cm ATE of the ground truth.
+TEST(SimulateRos2, SimMid360LioOnBothFormsIsIdenticalAndAccurate) {
+  const fs::path d = scratch() / "mid360";
+  fs::create_directories(d);
+  std::map<std::string, std::map<std::string, std::string>> outputs;
+  for (const std::string bag : {"mid360.bag", "mid360.mcap"}) {
+    auto r =
+        sh("simulate --scenario courtyard --duration 8 --seed 5 --lidar mid360 --no-camera "
+           "--no-wheel --no-gnss --out " +
+           (d / bag).string() + " --gt " + (d / "gt.tum").string());
+    ASSERT_EQ(r.status, 0) << r.output;
+    const fs::path out = d / ("out_" + bag);
+    r = sh("run " + kConfigs + "/sim_mid360.json --quiet --input " + (d / bag).string() +
+           " --out " + out.string());
+    ASSERT_EQ(r.status, 0) << r.output;
+    outputs[bag] = outputsOf(out);
+  }
+  const auto& a = outputs["mid360.bag"];
+  const auto& b = outputs["mid360.mcap"];
+  ASSERT_TRUE(a.count("trajectory.tum"));
+  EXPECT_GT(a.at("trajectory.tum").size(), 1000u);
+  ASSERT_EQ(a.size(), b.size());
+  for (const auto& [name, bytes] : a) {
+    ASSERT_TRUE(b.count(name)) << name;
+    EXPECT_TRUE(bytes == b.at(name)) << name << " differs between the ROS 1 bag and the MCAP";
+  }
+  const auto e = sh("eval --json --est " + (d / "out_mid360.bag" / "trajectory.tum").string() +
+                    " --gt " + (d / "gt.tum").string());
+  ASSERT_EQ(e.status, 0) << e.output;
+  // "translation_m": {... "rmse": X ...} of "ate".
+  const size_t ate = e.output.find("\"ate\"");
+  const size_t tr = e.output.find("\"translation_m\"", ate);
+  const size_t rm = e.output.find("\"rmse\":", tr);
+  ASSERT_TRUE(ate != std::string::npos && tr != std::string::npos && rm != std::string::npos)
+      << e.output;
+  const double rmse = std::stod(e.output.substr(rm + 7));
+  EXPECT_LT(rmse, 0.01) << e.output;
+  EXPECT_GT(rmse, 0.0);
+}
+
 TEST(SimulateRos2, TheCliWritesEachForm) {
   const fs::path d = scratch() / "cli";
   fs::create_directories(d);
