@@ -288,8 +288,8 @@ using rosmsg::stampNs;
 // The measurement kind convert() makes of a message type.
 uint32_t kindOf(const std::string& type) {
   if (type == kImu) return SOD_MEAS_IMU;
-  if (type == kCloud) return SOD_MEAS_POINT_CLOUD;
-  if (type == kImage) return SOD_MEAS_IMAGE;
+  if (type == kCloud || livox_ros_driver::isCustomMsgType(type)) return SOD_MEAS_POINT_CLOUD;
+  if (type == kImage || type == kCompressedImage) return SOD_MEAS_IMAGE;
   if (type == kFix) return SOD_MEAS_GNSS;
   if (type == kOdom || type == kTwist) return SOD_MEAS_WHEEL;
   return SOD_MEAS_GENERIC;
@@ -364,8 +364,8 @@ class RosbagSource : public OrderedSource {
     std::string s;
     const auto add = [&](const std::string& t) { s += (s.empty() ? "" : " or ") + t; };
     if (kinds & SOD_MEAS_IMU) add(kImu);
-    if (kinds & SOD_MEAS_POINT_CLOUD) add(kCloud);
-    if (kinds & SOD_MEAS_IMAGE) add(kImage);
+    if (kinds & SOD_MEAS_POINT_CLOUD) add(kCloud + " or livox_ros_driver(2)/CustomMsg");
+    if (kinds & SOD_MEAS_IMAGE) add(kImage + " or " + kCompressedImage);
     if (kinds & SOD_MEAS_WHEEL) add(kOdom + " or " + kTwist);
     if (kinds & SOD_MEAS_GNSS) add(kFix);
     if (kinds & SOD_MEAS_GENERIC) add("any other message type");
